@@ -1,0 +1,88 @@
+"""Magnet-magnet interaction between point dipoles (paper eqs. 2-4).
+
+With r = x_i - x_j, rhat = r / r and c = mu0 / 4pi (MU0_4PI = 1e5 in internal units):
+
+    U   = c / r^3 [m_i . m_j - 3 (m_i . rhat)(m_j . rhat)]
+    f_i = 3c / r^4 [(m_i . m_j) rhat + (m_i . rhat) m_j + (m_j . rhat) m_i
+                    - 5 (m_i . rhat)(m_j . rhat) rhat]
+    t_i = m_i x B_j,  B_j = c / r^3 [3 (m_j . rhat) rhat - m_j]
+
+Planar scenes keep the in-plane force and the torque about z; moments may
+point out of plane (S3). An optional cutoff truncates pairs with r > rc
+(LAMMPS ``lj/cut/dipole/cut`` style: the energy jumps by a term ~ m^2 / rc^3
+there; choose rc where that is negligible).
+"""
+from __future__ import annotations
+
+import numba
+import numpy as np
+
+from ..errors import ParameterError
+from ..units import MU0_4PI
+from .base import State, Term
+
+
+@numba.njit(cache=True)
+def dipole_energy_forces(pos, mu, idx, rc2, forces, torques):
+    """All-pairs dipole energy (mJ) over atoms ``idx``; adds forces (N) and z-torques (N mm)."""
+    e = 0.0
+    n = idx.shape[0]
+    for a in range(n):
+        i = idx[a]
+        for b in range(a + 1, n):
+            j = idx[b]
+            dx = pos[i, 0] - pos[j, 0]
+            dy = pos[i, 1] - pos[j, 1]
+            r2 = dx * dx + dy * dy
+            if r2 > rc2 or r2 == 0.0:
+                continue
+            r = np.sqrt(r2)
+            ux = dx / r
+            uy = dy / r
+            mix, miy, miz = mu[i, 0], mu[i, 1], mu[i, 2]
+            mjx, mjy, mjz = mu[j, 0], mu[j, 1], mu[j, 2]
+            mimj = mix * mjx + miy * mjy + miz * mjz
+            miu = mix * ux + miy * uy
+            mju = mjx * ux + mjy * uy
+            c3 = MU0_4PI / (r2 * r)
+            e += c3 * (mimj - 3.0 * miu * mju)
+            c4 = 3.0 * c3 / r
+            fx = c4 * (mimj * ux + miu * mjx + mju * mix - 5.0 * miu * mju * ux)
+            fy = c4 * (mimj * uy + miu * mjy + mju * miy - 5.0 * miu * mju * uy)
+            forces[i, 0] += fx
+            forces[i, 1] += fy
+            forces[j, 0] -= fx
+            forces[j, 1] -= fy
+            # field of j at i and of i at j (rhat flips sign, enters twice)
+            bjx = c3 * (3.0 * mju * ux - mjx)
+            bjy = c3 * (3.0 * mju * uy - mjy)
+            bix = c3 * (3.0 * miu * ux - mix)
+            biy = c3 * (3.0 * miu * uy - miy)
+            torques[i] += mix * bjy - miy * bjx
+            torques[j] += mjx * biy - mjy * bix
+    return e
+
+
+class Dipoles(Term):
+    """Point-dipole interaction between all magnets.
+
+    cutoff: mm, or None for all pairs (the default: magnets are few).
+    """
+
+    name = "dipoles"
+
+    def __init__(self, cutoff=None):
+        if cutoff is not None and not (np.isfinite(cutoff) and cutoff > 0):
+            raise ParameterError(f"dipole cutoff must be a positive distance in mm or None, got {cutoff!r}")
+        self.cutoff = cutoff
+
+    def compute(self, state: State) -> float:
+        rc2 = np.inf if self.cutoff is None else float(self.cutoff) ** 2
+        return dipole_energy_forces(state.positions, state.dipoles, state.magnets, rc2,
+                                    state.forces, state.torques)
+
+    def state_key(self):
+        return (self.cutoff,)
+
+    def __repr__(self):
+        return f"Dipoles(cutoff={self.cutoff})"

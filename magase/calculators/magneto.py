@@ -1,0 +1,211 @@
+"""MagnetoMechanical: the ASE calculator that sums magase's energy terms.
+
+Per evaluation it
+
+1. reads planar positions and, for every rigid body, its pose (centroid and
+   angle, :mod:`magase.rigid`) -- so the magnets' current moments follow
+   from positions and are never stale;
+2. runs every term (springs, dipoles, fields, contact, walls, ...), which
+   add forces and dipole torques;
+3. turns each body's dipole torque into the force set that is exactly the
+   gradient of the energy through the body angle, so ``forces`` is the full
+   generalized force and ASE optimizers and MD drivers need nothing else.
+
+Results: ``energy``, ``free_energy``, ``forces`` (N, 3) in N, and
+``term_energies`` (dict, mJ), ``torques`` (N, 3) N mm on each dipole,
+``body_torques`` (K,), plus what each term reports.
+"""
+from __future__ import annotations
+
+import numpy as np
+from ase.calculators.calculator import Calculator, all_changes
+
+from ..errors import NonFiniteError, ParameterError
+from ..rigid import RigidBodies
+from .base import State, Term
+from .dipoles import Dipoles
+from .fields import ExternalField
+from .springs import Springs
+
+#: names accepted in ``terms=``
+TERM_NAMES = {"springs": Springs, "dipoles": Dipoles}
+
+
+def _rotate(vec, ang):
+    c, s = np.cos(ang), np.sin(ang)
+    out = vec.copy()
+    out[:, 0] = c * vec[:, 0] - s * vec[:, 1]
+    out[:, 1] = s * vec[:, 0] + c * vec[:, 1]
+    return out
+
+
+class MagnetoMechanical(Calculator):
+    """Springs + magnets + fields (+ any extra terms) for a :class:`magase.model.Model`.
+
+    Parameters
+    ----------
+    model : Model
+    terms : sequence of str or Term
+        "springs", "dipoles", or Term instances (contact, walls, ...).
+    field : field object, 3-vector (mT), or None
+        External field (see :mod:`magase.calculators.fields`); added as a term.
+    dipole_cutoff : float or None
+        mm; used when "dipoles" is given by name.
+    """
+
+    implemented_properties = ["energy", "free_energy", "forces"]
+    nolabel = True
+
+    def __init__(self, model, terms=("springs", "dipoles"), field=None, dipole_cutoff=None,
+                 extra_terms=(), **kwargs):
+        super().__init__(**kwargs)
+        self.model = model
+        self.terms: list[Term] = []
+        for t in list(terms) + list(extra_terms):
+            if isinstance(t, str):
+                if t not in TERM_NAMES:
+                    raise ParameterError(f"unknown term {t!r}; names: {sorted(TERM_NAMES)} "
+                                         "(pass other terms as instances)")
+                t = Dipoles(dipole_cutoff) if t == "dipoles" else TERM_NAMES[t]()
+            if not isinstance(t, Term):
+                raise ParameterError(f"terms must be names or Term instances, got {type(t).__name__}")
+            self.terms.append(t)
+        if field is not None:
+            self.terms.append(field if isinstance(field, Term) else ExternalField(field))
+        names = [t.name for t in self.terms]
+        dup = {n for n in names if names.count(n) > 1}
+        if dup:
+            raise ParameterError(f"two terms share the name(s) {sorted(dup)}; give them distinct .name")
+        for t in self.terms:
+            t.bind(model)
+        self.bodies = RigidBodies(model.body, model.positions, model.masses)
+        self.dipole_ref = np.asarray(model.dipole, float).copy()  # in each body's reference frame
+        self.magnets = np.flatnonzero(np.abs(self.dipole_ref).sum(1) > 0)
+        self.time = 0.0
+        self._keys = None
+
+    # ------------------------------------------------------------ terms
+    def term(self, name) -> Term:
+        for t in self.terms:
+            if t.name == name:
+                return t
+        raise KeyError(f"no term {name!r}; terms: {[t.name for t in self.terms]}")
+
+    def _term_keys(self):
+        return [t.state_key() for t in self.terms] + [self.time]
+
+    # ------------------------------------------------------------ ASE
+    def check_state(self, atoms, tol=1e-15):
+        changes = super().check_state(atoms, tol)
+        if self.atoms is not None and "dipole" not in changes:
+            a, b = self.atoms.arrays.get("dipole"), atoms.arrays.get("dipole")
+            if (a is None) != (b is None) or (a is not None and not np.array_equal(a, b)):
+                changes.append("dipole")
+        if self._keys is not None and not _same(self._keys, self._term_keys()):
+            changes.append("terms")
+        return changes
+
+    def current_dipoles(self, atoms_or_positions):
+        """Moments (N, 3) in A m^2 rotated with their bodies, from positions."""
+        pos = getattr(atoms_or_positions, "positions", atoms_or_positions)
+        _, th = self.bodies.poses(pos)
+        return self._dipoles_from(th)
+
+    def _dipoles_from(self, angles):
+        mu = self.dipole_ref.copy()
+        if len(self.magnets):
+            ang = self.bodies.atom_angles(angles)[self.magnets]
+            mu[self.magnets] = _rotate(self.dipole_ref[self.magnets], ang)
+        return mu
+
+    def calculate(self, atoms=None, properties=("energy",), system_changes=all_changes):
+        super().calculate(atoms, properties, system_changes)
+        atoms = self.atoms if atoms is None else atoms
+        n = len(atoms)
+        if n != self.model.n_atoms:
+            raise ParameterError(f"atoms has {n} atoms but the model {self.model.n_atoms}")
+        pos3 = atoms.positions
+        if not np.isfinite(pos3).all():
+            bad = int(np.flatnonzero(~np.isfinite(pos3).all(1))[0])
+            raise NonFiniteError(f"atom {bad} has non-finite position {pos3[bad].tolist()}")
+        pos = np.ascontiguousarray(pos3[:, :2])
+        _, th = self.bodies.poses(pos)
+        mu = self._dipoles_from(th)
+        self._adopt_user_dipoles(atoms, mu, th)  # may change self.magnets
+        vel = None
+        if any(t.needs_velocities for t in self.terms) and atoms.has("momenta"):
+            vel = np.ascontiguousarray(atoms.get_velocities()[:, :2])
+        state = State(positions=pos, dipoles=mu, velocities=vel, forces=np.zeros((n, 2)),
+                      torques=np.zeros(n), magnets=self.magnets, time=self.time)
+        energies = {}
+        extra = {}
+        for t in self.terms:
+            energies[t.name] = float(t.compute(state))
+            extra.update(t.results())
+        tau_body = self.bodies.body_torques(state.torques) if self.bodies.n_bodies else np.zeros(0)
+        if self.bodies.n_bodies:
+            self.bodies.add_torque_forces(state.forces, tau_body, pos)
+        forces = np.zeros((n, 3))
+        forces[:, :2] = state.forces
+        energy = float(sum(energies.values()))
+        if not np.isfinite(energy) or not np.isfinite(forces).all():
+            bad = [k for k, v in energies.items() if not np.isfinite(v)]
+            atom = np.flatnonzero(~np.isfinite(forces).all(1))
+            raise NonFiniteError(f"non-finite result: energy terms {bad}, "
+                                 f"first atom with non-finite force {atom[:1].tolist()}")
+        torques = np.zeros((n, 3))
+        torques[:, 2] = state.torques
+        self.results = {"energy": energy, "free_energy": energy, "forces": forces,
+                        "term_energies": energies, "torques": torques, "body_torques": tau_body,
+                        "body_angles": th, **extra}
+        # keep the dipole array in step with the bodies, for trajectories and viewers
+        if "dipole" in atoms.arrays:
+            atoms.arrays["dipole"][:] = mu
+        else:
+            atoms.new_array("dipole", mu.copy())
+        self.atoms.arrays["dipole"] = mu.copy()
+        self._keys = self._term_keys()
+
+    def _adopt_user_dipoles(self, atoms, mu, th):
+        """A dipole array the user edited wins: store it in the body frame."""
+        user = atoms.arrays.get("dipole")
+        if user is None or user.shape != mu.shape:
+            return
+        scale = max(np.abs(mu).max(initial=0.0), np.abs(user).max(initial=0.0), 1e-300)
+        diff = np.abs(user - mu).max(initial=0.0)
+        if diff <= 1e-9 * scale:
+            return
+        rows = np.flatnonzero(np.abs(user - mu).max(1) > 1e-9 * scale)
+        loose = rows[self.model.body[rows] < 0]
+        if len(loose):
+            raise ParameterError(f"atom {loose[0]} was given a dipole but belongs to no rigid body")
+        ang = self.bodies.atom_angles(th)[rows]
+        self.dipole_ref[rows] = _rotate(user[rows], -ang)
+        self.magnets = np.flatnonzero(np.abs(self.dipole_ref).sum(1) > 0)
+        mu[:] = self._dipoles_from(th)
+
+    # ------------------------------------------------------------ conveniences
+    def get_term_energies(self, atoms=None):
+        """Energy of each term (mJ) for ``atoms``."""
+        self.get_property("energy", atoms)
+        return dict(self.results["term_energies"])
+
+    def set_time(self, t_ms):
+        """Time (ms) handed to terms that move on a prescribed path."""
+        self.time = float(t_ms)
+
+
+def _same(a, b):
+    if len(a) != len(b):
+        return False
+    for x, y in zip(a, b):
+        try:
+            if isinstance(x, np.ndarray) or isinstance(y, np.ndarray):
+                if not np.array_equal(x, y):
+                    return False
+            elif x != y:
+                return False
+        except ValueError:  # tuples holding arrays
+            if not np.array_equal(np.asarray(x, dtype=object), np.asarray(y, dtype=object)):
+                return False
+    return True

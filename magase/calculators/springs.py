@@ -1,0 +1,61 @@
+"""Lattice springs: U = sum_b k_b (r_b - r0_b)^2 (paper eq. 1; LAMMPS bond_style harmonic)."""
+from __future__ import annotations
+
+import numba
+import numpy as np
+
+from .base import State, Term
+
+
+@numba.njit(cache=True)
+def spring_energy_forces(pos, bonds, k, r0, forces):
+    """Energy (mJ) of harmonic bonds; adds forces (N) into ``forces`` (N, 2).
+
+    U = sum k (r - r0)^2, f_i = -2 k (r - r0) (x_i - x_j) / r. A bond of zero
+    length has no direction: it contributes its energy but no force.
+    """
+    e = 0.0
+    for b in range(bonds.shape[0]):
+        i = bonds[b, 0]
+        j = bonds[b, 1]
+        dx = pos[i, 0] - pos[j, 0]
+        dy = pos[i, 1] - pos[j, 1]
+        r = np.sqrt(dx * dx + dy * dy)
+        dr = r - r0[b]
+        e += k[b] * dr * dr
+        if r > 0.0:
+            s = -2.0 * k[b] * dr / r
+            forces[i, 0] += s * dx
+            forces[i, 1] += s * dy
+            forces[j, 0] -= s * dx
+            forces[j, 1] -= s * dy
+    return e
+
+
+@numba.njit(cache=True)
+def bond_strains(pos, bonds, r0):
+    """Engineering strain (r - r0) / r0 of every bond."""
+    out = np.empty(bonds.shape[0])
+    for b in range(bonds.shape[0]):
+        dx = pos[bonds[b, 0], 0] - pos[bonds[b, 1], 0]
+        dy = pos[bonds[b, 0], 1] - pos[bonds[b, 1], 1]
+        out[b] = np.sqrt(dx * dx + dy * dy) / r0[b] - 1.0
+    return out
+
+
+class Springs(Term):
+    """The model's bonds as harmonic springs (k in N/mm, r0 in mm)."""
+
+    name = "springs"
+
+    def bind(self, model):
+        self.bonds = np.ascontiguousarray(model.bonds, dtype=np.int64)
+        self.k = np.ascontiguousarray(model.bond_k, dtype=float)
+        self.r0 = np.ascontiguousarray(model.bond_r0, dtype=float)
+
+    def compute(self, state: State) -> float:
+        return spring_energy_forces(state.positions, self.bonds, self.k, self.r0, state.forces)
+
+    def state_key(self):
+        # rest lengths and stiffness may be replaced (shape locking); identity is enough
+        return (id(self.k), id(self.r0))

@@ -1,0 +1,184 @@
+"""FixRigid: planar rigid bodies as an ASE constraint.
+
+Each body may translate in the plane and rotate about z. Positions are
+rebuilt from the body's reference shape at every step (``adjust_positions``),
+so bodies stay rigid to round-off however long the run; forces and momenta
+are projected mass-weighted onto rigid motion (``adjust_forces``,
+``adjust_momenta``), as ASE's FixCom does for the centre of mass. Magnet
+moments (the ``dipole`` array) rotate with their body.
+
+A body's motion can be restricted with ``dof``:
+
+* ``"free"`` (default): x, y and rotation;
+* ``"fixed"``: no motion at all;
+* ``"translate"``: x and y, no rotation; ``"rotate"``: rotation only;
+* ``"x"`` / ``"y"`` or a 2-vector: translation along that line only, no rotation;
+* a tuple ``(line, rotate)`` with line one of None (no translation), "xy",
+  "x", "y" or a 2-vector, and rotate a bool.
+"""
+from __future__ import annotations
+
+import numpy as np
+from ase.constraints import FixConstraint
+
+from .rigid import RigidBodies
+
+
+def _parse_dof(dof, name):
+    """dof spec -> (tmask 0/1/2, direction (2,), rotate 0/1)."""
+    table = {"free": ("xy", True), "fixed": (None, False), "translate": ("xy", False),
+             "rotate": (None, True), "x": ("x", False), "y": ("y", False)}
+    if isinstance(dof, str):
+        if dof not in table:
+            raise ValueError(f"body {name!r}: dof {dof!r} is not one of {sorted(table)} "
+                             "or a (line, rotate) tuple")
+        line, rot = table[dof]
+    elif isinstance(dof, tuple) and len(dof) == 2 and isinstance(dof[1], (bool, np.bool_)):
+        line, rot = dof
+    else:
+        line, rot = dof, False
+    if line is None:
+        return 0, np.zeros(2), int(rot)
+    if isinstance(line, str):
+        if line == "xy":
+            return 2, np.zeros(2), int(rot)
+        line = {"x": (1.0, 0.0), "y": (0.0, 1.0)}.get(line)
+        if line is None:
+            raise ValueError(f"body {name!r}: translation line must be 'x', 'y', 'xy' or a 2-vector")
+    d = np.asarray(line, float).reshape(-1)[:2]
+    n = np.linalg.norm(d)
+    if not np.isfinite(n) or n == 0:
+        raise ValueError(f"body {name!r}: translation direction {line!r} has no length")
+    return 1, d / n, int(rot)
+
+
+class FixRigid(FixConstraint):
+    """Planar rigid bodies (see module docstring).
+
+    Parameters
+    ----------
+    body : (N,) int
+        Body index of each atom, -1 for atoms in no body.
+    positions : (N, 2 or 3) mm
+        Reference configuration that defines each body's shape.
+    masses : (N,) g
+        Weights of the rigid fit (the atoms' masses).
+    dof : dict body index -> dof spec, optional
+    names : list of str, optional
+        Body names, for messages and ``dof`` keys.
+    """
+
+    def __init__(self, body, positions, masses, dof=None, names=None, _bodies=None):
+        self.bodies = _bodies if _bodies is not None else RigidBodies(body, positions, masses)
+        K = self.bodies.n_bodies
+        self.names = list(names) if names is not None else [f"body{k}" for k in range(K)]
+        self.tmask = np.full(K, 2, np.int64)
+        self.tdir = np.zeros((K, 2))
+        self.rmask = np.ones(K, np.int64)
+        self._dof = {}
+        for key, spec in (dof or {}).items():
+            self.set_dof(key, spec)
+
+    # ------------------------------------------------------------ API
+    def index_of(self, key) -> int:
+        if isinstance(key, str):
+            if key not in self.names:
+                raise KeyError(f"no rigid body {key!r}; bodies: {self.names}")
+            return self.names.index(key)
+        k = int(key)
+        if not 0 <= k < self.bodies.n_bodies:
+            raise KeyError(f"no rigid body {k}; there are {self.bodies.n_bodies}")
+        return k
+
+    def set_dof(self, key, dof):
+        """Restrict body ``key`` (name or index) to ``dof`` (see module docstring)."""
+        k = self.index_of(key)
+        self.tmask[k], self.tdir[k], self.rmask[k] = _parse_dof(dof, self.names[k])
+        self._dof[k] = dof
+
+    def get_indices(self):
+        return self.bodies.order.copy()
+
+    def poses(self, atoms):
+        """(centroids (K, 2) mm, angles (K,) rad) of the bodies in ``atoms``."""
+        return self.bodies.poses(atoms.positions)
+
+    def move_body(self, atoms, key, displacement=(0.0, 0.0), rotation=0.0):
+        """Move body ``key`` rigidly by ``displacement`` (mm) and ``rotation`` (rad), ignoring dof.
+
+        For grips and protocols that prescribe a body's motion; the dipoles rotate with it.
+        """
+        k = self.index_of(key)
+        c, th = self.bodies.poses(atoms.positions)
+        c[k] += np.asarray(displacement, float)[:2]
+        th[k] += rotation
+        pos = atoms.positions.copy()
+        self.bodies.place(pos, c, th)
+        self._rotate_dipoles(atoms, np.where(np.arange(len(th)) == k, rotation, 0.0))
+        atoms.set_positions(pos, apply_constraint=False)
+
+    # ------------------------------------------------------------ ASE constraint API
+    def adjust_positions(self, atoms, new):
+        b = self.bodies
+        if b.n_bodies == 0:
+            return
+        c0, th0 = b.poses(atoms.positions)
+        c1, th1 = b.poses(new)
+        dc = c1 - c0
+        dth = np.angle(np.exp(1j * (th1 - th0)))  # wrap to (-pi, pi]
+        one = self.tmask == 1
+        if one.any():
+            dc[one] = (dc[one] * self.tdir[one]).sum(1)[:, None] * self.tdir[one]
+        dc[self.tmask == 0] = 0.0
+        dth[self.rmask == 0] = 0.0
+        b.place(new, c0 + dc, th0 + dth)
+        new[b.order, 2] = atoms.positions[b.order, 2]
+        self._rotate_dipoles(atoms, dth)
+
+    def adjust_forces(self, atoms, forces):
+        if self.bodies.n_bodies:
+            self.bodies.project(forces, atoms.positions, self.tmask, self.tdir, self.rmask)
+
+    def adjust_momenta(self, atoms, momenta):
+        self.adjust_forces(atoms, momenta)
+
+    def get_removed_dof(self, atoms):
+        counts = np.diff(self.bodies.starts)
+        kept = np.where(self.tmask == 2, 2, self.tmask) + self.rmask
+        return int((3 * counts - kept).sum())
+
+    def index_shuffle(self, atoms, ind):
+        new, alive = self.bodies.subset(ind)
+        self.bodies = new
+        self.names = [self.names[k] for k in alive]
+        self.tmask, self.tdir, self.rmask = self.tmask[alive], self.tdir[alive], self.rmask[alive]
+        self._dof = {}
+
+    def copy(self):
+        # ASE's default copy goes through todict and a lookup in ase.constraints,
+        # which cannot find this class; the reference data is immutable, so share it.
+        new = FixRigid(None, None, None, names=self.names, _bodies=self.bodies)
+        new.tmask, new.tdir, new.rmask = self.tmask.copy(), self.tdir.copy(), self.rmask.copy()
+        new._dof = dict(self._dof)
+        return new
+
+    def todict(self):
+        return {"name": "FixRigid",
+                "kwargs": {"body": self.bodies.body.tolist(), "names": self.names,
+                           "dof": {self.names[k]: str(v) for k, v in self._dof.items()}}}
+
+    def __repr__(self):
+        return f"FixRigid({self.bodies.n_bodies} bodies: {self.names})"
+
+    # ------------------------------------------------------------ internals
+    def _rotate_dipoles(self, atoms, dth):
+        mu = atoms.arrays.get("dipole")
+        if mu is None or not np.any(dth):
+            return
+        ang = self.bodies.atom_angles(dth)
+        sel = (ang != 0.0) & np.any(mu[:, :2] != 0.0, axis=1)
+        if sel.any():
+            c, s = np.cos(ang[sel]), np.sin(ang[sel])
+            x, y = mu[sel, 0].copy(), mu[sel, 1].copy()
+            mu[sel, 0] = c * x - s * y
+            mu[sel, 1] = s * x + c * y

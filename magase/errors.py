@@ -1,0 +1,36 @@
+"""Exceptions raised by magase. Each one names the offending node, bond, magnet or file.
+
+All derive from :class:`MagaseError` and from ``ValueError`` so that generic
+``except ValueError`` code keeps working.
+"""
+
+
+class MagaseError(ValueError):
+    """Base class of all magase errors."""
+
+
+class MeshError(MagaseError):
+    """A mesh is unreadable or invalid (degenerate triangle, stray node, ...)."""
+
+
+class MissingGroupError(MeshError, KeyError):
+    """A physical group asked for is not in the mesh (the message lists those present)."""
+
+    def __str__(self):  # KeyError would quote the message
+        return str(self.args[0]) if self.args else ""
+
+
+class ModelError(MagaseError):
+    """A model is inconsistent: bad material, bond, body or magnet."""
+
+
+class ParameterError(MagaseError):
+    """A parameter is out of its valid range (negative stiffness, zero radius, ...)."""
+
+
+class NonFiniteError(MagaseError, FloatingPointError):
+    """Positions or results are not finite (NaN or inf); names the first bad atom."""
+
+
+class GeometryError(ParameterError):
+    """A structure builder was given geometry it cannot mesh."""

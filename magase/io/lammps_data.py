@@ -1,0 +1,246 @@
+"""LAMMPS data files in the paper's style, to and from a :class:`magase.model.Model`.
+
+The published inputs of Alkuino & Zhang (2024) use ``units cgs``,
+``atom_style hybrid dipole molecular sphere`` and ``bond_style harmonic`` with
+one bond type per bond (so every bond keeps its own stiffness and rest
+length). An Atoms line is::
+
+    id type x y z  q mux muy muz  molecule  diameter density
+
+Atom types, as the paper uses them (and as :func:`write_lammps_data` writes):
+
+====  ==============================================================
+1     elastic node
+2     elastic boundary node (a sphere of the contact diameter)
+3     rigid node
+4     rigid boundary node (a sphere of the contact diameter, if any)
+5     magnet site: carries the body's dipole; a small sphere so that
+      LAMMPS rotates its moment with the body
+6     field source (a fixed physical dipole; written by the deck only)
+====  ==============================================================
+
+Masses follow LAMMPS' sphere convention: a point atom (diameter 0) has mass
+= ``density``; a finite sphere has mass = density * pi d^3 / 6, even in
+planar models (the published files are built that way: the nodal masses of
+a beam case and magnet add up to area x depth x 7.5 g/cm^3 only with it).
+
+Rigid bodies: the paper groups atoms into bodies with an atomfile (the
+"rigid-ID" file: a count, then ``id value`` lines, 0 = not rigid, k = body
+k) used as ``fix rigid/nve custom v_body``. Without one, every molecule of
+rigid-typed atoms (3, 4, 5) is one body. The writer gives body k molecule
+k + 2 (elastic atoms molecule 1), so ``fix rigid/nve molecule`` works too.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from ..errors import MagaseError
+
+#: atom types of the paper's data files
+ELASTIC, ELASTIC_BOUNDARY, RIGID, RIGID_BOUNDARY, MAGNET, SOURCE = 1, 2, 3, 4, 5, 6
+
+_SECTIONS = ("Masses", "Bond Coeffs", "Atoms", "Velocities", "Bonds", "Pair Coeffs",
+             "Angles", "Angle Coeffs", "Dihedrals", "Impropers")
+
+
+class LammpsDataError(MagaseError):
+    """A LAMMPS data or rigid-ID file is unreadable or not in the supported style."""
+
+
+@dataclass
+class LammpsData:
+    """The contents of a data file, in the file's own units (cgs for the paper's files).
+
+    Per atom (N, in file order): ``ids``, ``types``, ``x`` (N, 3) cm,
+    ``q``, ``mu`` (N, 3) erg/G, ``molecule``, ``diameter`` cm, ``density``
+    (g, or g/cm^3 for finite spheres). Per bond (B): ``bonds`` (B, 2) atom
+    *indices* (0-based rows, not IDs), ``bond_k`` dyn/cm (U = K (r - r0)^2),
+    ``bond_r0`` cm. ``box`` (3, 2) cm; ``n_atom_types``; ``velocities``
+    (N, 3) cm/s or None.
+    """
+
+    ids: np.ndarray
+    types: np.ndarray
+    x: np.ndarray
+    q: np.ndarray
+    mu: np.ndarray
+    molecule: np.ndarray
+    diameter: np.ndarray
+    density: np.ndarray
+    bonds: np.ndarray
+    bond_k: np.ndarray
+    bond_r0: np.ndarray
+    box: np.ndarray
+    n_atom_types: int = 5
+    velocities: np.ndarray | None = None
+    title: str = "LAMMPS DATA FILE"
+    extra: dict = field(default_factory=dict)
+
+    @property
+    def masses(self) -> np.ndarray:
+        """Per-atom masses (g) by LAMMPS' sphere rule (see the module docstring)."""
+        return sphere_mass(self.diameter, self.density)
+
+
+def sphere_mass(diameter, density):
+    """Mass of an atom of atom_style sphere: density for d = 0, else density * pi d^3 / 6."""
+    d = np.asarray(diameter, float)
+    rho = np.asarray(density, float)
+    return np.where(d > 0, rho * math.pi / 6.0 * d**3, rho)
+
+
+def sphere_density(diameter, mass):
+    """Inverse of :func:`sphere_mass`: the ``density`` column for a given mass (g)."""
+    d = np.asarray(diameter, float)
+    m = np.asarray(mass, float)
+    vol = math.pi / 6.0 * d**3
+    return np.where(d > 0, m / np.where(d > 0, vol, 1.0), m)
+
+
+def _split_sections(path):
+    """Header lines and {section name: list of data lines} (comments stripped)."""
+    header, sections, current = [], {}, None
+    with open(path) as fh:
+        title = fh.readline().strip()
+        for raw in fh:
+            line = raw.split("#", 1)[0].strip()
+            if not line:
+                continue
+            name = next((s for s in _SECTIONS if line == s), None)
+            if name is not None:
+                current = sections.setdefault(name, [])
+            elif current is None:
+                header.append(line)
+            else:
+                current.append(line)
+    return title, header, sections
+
+
+def _table(lines, ncol, what, path):
+    try:
+        arr = np.array([ln.split()[:ncol] for ln in lines], dtype=float)
+    except ValueError as exc:
+        raise LammpsDataError(f"{path}: {what} section: expected {ncol} numeric columns ({exc})") from None
+    if arr.ndim != 2 or arr.shape[1] != ncol:
+        raise LammpsDataError(f"{path}: {what} section: expected {ncol} columns, got rows of "
+                              f"{sorted({len(ln.split()) for ln in lines})}")
+    return arr
+
+
+def parse_lammps_data(path) -> LammpsData:
+    """Read a data file of ``atom_style hybrid dipole molecular sphere`` with harmonic bonds."""
+    path = Path(path)
+    title, header, sec = _split_sections(path)
+    counts, box = {}, np.array([[-1.0, 1.0]] * 3)
+    for line in header:
+        tok = line.split()
+        if len(tok) >= 4 and tok[2] + tok[3] in ("xloxhi", "yloyhi", "zlozhi"):
+            box["xyz".index(tok[2][0])] = float(tok[0]), float(tok[1])
+        elif len(tok) >= 2:
+            counts[" ".join(tok[1:])] = int(tok[0])
+    n, nb = counts.get("atoms", 0), counts.get("bonds", 0)
+    if "Atoms" not in sec or len(sec["Atoms"]) != n:
+        raise LammpsDataError(f"{path}: header says {n} atoms, Atoms section has "
+                              f"{len(sec.get('Atoms', []))} lines")
+    ncol = len(sec["Atoms"][0].split())
+    if ncol < 12:
+        raise LammpsDataError(f"{path}: Atoms lines have {ncol} columns; expected 12 "
+                              "(id type x y z q mux muy muz molecule diameter density)")
+    a = _table(sec["Atoms"], 12, "Atoms", path)
+    ids = a[:, 0].astype(np.int64)
+    order = np.argsort(ids, kind="stable")  # keep IDs ascending: rows = atoms in ID order
+    a, ids = a[order], ids[order]
+    row_of = {int(i): r for r, i in enumerate(ids)}
+    vel = None
+    if "Velocities" in sec:
+        v = _table(sec["Velocities"], 4, "Velocities", path)
+        vel = np.zeros((n, 3))
+        vel[[row_of[int(i)] for i in v[:, 0]]] = v[:, 1:4]
+    coeff = {}
+    if nb:
+        c = _table(sec.get("Bond Coeffs", []), 3, "Bond Coeffs", path)
+        coeff = {int(t): (k, r0) for t, k, r0 in c}
+    b = _table(sec.get("Bonds", []), 4, "Bonds", path) if nb else np.zeros((0, 4))
+    if len(b) != nb:
+        raise LammpsDataError(f"{path}: header says {nb} bonds, Bonds section has {len(b)} lines")
+    try:
+        bonds = np.array([[row_of[int(i)], row_of[int(j)]] for i, j in b[:, 2:4]], np.int64).reshape(-1, 2)
+        kr = np.array([coeff[int(t)] for t in b[:, 1]], float).reshape(-1, 2)
+    except KeyError as exc:
+        raise LammpsDataError(f"{path}: Bonds section refers to unknown atom ID or bond type {exc}") from None
+    return LammpsData(
+        ids=ids, types=a[:, 1].astype(np.int64), x=a[:, 2:5].copy(), q=a[:, 5].copy(),
+        mu=a[:, 6:9].copy(), molecule=a[:, 9].astype(np.int64), diameter=a[:, 10].copy(),
+        density=a[:, 11].copy(), bonds=bonds, bond_k=kr[:, 0].copy(), bond_r0=kr[:, 1].copy(),
+        box=box, n_atom_types=counts.get("atom types", int(a[:, 1].max())), velocities=vel,
+        title=title)
+
+
+def write_data(data: LammpsData, path) -> Path:
+    """Write ``data`` as a data file that ``read_data`` (and :func:`parse_lammps_data`) reads.
+
+    Every bond gets its own bond type (the paper's layout) so that per-bond
+    K and r0 need no extra machinery; 17 significant digits keep the round
+    trip exact.
+    """
+    path = Path(path)
+    n, nb = len(data.ids), len(data.bonds)
+    f = ".17g"
+    out = [f"{data.title}\n", f"{n} atoms", f"{nb} bonds", "",
+           f"{data.n_atom_types} atom types", f"{max(nb, 1)} bond types", ""]
+    out += [f"{lo:{f}} {hi:{f}} {ax}lo {ax}hi" for (lo, hi), ax in zip(data.box, "xyz")]
+    out += ["", "Bond Coeffs  # harmonic", ""]
+    out += [f"{t + 1} {k:{f}} {r0:{f}}" for t, (k, r0) in enumerate(zip(data.bond_k, data.bond_r0))]
+    if nb == 0:
+        out.append("1 0 1")
+    out += ["", "Atoms  # hybrid dipole molecular sphere", ""]
+    cols = np.column_stack([data.x, data.q, data.mu, data.diameter, data.density])
+    for i, t, m, c in zip(data.ids, data.types, data.molecule, cols):
+        x, q, mu, dd = c[0:3], c[3], c[4:7], c[7:9]
+        out.append(f"{i} {t} {x[0]:{f}} {x[1]:{f}} {x[2]:{f}} {q:{f}} {mu[0]:{f}} {mu[1]:{f}} "
+                   f"{mu[2]:{f}} {m} {dd[0]:{f}} {dd[1]:{f}}")
+    if data.velocities is not None:
+        out += ["", "Velocities", ""]
+        out += [f"{i} {v[0]:{f}} {v[1]:{f}} {v[2]:{f}} 0 0 0" for i, v in zip(data.ids, data.velocities)]
+    if nb:
+        out += ["", "Bonds", ""]
+        ids = data.ids
+        out += [f"{b + 1} {b + 1} {ids[i]} {ids[j]}" for b, (i, j) in enumerate(data.bonds)]
+    path.write_text("\n".join(out) + "\n")
+    return path
+
+
+def read_rigid_ids(path, ids=None) -> np.ndarray:
+    """Body value (0 = not rigid, k >= 1 = body k) per atom from a rigid-ID atomfile.
+
+    The file is LAMMPS' ``variable atomfile`` format: a count line, then
+    ``id value`` lines. With ``ids`` (the data file's atom IDs) the result is
+    in that order and every atom must be listed.
+    """
+    with open(path) as fh:
+        rows = [ln.split("#", 1)[0].split() for ln in fh]
+    rows = [r for r in rows if r]
+    if not rows or len(rows[0]) != 1:
+        raise LammpsDataError(f"{path}: expected a count on the first line, got {rows[:1]}")
+    count = int(rows[0][0])
+    body = {int(r[0]): int(round(float(r[1]))) for r in rows[1:count + 1]}
+    if len(body) != count:
+        raise LammpsDataError(f"{path}: count line says {count} atoms, found {len(body)}")
+    if ids is None:
+        return np.array([body[i] for i in sorted(body)], np.int64)
+    missing = [int(i) for i in ids if int(i) not in body]
+    if missing:
+        raise LammpsDataError(f"{path}: atom IDs {missing[:5]} of the data file are not listed")
+    return np.array([body[int(i)] for i in ids], np.int64)
+
+
+def write_rigid_ids(path, ids, body) -> Path:
+    """Write a rigid-ID atomfile: body value 0 for non-rigid atoms, k + 1 for body k."""
+    path = Path(path)
+    lines = [str(len(ids))] + [f"{i} {b + 1 if b >= 0 else 0}" for i, b in zip(ids, body)]
+    path.write_text("\n".join(lines) + "\n")
+    return path

@@ -1,0 +1,228 @@
+"""Planar rigid bodies as flat arrays, with their numba kernels.
+
+A body is a set of atoms with a fixed reference shape ``ref`` (local
+coordinates about its mass-weighted centroid). Its pose is the centroid ``c``
+and the angle ``theta`` of the best mass-weighted fit (2D Kabsch) of the
+reference shape to the current positions:
+
+    c = sum w x / W,   theta = atan2(sum w ref x b, sum w ref . b),  b = x - c
+
+so the orientation of every magnet follows from positions alone and can
+never be stale. At a rigid configuration d(theta)/dx_i = w_i z x b_i / I with
+I = sum w |b|^2; a torque ``tau`` on the body is therefore exactly the force
+set f_i = tau w_i (z x b_i) / I, which sums to zero and has moment ``tau``.
+
+Used by :class:`magase.constraints.FixRigid` and by the calculator.
+"""
+from __future__ import annotations
+
+import numba
+import numpy as np
+
+
+@numba.njit(cache=True)
+def _poses(pos, order, starts, ref, w):
+    """Centroid (K, 2) and angle (K,) of each body from positions (N, 2)."""
+    K = len(starts) - 1
+    c = np.zeros((K, 2))
+    th = np.zeros(K)
+    for k in range(K):
+        W = 0.0
+        cx = 0.0
+        cy = 0.0
+        for a in range(starts[k], starts[k + 1]):
+            i = order[a]
+            W += w[a]
+            cx += w[a] * pos[i, 0]
+            cy += w[a] * pos[i, 1]
+        cx /= W
+        cy /= W
+        S = 0.0
+        C = 0.0
+        for a in range(starts[k], starts[k + 1]):
+            i = order[a]
+            bx = pos[i, 0] - cx
+            by = pos[i, 1] - cy
+            S += w[a] * (ref[a, 0] * by - ref[a, 1] * bx)
+            C += w[a] * (ref[a, 0] * bx + ref[a, 1] * by)
+        c[k, 0] = cx
+        c[k, 1] = cy
+        th[k] = np.arctan2(S, C)
+    return c, th
+
+
+@numba.njit(cache=True)
+def _place(out, order, starts, ref, c, th):
+    """Write the rigid positions c + R(theta) ref of every body into out (N, >=2)."""
+    for k in range(len(starts) - 1):
+        ct = np.cos(th[k])
+        st = np.sin(th[k])
+        for a in range(starts[k], starts[k + 1]):
+            i = order[a]
+            out[i, 0] = c[k, 0] + ct * ref[a, 0] - st * ref[a, 1]
+            out[i, 1] = c[k, 1] + st * ref[a, 0] + ct * ref[a, 1]
+
+
+@numba.njit(cache=True)
+def _project(vec, pos, order, starts, w, tmask, tdir, rmask):
+    """Mass-weighted projection of per-atom vectors (forces or momenta) onto rigid motion.
+
+    Net F and moment tau of each body are reduced to the allowed motion
+    (tmask: 0 none, 1 along tdir, 2 free; rmask: rotation allowed) and
+    redistributed as w_i (F / W + tau / I z x b_i), the motion of a rigid body.
+    """
+    for k in range(len(starts) - 1):
+        W = 0.0
+        cx = 0.0
+        cy = 0.0
+        for a in range(starts[k], starts[k + 1]):
+            i = order[a]
+            W += w[a]
+            cx += w[a] * pos[i, 0]
+            cy += w[a] * pos[i, 1]
+        cx /= W
+        cy /= W
+        Fx = 0.0
+        Fy = 0.0
+        tau = 0.0
+        I = 0.0
+        for a in range(starts[k], starts[k + 1]):
+            i = order[a]
+            bx = pos[i, 0] - cx
+            by = pos[i, 1] - cy
+            Fx += vec[i, 0]
+            Fy += vec[i, 1]
+            tau += bx * vec[i, 1] - by * vec[i, 0]
+            I += w[a] * (bx * bx + by * by)
+        if tmask[k] == 0:
+            Fx = 0.0
+            Fy = 0.0
+        elif tmask[k] == 1:
+            p = Fx * tdir[k, 0] + Fy * tdir[k, 1]
+            Fx = p * tdir[k, 0]
+            Fy = p * tdir[k, 1]
+        if rmask[k] == 0 or I == 0.0:
+            tau = 0.0
+            I = 1.0
+        for a in range(starts[k], starts[k + 1]):
+            i = order[a]
+            bx = pos[i, 0] - cx
+            by = pos[i, 1] - cy
+            vec[i, 0] = w[a] * (Fx / W - tau / I * by)
+            vec[i, 1] = w[a] * (Fy / W + tau / I * bx)
+            if vec.shape[1] > 2:
+                vec[i, 2] = 0.0
+
+
+@numba.njit(cache=True)
+def _torque_forces(forces, torque_on_body, pos, order, starts, w):
+    """Add f_i = tau w_i (z x b_i) / I for each body's torque (see module doc)."""
+    for k in range(len(starts) - 1):
+        tau = torque_on_body[k]
+        if tau == 0.0:
+            continue
+        W = 0.0
+        cx = 0.0
+        cy = 0.0
+        for a in range(starts[k], starts[k + 1]):
+            i = order[a]
+            W += w[a]
+            cx += w[a] * pos[i, 0]
+            cy += w[a] * pos[i, 1]
+        cx /= W
+        cy /= W
+        I = 0.0
+        for a in range(starts[k], starts[k + 1]):
+            i = order[a]
+            bx = pos[i, 0] - cx
+            by = pos[i, 1] - cy
+            I += w[a] * (bx * bx + by * by)
+        for a in range(starts[k], starts[k + 1]):
+            i = order[a]
+            forces[i, 0] += -tau * w[a] * (pos[i, 1] - cy) / I
+            forces[i, 1] += tau * w[a] * (pos[i, 0] - cx) / I
+
+
+class RigidBodies:
+    """Reference shapes of K planar rigid bodies.
+
+    body: (N,) int, body index of each atom or -1; positions: (N, 2+) mm,
+    the reference configuration; masses: (N,) g, the fit weights.
+    """
+
+    def __init__(self, body, positions, masses):
+        body = np.asarray(body, dtype=np.int64)
+        pos = np.ascontiguousarray(np.asarray(positions, float)[:, :2])
+        masses = np.asarray(masses, float)
+        self.n_atoms = len(body)
+        self.n_bodies = int(body.max()) + 1 if len(body) and body.max() >= 0 else 0
+        members = body >= 0
+        self.order = np.flatnonzero(members)[np.argsort(body[members], kind="stable")]
+        counts = np.bincount(body[members], minlength=self.n_bodies)
+        self.starts = np.concatenate([[0], np.cumsum(counts)]).astype(np.int64)
+        self.w = np.ascontiguousarray(masses[self.order])
+        if (self.w <= 0).any():
+            bad = int(self.order[np.flatnonzero(self.w <= 0)[0]])
+            raise ValueError(f"atom {bad} of a rigid body has mass {masses[bad]} g; masses must be > 0")
+        if (counts == 0).any():
+            raise ValueError(f"rigid body {int(np.flatnonzero(counts == 0)[0])} has no atoms")
+        c, _ = _poses(pos, self.order, self.starts, np.zeros((len(self.order), 2)), self.w)
+        kk = np.repeat(np.arange(self.n_bodies), counts)
+        self.ref = np.ascontiguousarray(pos[self.order] - c[kk])
+        self.body_of = kk  # body of each entry of order
+        self.body = body
+
+    def poses(self, positions):
+        """(centroids (K, 2) mm, angles (K,) rad) of the bodies in ``positions``."""
+        pos = np.ascontiguousarray(np.asarray(positions, float)[:, :2])
+        return _poses(pos, self.order, self.starts, self.ref, self.w)
+
+    def place(self, out, centroids, angles):
+        """Write rigid body positions for the given poses into ``out`` (N, 2 or 3)."""
+        _place(out, self.order, self.starts, self.ref, np.ascontiguousarray(centroids, float),
+               np.ascontiguousarray(angles, float))
+
+    def project(self, vectors, positions, tmask, tdir, rmask):
+        pos = np.ascontiguousarray(np.asarray(positions, float)[:, :2])
+        _project(vectors, pos, self.order, self.starts, self.w, tmask, tdir, rmask)
+
+    def add_torque_forces(self, forces2d, torque_on_body, positions2d):
+        _torque_forces(forces2d, np.ascontiguousarray(torque_on_body, float), positions2d,
+                       self.order, self.starts, self.w)
+
+    def body_torques(self, atom_torques):
+        """Sum per-atom dipole torques (N,) into per-body torques (K,)."""
+        return np.bincount(self.body_of, weights=atom_torques[self.order], minlength=self.n_bodies)
+
+    def atom_angles(self, angles):
+        """Angle of each atom's body (N,), 0 for atoms in no body."""
+        out = np.zeros(self.n_atoms)
+        out[self.order] = np.asarray(angles)[self.body_of]
+        return out
+
+    def subset(self, keep):
+        """Bodies restricted to atoms ``keep`` (old indices, in new order)."""
+        keep = np.asarray(keep)
+        new = RigidBodies.__new__(RigidBodies)
+        old_to_new = np.full(self.n_atoms, -1, np.int64)
+        old_to_new[keep] = np.arange(len(keep))
+        sel = old_to_new[self.order] >= 0
+        kk_old = self.body_of[sel]
+        alive, kk = np.unique(kk_old, return_inverse=True)
+        new.n_atoms = len(keep)
+        new.n_bodies = len(alive)
+        order = old_to_new[self.order[sel]]
+        srt = np.argsort(kk, kind="stable")
+        new.order, new.body_of = order[srt], kk[srt]
+        new.w = self.w[sel][srt]
+        new.ref = self.ref[sel][srt]
+        counts = np.bincount(new.body_of, minlength=new.n_bodies)
+        new.starts = np.concatenate([[0], np.cumsum(counts)]).astype(np.int64)
+        new.body = np.full(len(keep), -1, np.int64)
+        new.body[new.order] = new.body_of
+        # re-centre: the kept atoms' centroid is the new reference origin
+        c = np.zeros((new.n_bodies, 2))
+        np.add.at(c, new.body_of, new.w[:, None] * new.ref)
+        c /= np.bincount(new.body_of, weights=new.w)[:, None]
+        new.ref = np.ascontiguousarray(new.ref - c[new.body_of])
+        return new, alive
