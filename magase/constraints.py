@@ -172,10 +172,13 @@ class FixRigid(FixConstraint):
 
     # ------------------------------------------------------------ internals
     def _rotate_dipoles(self, atoms, dth):
+        """Turn the dipoles with their bodies; ``dipole_angle`` records the angle they hold at."""
         mu = atoms.arrays.get("dipole")
         if mu is None or not np.any(dth):
             return
         ang = self.bodies.atom_angles(dth)
+        if "dipole_angle" in atoms.arrays:
+            atoms.arrays["dipole_angle"] += ang
         sel = (ang != 0.0) & np.any(mu[:, :2] != 0.0, axis=1)
         if sel.any():
             c, s = np.cos(ang[sel]), np.sin(ang[sel])

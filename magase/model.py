@@ -214,6 +214,7 @@ class Model:
         atoms.set_masses(self.masses)
         atoms.new_array("body", self.body.astype(np.int64))
         atoms.new_array("dipole", self.dipole.copy())
+        atoms.new_array("dipole_angle", np.zeros(n))  # body angle (rad) at which `dipole` holds
         atoms.new_array("boundary", self.boundary.astype(np.int64))
         atoms.new_array("radius", self.radius.copy())
         atoms.new_array("part", self.part.astype(np.int64))

@@ -2,9 +2,13 @@
 
 Per evaluation it
 
-1. reads planar positions and, for every rigid body, its pose (centroid and
-   angle, :mod:`magase.rigid`) -- so the magnets' current moments follow
-   from positions and are never stale;
+1. reads planar positions and, for every rigid body, its angle (best fit of
+   its reference shape, :mod:`magase.rigid`). The atoms carry ``dipole``
+   (A m^2) and ``dipole_angle``, the body angle at which ``dipole`` was
+   last true; the current moment is ``dipole`` turned by the difference.
+   So moments follow positions (however they were set) and an edited
+   ``dipole`` array is honoured; both arrays are part of the cache check,
+   so results are never stale;
 2. runs every term (springs, dipoles, fields, contact, walls, ...), which
    add forces and dipole torques;
 3. turns each body's dipole torque into the force set that is exactly the
@@ -79,8 +83,6 @@ class MagnetoMechanical(Calculator):
         for t in self.terms:
             t.bind(model)
         self.bodies = RigidBodies(model.body, model.positions, model.masses)
-        self.dipole_ref = np.asarray(model.dipole, float).copy()  # in each body's reference frame
-        self.magnets = np.flatnonzero(np.abs(self.dipole_ref).sum(1) > 0)
         self.time = 0.0
         self._keys = None
 
@@ -97,26 +99,34 @@ class MagnetoMechanical(Calculator):
     # ------------------------------------------------------------ ASE
     def check_state(self, atoms, tol=1e-15):
         changes = super().check_state(atoms, tol)
-        if self.atoms is not None and "dipole" not in changes:
-            a, b = self.atoms.arrays.get("dipole"), atoms.arrays.get("dipole")
-            if (a is None) != (b is None) or (a is not None and not np.array_equal(a, b)):
-                changes.append("dipole")
+        if self.atoms is not None:
+            for name in ("dipole", "dipole_angle"):
+                x, y = self.atoms.arrays.get(name), atoms.arrays.get(name)
+                if (x is None) != (y is None) or (x is not None and not np.array_equal(x, y)):
+                    changes.append(name)
         if self._keys is not None and not _same(self._keys, self._term_keys()):
             changes.append("terms")
         return changes
 
-    def current_dipoles(self, atoms_or_positions):
-        """Moments (N, 3) in A m^2 rotated with their bodies, from positions."""
-        pos = getattr(atoms_or_positions, "positions", atoms_or_positions)
-        _, th = self.bodies.poses(pos)
-        return self._dipoles_from(th)
-
-    def _dipoles_from(self, angles):
-        mu = self.dipole_ref.copy()
-        if len(self.magnets):
-            ang = self.bodies.atom_angles(angles)[self.magnets]
-            mu[self.magnets] = _rotate(self.dipole_ref[self.magnets], ang)
-        return mu
+    def current_dipoles(self, atoms):
+        """Moments (N, 3) in A m^2 of ``atoms``, rotated with their bodies; and their body angles (N,)."""
+        _, th = self.bodies.poses(atoms.positions)
+        ang = self.bodies.atom_angles(th)
+        mu = atoms.arrays.get("dipole")
+        if mu is None:  # atoms made elsewhere: moments of the model at rest (angle 0)
+            mu, synced = self.model.dipole, np.zeros(len(atoms))
+        else:
+            synced = atoms.arrays.get("dipole_angle", np.zeros(len(atoms)))
+        mu = np.array(mu, dtype=float)
+        members = self.bodies.order
+        rows = members[np.any(mu[members] != 0.0, axis=1)]
+        loose = np.flatnonzero(np.any(mu != 0.0, axis=1) & (self.bodies.body < 0)) if len(mu) else []
+        if len(loose):
+            raise ParameterError(f"atom {loose[0]} carries a dipole {mu[loose[0]].tolist()} A m^2 "
+                                 "but belongs to no rigid body; a magnet must be a rigid body")
+        if len(rows):
+            mu[rows] = _rotate(mu[rows], ang[rows] - synced[rows])
+        return mu, ang, rows
 
     def calculate(self, atoms=None, properties=("energy",), system_changes=all_changes):
         super().calculate(atoms, properties, system_changes)
@@ -129,14 +139,12 @@ class MagnetoMechanical(Calculator):
             bad = int(np.flatnonzero(~np.isfinite(pos3).all(1))[0])
             raise NonFiniteError(f"atom {bad} has non-finite position {pos3[bad].tolist()}")
         pos = np.ascontiguousarray(pos3[:, :2])
-        _, th = self.bodies.poses(pos)
-        mu = self._dipoles_from(th)
-        self._adopt_user_dipoles(atoms, mu, th)  # may change self.magnets
+        mu, ang, magnets = self.current_dipoles(atoms)
         vel = None
         if any(t.needs_velocities for t in self.terms) and atoms.has("momenta"):
             vel = np.ascontiguousarray(atoms.get_velocities()[:, :2])
         state = State(positions=pos, dipoles=mu, velocities=vel, forces=np.zeros((n, 2)),
-                      torques=np.zeros(n), magnets=self.magnets, time=self.time)
+                      torques=np.zeros(n), magnets=magnets, time=self.time)
         energies = {}
         extra = {}
         for t in self.terms:
@@ -157,32 +165,12 @@ class MagnetoMechanical(Calculator):
         torques[:, 2] = state.torques
         self.results = {"energy": energy, "free_energy": energy, "forces": forces,
                         "term_energies": energies, "torques": torques, "body_torques": tau_body,
-                        "body_angles": th, **extra}
-        # keep the dipole array in step with the bodies, for trajectories and viewers
-        if "dipole" in atoms.arrays:
-            atoms.arrays["dipole"][:] = mu
-        else:
-            atoms.new_array("dipole", mu.copy())
-        self.atoms.arrays["dipole"] = mu.copy()
+                        **extra}
+        # keep the arrays in step with the bodies, for trajectories and viewers
+        for a in (atoms, self.atoms):
+            a.arrays["dipole"] = mu.copy()
+            a.arrays["dipole_angle"] = ang.copy()
         self._keys = self._term_keys()
-
-    def _adopt_user_dipoles(self, atoms, mu, th):
-        """A dipole array the user edited wins: store it in the body frame."""
-        user = atoms.arrays.get("dipole")
-        if user is None or user.shape != mu.shape:
-            return
-        scale = max(np.abs(mu).max(initial=0.0), np.abs(user).max(initial=0.0), 1e-300)
-        diff = np.abs(user - mu).max(initial=0.0)
-        if diff <= 1e-9 * scale:
-            return
-        rows = np.flatnonzero(np.abs(user - mu).max(1) > 1e-9 * scale)
-        loose = rows[self.model.body[rows] < 0]
-        if len(loose):
-            raise ParameterError(f"atom {loose[0]} was given a dipole but belongs to no rigid body")
-        ang = self.bodies.atom_angles(th)[rows]
-        self.dipole_ref[rows] = _rotate(user[rows], -ang)
-        self.magnets = np.flatnonzero(np.abs(self.dipole_ref).sum(1) > 0)
-        mu[:] = self._dipoles_from(th)
 
     # ------------------------------------------------------------ conveniences
     def get_term_energies(self, atoms=None):

@@ -38,6 +38,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .. import units
 from ..errors import MagaseError
 
 #: atom types of the paper's data files
@@ -243,4 +244,109 @@ def write_rigid_ids(path, ids, body) -> Path:
     path = Path(path)
     lines = [str(len(ids))] + [f"{i} {b + 1 if b >= 0 else 0}" for i, b in zip(ids, body)]
     path.write_text("\n".join(lines) + "\n")
+    return path
+
+
+# ---------------------------------------------------------------- Model <-> data
+
+_PART_NAMES = {ELASTIC: "elastic", ELASTIC_BOUNDARY: "elastic_boundary", RIGID: "rigid",
+               RIGID_BOUNDARY: "rigid_boundary", MAGNET: "magnet"}
+
+
+def read_lammps_data(path, rigid_ids=None):
+    """A :class:`magase.model.Model` from a paper-style LAMMPS data file (``units cgs``).
+
+    path: the data file; rigid_ids: optional rigid-ID atomfile (see the module
+    docstring) grouping atoms into bodies; without it each molecule of
+    rigid-typed atoms (types 3-5) is a body. Converted to internal units:
+    positions cm -> mm, bond K dyn/cm -> N/mm (U = K (r - r0)^2 in both),
+    r0 cm -> mm, moments erg/G -> A m^2, masses g. Contact radius = half the
+    diameter of types 2 and 4 (the magnet site's diameter only sets its
+    inertia in LAMMPS and is not a contact radius). ``part`` is the atom type
+    (names in ``part_names``); the model has no triangles.
+    """
+    from ..model import Model
+
+    d = parse_lammps_data(path)
+    if np.abs(d.x[:, 2]).max(initial=0.0) > 0:
+        i = int(np.argmax(np.abs(d.x[:, 2])))
+        raise LammpsDataError(f"{path}: atom ID {d.ids[i]} has z = {d.x[i, 2]}; expected a planar model (z = 0)")
+    unknown = sorted(set(d.types.tolist()) - set(_PART_NAMES))
+    if unknown:
+        raise LammpsDataError(f"{path}: atom types {unknown} are not among the paper's types 1-5")
+    if rigid_ids is not None:
+        val = read_rigid_ids(rigid_ids, d.ids)
+        rigid = val > 0
+    else:
+        rigid = d.types >= RIGID
+        val = np.where(rigid, d.molecule, 0)
+    body = np.full(len(d.ids), -1, np.int64)
+    if rigid.any():
+        _, body[rigid] = np.unique(val[rigid], return_inverse=True)
+    loose = np.flatnonzero((d.types >= RIGID) & ~rigid)
+    if len(loose):
+        raise LammpsDataError(f"{path}: atom ID {d.ids[loose[0]]} has rigid type {d.types[loose[0]]} "
+                              f"but body 0 in {rigid_ids}")
+    boundary = np.isin(d.types, (ELASTIC_BOUNDARY, RIGID_BOUNDARY))
+    cm, dyn_cm, emu = units.factor("cm"), units.factor("dyn/cm"), units.factor("emu")
+    model = Model(
+        positions=d.x[:, :2] * cm, masses=d.masses * units.factor("g"), body=body,
+        bonds=d.bonds, bond_k=d.bond_k * dyn_cm, bond_r0=d.bond_r0 * cm, dipole=d.mu * emu,
+        part=d.types, boundary=boundary, radius=np.where(boundary, 0.5 * d.diameter * cm, 0.0),
+        part_names={t: n for t, n in _PART_NAMES.items() if (d.types == t).any()},
+        info={"source": str(path), "rigid_ids": None if rigid_ids is None else str(rigid_ids)})
+    return model
+
+
+def model_to_data(model, positions=None, dipoles=None, box=None, n_atom_types=5) -> LammpsData:
+    """The :class:`LammpsData` (cgs) of ``model`` (optionally at other positions / moments).
+
+    positions: (N, 2) mm, default the rest positions; dipoles: (N, 3) A m^2,
+    default the rest moments; box: (3, 2) cm, default the bounding box with a
+    margin. A magnet site gets the diameter of the shortest bond (the paper's
+    choice: a sphere so that LAMMPS rotates its moment, too small to matter
+    for the body's inertia); contact nodes the diameter 2 x radius.
+    """
+    cm, emu = units.factor("cm"), units.factor("emu")
+    n = model.n_atoms
+    pos = np.asarray(model.positions if positions is None else positions, float)[:, :2] / cm
+    mu = np.asarray(model.dipole if dipoles is None else dipoles, float) / emu
+    magnet = np.abs(model.dipole).sum(1) > 0
+    rigid = model.body >= 0
+    contact = model.radius > 0
+    types = np.where(rigid, np.where(contact | model.boundary, RIGID_BOUNDARY, RIGID),
+                     np.where(contact | model.boundary, ELASTIC_BOUNDARY, ELASTIC))
+    types[magnet] = MAGNET
+    diameter = 2.0 * model.radius / cm
+    if magnet.any():
+        lengths = np.asarray(model.bond_r0, float)
+        lengths = lengths[lengths > 0]
+        span = np.ptp(model.positions, axis=0).max() if n > 1 else 1.0
+        dmag = lengths.min() / cm if lengths.size else 1e-3 * max(span, 1.0) / cm
+        diameter[magnet & ~contact] = dmag
+    x = np.zeros((n, 3))
+    x[:, :2] = pos
+    if box is None:
+        lo, hi = x.min(0), x.max(0)
+        pad = 0.05 * max(float((hi - lo).max()), 1e-3) + 0.1
+        box = np.column_stack([lo - pad, hi + pad])
+    return LammpsData(
+        ids=np.arange(1, n + 1), types=types.astype(np.int64), x=x, q=np.zeros(n), mu=mu,
+        molecule=np.where(rigid, model.body + 2, 1), diameter=diameter,
+        density=sphere_density(diameter, model.masses / units.factor("g")), bonds=model.bonds.copy(),
+        bond_k=model.bond_k / units.factor("dyn/cm"), bond_r0=model.bond_r0 / cm,
+        box=np.asarray(box, float), n_atom_types=max(int(n_atom_types), int(types.max(initial=1))),
+        title=f"LAMMPS data file written by magase: {model!r}")
+
+
+def write_lammps_data(model, path, rigid_ids=False, **kw) -> Path:
+    """Write ``model`` as a paper-style data file (cgs); see :func:`model_to_data` for ``kw``.
+
+    rigid_ids: also write the rigid-ID atomfile ``<stem>-rigid-ID.txt`` beside it.
+    Returns the data file's path.
+    """
+    data = model_to_data(model, **kw)
+    path = write_data(data, path)
+    if rigid_ids:
+        write_rigid_ids(path.with_name(path.stem + "-rigid-ID.txt"), data.ids, model.body)
     return path
