@@ -105,7 +105,7 @@ def test_magnet_torque_reaches_its_body_as_a_pure_couple(block_mesh):
     model, atoms = _setup(block_mesh, "uniform")
     f = atoms.get_forces(apply_constraint=False)
     calc = atoms.calc
-    mu = calc.current_dipoles(atoms)
+    mu, _, _ = calc.current_dipoles(atoms)
     B = calc.term("field").field.B
     fix = next(c for c in atoms.constraints if isinstance(c, FixRigid))
     c, _ = fix.poses(atoms)

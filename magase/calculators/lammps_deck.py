@@ -1,0 +1,277 @@
+"""LAMMPS input decks for a :class:`magase.model.Model` (the paper's styles, ``units cgs``).
+
+The same commands serve the in-process :class:`~magase.calculators.lammps.LammpsCalculator`
+(which only needs forces: it runs ``run 0`` on each configuration) and a
+standalone deck for ``mpirun -np N lmp -in in.magase`` (which adds damped MD
+with ``fix rigid/nve``). Term by term:
+
+==========  ==============================================================
+springs     ``bond_style harmonic`` (E = K (r - r0)^2, one bond type per bond)
+dipoles     ``lj/cut/dipole/cut`` between magnet sites (type 5) with epsilon 0;
+            a moment in erg/G is a "dipole" in statC cm, so in cgs with
+            dielectric 1 its energy is exactly the magnetic one
+field       uniform part: ``fix efield`` with B in gauss as E in statvolt/cm
+            (torque m x B, energy -m.B with ``fix_modify energy yes``);
+            point-dipole sources: fixed physical dipoles (type 6) seen through a
+            second ``lj/cut/dipole/cut`` (exact energy -m.B, gradient force
+            and torque; the paper's Sec. 3.3 trick)
+contact     ``pair_style granular`` Hookean normal force between contact sets
+            (types 7, 8, ...), bonded pairs and pairs in one body excluded
+==========  ==============================================================
+
+Geometry: 3D with every atom at z = 0 (``dimension 2`` cannot hold a source
+below the plane). In-plane forces and torques about z are exactly the planar
+model's; out-of-plane components are discarded in-process and switched off
+for the bodies in the deck (``force * on on off torque * off off on``).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from .. import units
+from ..errors import ParameterError
+from ..io.lammps_data import MAGNET, SOURCE, write_lammps_data
+from .dipoles import Dipoles
+from .fields import DipoleSource, ExternalField, FieldSum, UniformField
+from .springs import Springs
+
+CONTACT_TYPE0 = 7  # first atom type of the contact sets (6 = field sources)
+
+
+@dataclass
+class LammpsSpec:
+    """What the LAMMPS side must evaluate, in internal units (translated from magase terms)."""
+    springs: str | None = None  # term name
+    dipoles: str | None = None
+    dipole_cutoff: float | None = None  # mm, None = all pairs
+    field: str | None = None
+    B: np.ndarray = field(default_factory=lambda: np.zeros(3))  # mT, the uniform part
+    sources: list = field(default_factory=list)  # [(position (3,) mm relative to the plane, moment (3,) A m^2)]
+    contact: object = None  # the Contact term
+
+    def structure(self):
+        """What forces a new LAMMPS instance when it changes."""
+        return (self.springs, self.dipoles, self.dipole_cutoff, self.field, len(self.sources),
+                id(self.contact))
+
+
+def _field_parts(f, spec, z):
+    if isinstance(f, UniformField):
+        spec.B = spec.B + f.B
+    elif isinstance(f, DipoleSource):
+        pos = f.position.copy()
+        pos[2] -= z  # LAMMPS keeps the magnets at z = 0
+        spec.sources.append((pos, f.moment.copy()))
+    elif isinstance(f, FieldSum):
+        for g in f.fields:
+            _field_parts(g, spec, z)
+    else:
+        raise ParameterError(f"the LAMMPS backend supports UniformField, DipoleSource and FieldSum "
+                             f"fields; got {type(f).__name__} (a user callable has no LAMMPS form)")
+
+
+def spec_from_terms(terms) -> LammpsSpec:
+    """Translate bound magase terms into a :class:`LammpsSpec`; unsupported terms raise."""
+    from .contact import Contact
+
+    spec = LammpsSpec()
+    for t in terms:
+        if isinstance(t, Springs):
+            spec.springs = t.name
+        elif isinstance(t, Dipoles):
+            spec.dipoles, spec.dipole_cutoff = t.name, t.cutoff
+        elif isinstance(t, ExternalField):
+            spec.field = t.name
+            _field_parts(t.field, spec, t.z)
+        elif isinstance(t, Contact):
+            if spec.contact is not None:
+                raise ParameterError("the LAMMPS backend takes one Contact term")
+            spec.contact = t
+        else:
+            raise ParameterError(f"term {t.name!r} ({type(t).__name__}) has no LAMMPS form yet; the "
+                                 "LAMMPS backend evaluates Springs, Dipoles, ExternalField and Contact")
+    return spec
+
+
+def _cm(x):
+    return np.asarray(x, float) / units.factor("cm")
+
+
+def _g(v):
+    return ".17g"
+
+
+def setup_commands(model, spec: LammpsSpec, data_file, big_cutoff_cm):
+    """Commands from ``units`` to the computes: everything but time integration.
+
+    Returns (commands, names) where names maps term -> how to read its energy.
+    """
+    f = ".17g"
+    cmds = ["units cgs", "dimension 3", "boundary m m m",
+            "atom_style hybrid dipole molecular sphere", "atom_modify map array sort 0 0.0",
+            "bond_style harmonic",
+            f"read_data {Path(data_file).as_posix()} extra/atom/types "
+            f"{1 + (len(spec.contact.set_names) if spec.contact is not None else 0)}"]
+    names = {}
+    if spec.springs:
+        names[spec.springs] = ("thermo", "ebond")
+    cmds += ["group magnets type 5", "group rigid molecule > 1"]
+    for s, (pos, mom) in enumerate(spec.sources):
+        p, m = _cm(pos), np.asarray(mom) / units.factor("emu")
+        cmds += [f"create_atoms {SOURCE} single {p[0]:{f}} {p[1]:{f}} {p[2]:{f}} units box",
+                 f"set atom {model.n_atoms + s + 1} dipole {m[0]:{f}} {m[1]:{f}} {m[2]:{f}}",
+                 f"set atom {model.n_atoms + s + 1} diameter 0.0 density 1.0"]
+    cmds += ["group sources type 6", "group mobile subtract all sources"]
+    subs, coeffs = [], []
+    if spec.dipoles:
+        rc = big_cutoff_cm if spec.dipole_cutoff is None else float(_cm(spec.dipole_cutoff))
+        subs.append(f"lj/cut/dipole/cut 0.0 {rc:{f}}")
+        coeffs.append((f"{MAGNET} {MAGNET}", "0.0 1.0"))
+        names[spec.dipoles] = ("pair", len(subs))
+    if spec.sources:
+        subs.append(f"lj/cut/dipole/cut 0.0 {big_cutoff_cm:{f}}")
+        coeffs.append((f"{MAGNET} {SOURCE}", "0.0 1.0"))
+        names[spec.field] = ("pair", len(subs))
+    c = spec.contact
+    if c is not None:
+        subs.append("granular")
+        ktab = c.kmat / units.factor("dyn/cm")
+        for a in range(len(c.set_names)):
+            for b in range(a, len(c.set_names)):
+                if ktab[a, b] > 0:
+                    coeffs.append((f"{CONTACT_TYPE0 + a} {CONTACT_TYPE0 + b}",
+                                   f"hooke {ktab[a, b]:{f}} 0.0 tangential linear_nohistory 0.0 0.0"))
+        names[c.name] = ("contact", len(subs))
+        ids = c.idx + 1
+        for a in range(len(c.set_names)):
+            sel = ids[c.setid == a]
+            cmds.append(f"group cset{a} id " + " ".join(map(str, sel)))
+            cmds.append(f"set group cset{a} type {CONTACT_TYPE0 + a}")
+    if subs:
+        # the same style twice needs an index in pair_coeff and compute pair
+        style = [s.split()[0] for s in subs]
+        label = [f"{st} {style[:i + 1].count(st)}" if style.count(st) > 1 else st
+                 for i, st in enumerate(style)]
+        cmds.append("pair_style hybrid/overlay " + " ".join(subs))
+        cmds.append("pair_coeff * * none")
+        used = {"lj/cut/dipole/cut": 0}
+        for types, args in coeffs:
+            st = "granular" if args.startswith("hooke") else "lj/cut/dipole/cut"
+            if st == "granular":
+                lab = label[style.index("granular")]
+            else:
+                idx = [i for i, s in enumerate(style) if s == st][used[st]]
+                used[st] += 1
+                lab = label[idx]
+            cmds.append(f"pair_coeff {types} {lab} {args}")
+        for term, how in list(names.items()):
+            if how[0] in ("pair", "contact"):
+                lab = label[how[1] - 1]
+                names[term] = (how[0], lab)
+    else:
+        cmds.append("pair_style none")
+    # only bonded (1-2) pairs are excluded: contact between second neighbours is real
+    cmds.append("special_bonds lj/coul 0.0 1.0 1.0")
+    skin = 0.1 if c is None else float(_cm(max(c.nlist.skin, 1e-6)))
+    cmds.append(f"neighbor {skin:{f}} multi")
+    cmds.append("neigh_modify every 1 delay 0 check yes")
+    excl = ["type 6 6"]
+    if c is not None:
+        cmds.append("comm_modify vel yes")
+        excl.append("molecule/intra rigid")
+    cmds += [f"neigh_modify exclude {e}" for e in excl]
+    if np.any(spec.B != 0) or spec.field:
+        B = np.asarray(spec.B) / units.factor("G")
+        cmds += [f"fix fB magnets efield {B[0]:{f}} {B[1]:{f}} {B[2]:{f}}", "fix_modify fB energy yes"]
+        names.setdefault(spec.field, ("none",))
+        names["_uniform"] = ("fix", "fB")
+    for term, how in names.items():
+        if how[0] == "pair":
+            cmds.append(f"compute e_{term} all pair {how[1]}")
+        elif how[0] == "contact":
+            cmds.append(f"compute e_{term} all pair/local force")
+    cmds.append("thermo_style custom step pe ebond " +
+                " ".join(f"c_e_{t}" for t, h in names.items() if h[0] == "pair") +
+                (" f_fB" if "_uniform" in names else ""))
+    cmds.append("thermo_modify norm no")
+    return cmds, names
+
+
+def md_commands(model, spec, timestep_ms, steps, damping_ms=None, thermo=100, dump=None, seed=12345):
+    """Damped MD after :func:`setup_commands`: bodies by ``fix rigid/nve``, the rest by ``fix nve``.
+
+    timestep_ms, damping_ms: ms (Langevin at T = 0, i.e. drag m v / damping); dump: a
+    file for ``dump custom`` (id x y mux muy fx fy) every ``thermo`` steps, and at the end.
+    """
+    f = ".17g"
+    s = units.factor("s")
+    cmds = ["group elastic subtract mobile rigid", f"timestep {timestep_ms / s:{f}}"]
+    nb = int(model.body.max(initial=-1)) + 1
+    if nb:
+        cmds.append("fix rb rigid rigid/nve molecule force * on on off torque * off off on")
+        for name, dof in model.body_dof.items():
+            k = model.body_index(name) + 1
+            tr, rot = {"fixed": ("off off off", "off"), "translate": ("on on off", "off"),
+                       "rotate": ("off off off", "on"), "x": ("on off off", "off"),
+                       "y": ("off on off", "off"), "free": ("on on off", "on")}.get(dof, (None, None))
+            if tr is None:
+                raise ParameterError(f"body {name!r}: dof {dof!r} has no fix rigid form (x, y, free, "
+                                     "fixed, translate, rotate)")
+            cmds[-1] += f" force {k} {tr} torque {k} off off {rot}"
+    cmds.append("fix nv elastic nve")
+    if damping_ms:
+        cmds.append(f"fix damp mobile langevin 0.0 0.0 {damping_ms / s:{f}} {seed}")
+    cmds.append(f"thermo {thermo}")
+    if dump:
+        cmds += [f"dump d mobile custom {thermo} {dump} id x y mux muy fx fy",
+                 "dump_modify d sort id format float %.17g"]
+    cmds.append(f"run {int(steps)}")
+    return cmds
+
+
+def write_lammps_input(model, directory, terms=("springs", "dipoles"), field=None, dipole_cutoff=None,
+                       extra_terms=(), md=None, name="magase"):
+    """Write ``<name>.lam`` (+ rigid-ID file) and ``in.<name>`` into ``directory``.
+
+    terms / field / dipole_cutoff / extra_terms: as for
+    :class:`~magase.calculators.MagnetoMechanical`. md: None (the deck ends
+    with ``run 0`` and prints the energies) or a dict of :func:`md_commands`
+    keywords (timestep_ms, steps, damping_ms, thermo, dump). Run it with
+    ``lmp -in in.<name>`` or ``mpirun -np N lmp -in in.<name>`` inside
+    ``directory``. Returns the deck's path.
+    """
+    from .magneto import MagnetoMechanical
+
+    calc = MagnetoMechanical(model, terms=terms, field=field, dipole_cutoff=dipole_cutoff,
+                             extra_terms=extra_terms)
+    spec = spec_from_terms(calc.terms)
+    directory = Path(directory)
+    directory.mkdir(parents=True, exist_ok=True)
+    data = write_lammps_data(model, directory / f"{name}.lam", rigid_ids=True,
+                             box=deck_box(model, spec))
+    cmds, _ = setup_commands(model, spec, data.name, big_cutoff(model, spec))
+    body = [f"# magase deck for {model!r}", "# units cgs: cm, g, s, dyn, erg, G; run with: lmp -in "
+            f"in.{name}"] + cmds
+    body += ["run 0"] if md is None else md_commands(model, spec, **md)
+    path = directory / f"in.{name}"
+    path.write_text("\n".join(body) + "\n")
+    return path
+
+
+def deck_box(model, spec, pad_cm=0.5):
+    """Initial box (3, 2) cm holding the atoms and every field source."""
+    pts = np.zeros((model.n_atoms, 3))
+    pts[:, :2] = model.positions
+    if spec.sources:
+        pts = np.vstack([pts] + [p[None] for p, _ in spec.sources])
+    x = _cm(pts)
+    return np.column_stack([x.min(0) - pad_cm, x.max(0) + pad_cm])
+
+
+def big_cutoff(model, spec):
+    """A dipole cutoff (cm) beyond every pair, for "all pairs": 10 x the span of atoms and sources."""
+    box = deck_box(model, spec)
+    return 10.0 * float(np.linalg.norm(box[:, 1] - box[:, 0]))
