@@ -64,9 +64,10 @@ class Mesh:
         path = os.fspath(path)
         if not os.path.exists(path):
             raise MeshError(f"{path}: no such mesh file")
+        fmt = "gmsh" if path.lower().endswith(".msh") else None
         try:
-            m = meshio.read(path)
-        except Exception as exc:  # meshio raises many types; name the file
+            m = meshio.read(path, file_format=fmt)
+        except (Exception, SystemExit) as exc:  # meshio raises many types (even SystemExit); name the file
             raise MeshError(f"{path}: unreadable mesh ({type(exc).__name__}: {exc})") from exc
         scale = units.factor(length_unit)
         points = _planar(np.asarray(m.points, float), path) * scale

@@ -208,6 +208,13 @@ class Contact(Term):
         n = len(model.positions)
         rad = np.asarray(model.radius if self._radius is None else np.broadcast_to(self._radius, (n,)),
                          dtype=float)
+        bad = np.flatnonzero(~(np.isfinite(rad) & (rad >= 0)))
+        if bad.size:
+            raise ParameterError(f"{self.name}: node {bad[0]} has contact radius {rad[bad[0]]} mm; "
+                                 "expected a finite radius >= 0 (0 = not a contact node)")
+        if self.groups is None and not (rad > 0).any():
+            raise ParameterError(f"{self.name}: no node has a contact radius > 0 mm; expected boundary "
+                                 "nodes with radii (model.radius or radius=)")
         groups = self.groups if self.groups is not None else {"boundary": np.flatnonzero(rad > 0)}
         names = list(groups)
         setof = np.full(n, -1, np.int64)

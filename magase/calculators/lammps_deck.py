@@ -26,7 +26,7 @@ for the bodies in the deck (``force * on on off torque * off off on``).
 """
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field as _field
 from pathlib import Path
 
 import numpy as np
@@ -48,8 +48,8 @@ class LammpsSpec:
     dipoles: str | None = None
     dipole_cutoff: float | None = None  # mm, None = all pairs
     field: str | None = None
-    B: np.ndarray = field(default_factory=lambda: np.zeros(3))  # mT, the uniform part
-    sources: list = field(default_factory=list)  # [(position (3,) mm relative to the plane, moment (3,) A m^2)]
+    B: np.ndarray = _field(default_factory=lambda: np.zeros(3))  # mT, the uniform part
+    sources: list = _field(default_factory=list)  # [(position (3,) mm relative to the plane, moment (3,) A m^2)]
     contact: object = None  # the Contact term
 
     def structure(self):
@@ -100,104 +100,82 @@ def _cm(x):
     return np.asarray(x, float) / units.factor("cm")
 
 
-def _g(v):
-    return ".17g"
-
-
 def setup_commands(model, spec: LammpsSpec, data_file, big_cutoff_cm):
     """Commands from ``units`` to the computes: everything but time integration.
 
-    Returns (commands, names) where names maps term -> how to read its energy.
+    Returns (commands, energy) where energy maps each term name to a list of
+    where its energy is read: ("thermo", "ebond"), ("compute", id) of a
+    ``compute pair``, ("fix", id) or ("contact", id) of a ``compute pair/local force``.
     """
     f = ".17g"
+    c = spec.contact
+    nsets = len(c.set_names) if c is not None else 0
     cmds = ["units cgs", "dimension 3", "boundary m m m",
             "atom_style hybrid dipole molecular sphere", "atom_modify map array sort 0 0.0",
             "bond_style harmonic",
-            f"read_data {Path(data_file).as_posix()} extra/atom/types "
-            f"{1 + (len(spec.contact.set_names) if spec.contact is not None else 0)}"]
-    names = {}
+            f"read_data {Path(data_file).as_posix()} extra/atom/types {1 + nsets}",
+            "group magnets type 5", "group rigid molecule > 1"]
+    energy = {}
     if spec.springs:
-        names[spec.springs] = ("thermo", "ebond")
-    cmds += ["group magnets type 5", "group rigid molecule > 1"]
+        energy[spec.springs] = [("thermo", "E_bond")]
+    elif len(model.bonds):
+        cmds.append("bond_coeff * 0.0 0.0")  # springs not asked for: the bonds stay for topology only
     for s, (pos, mom) in enumerate(spec.sources):
         p, m = _cm(pos), np.asarray(mom) / units.factor("emu")
         cmds += [f"create_atoms {SOURCE} single {p[0]:{f}} {p[1]:{f}} {p[2]:{f}} units box",
-                 f"set atom {model.n_atoms + s + 1} dipole {m[0]:{f}} {m[1]:{f}} {m[2]:{f}}",
-                 f"set atom {model.n_atoms + s + 1} diameter 0.0 density 1.0"]
+                 f"set atom {model.n_atoms + s + 1} dipole {m[0]:{f}} {m[1]:{f}} {m[2]:{f}}"]
     cmds += ["group sources type 6", "group mobile subtract all sources"]
-    subs, coeffs = [], []
+    # sub-styles: (style args, [(type pair, coeffs)], term, energy kind)
+    subs = []
     if spec.dipoles:
         rc = big_cutoff_cm if spec.dipole_cutoff is None else float(_cm(spec.dipole_cutoff))
-        subs.append(f"lj/cut/dipole/cut 0.0 {rc:{f}}")
-        coeffs.append((f"{MAGNET} {MAGNET}", "0.0 1.0"))
-        names[spec.dipoles] = ("pair", len(subs))
+        subs.append((f"lj/cut/dipole/cut 0.0 {rc:{f}}", [(f"{MAGNET} {MAGNET}", "0.0 1.0")],
+                     spec.dipoles, "compute"))
     if spec.sources:
-        subs.append(f"lj/cut/dipole/cut 0.0 {big_cutoff_cm:{f}}")
-        coeffs.append((f"{MAGNET} {SOURCE}", "0.0 1.0"))
-        names[spec.field] = ("pair", len(subs))
-    c = spec.contact
+        subs.append((f"lj/cut/dipole/cut 0.0 {big_cutoff_cm:{f}}", [(f"{MAGNET} {SOURCE}", "0.0 1.0")],
+                     spec.field, "compute"))
     if c is not None:
-        subs.append("granular")
+        if np.isin(c.idx, model.magnets).any():
+            raise ParameterError(f"{c.name}: magnet site {c.idx[np.isin(c.idx, model.magnets)][0]} is a "
+                                 "contact node; the LAMMPS backend keeps magnet sites out of contact")
         ktab = c.kmat / units.factor("dyn/cm")
-        for a in range(len(c.set_names)):
-            for b in range(a, len(c.set_names)):
-                if ktab[a, b] > 0:
-                    coeffs.append((f"{CONTACT_TYPE0 + a} {CONTACT_TYPE0 + b}",
-                                   f"hooke {ktab[a, b]:{f}} 0.0 tangential linear_nohistory 0.0 0.0"))
-        names[c.name] = ("contact", len(subs))
+        pairs = [(f"{CONTACT_TYPE0 + a} {CONTACT_TYPE0 + b}",
+                  f"hooke {ktab[a, b]:{f}} 0.0 tangential linear_nohistory 0.0 0.0")
+                 for a in range(nsets) for b in range(a, nsets) if ktab[a, b] > 0]
+        subs.append(("granular", pairs, c.name, "contact"))
         ids = c.idx + 1
-        for a in range(len(c.set_names)):
-            sel = ids[c.setid == a]
-            cmds.append(f"group cset{a} id " + " ".join(map(str, sel)))
+        for a in range(nsets):
+            cmds.append(f"group cset{a} id " + " ".join(map(str, ids[c.setid == a])))
             cmds.append(f"set group cset{a} type {CONTACT_TYPE0 + a}")
+        cmds.append(f"group contact type {CONTACT_TYPE0}:{CONTACT_TYPE0 + nsets - 1}")
     if subs:
-        # the same style twice needs an index in pair_coeff and compute pair
-        style = [s.split()[0] for s in subs]
-        label = [f"{st} {style[:i + 1].count(st)}" if style.count(st) > 1 else st
-                 for i, st in enumerate(style)]
-        cmds.append("pair_style hybrid/overlay " + " ".join(subs))
-        cmds.append("pair_coeff * * none")
-        used = {"lj/cut/dipole/cut": 0}
-        for types, args in coeffs:
-            st = "granular" if args.startswith("hooke") else "lj/cut/dipole/cut"
-            if st == "granular":
-                lab = label[style.index("granular")]
+        styles = [s[0].split()[0] for s in subs]
+        cmds += ["pair_style hybrid/overlay " + " ".join(s[0] for s in subs), "pair_coeff * * none"]
+        for i, (_, coeffs, term, kind) in enumerate(subs):
+            # the same style twice needs its index in pair_coeff and compute pair
+            label = styles[i] + (f" {styles[:i + 1].count(styles[i])}" if styles.count(styles[i]) > 1 else "")
+            cmds += [f"pair_coeff {types} {label} {args}" for types, args in coeffs]
+            if kind == "compute":
+                cmds.append(f"compute e{i} all pair {label}")
             else:
-                idx = [i for i, s in enumerate(style) if s == st][used[st]]
-                used[st] += 1
-                lab = label[idx]
-            cmds.append(f"pair_coeff {types} {lab} {args}")
-        for term, how in list(names.items()):
-            if how[0] in ("pair", "contact"):
-                lab = label[how[1] - 1]
-                names[term] = (how[0], lab)
+                cmds.append(f"compute e{i} contact pair/local force")
+            energy.setdefault(term, []).append((kind, f"e{i}"))
     else:
         cmds.append("pair_style none")
     # only bonded (1-2) pairs are excluded: contact between second neighbours is real
     cmds.append("special_bonds lj/coul 0.0 1.0 1.0")
-    skin = 0.1 if c is None else float(_cm(max(c.nlist.skin, 1e-6)))
-    cmds.append(f"neighbor {skin:{f}} multi")
-    cmds.append("neigh_modify every 1 delay 0 check yes")
-    excl = ["type 6 6"]
+    cmds += [f"neighbor {neighbor_skin_cm(spec):{f}} multi", "neigh_modify every 1 delay 0 check yes",
+             "neigh_modify exclude type 6 6"]
     if c is not None:
-        cmds.append("comm_modify vel yes")
-        excl.append("molecule/intra rigid")
-    cmds += [f"neigh_modify exclude {e}" for e in excl]
-    if np.any(spec.B != 0) or spec.field:
+        cmds += ["comm_modify vel yes", "neigh_modify exclude molecule/intra rigid"]
+    if spec.field:
         B = np.asarray(spec.B) / units.factor("G")
         cmds += [f"fix fB magnets efield {B[0]:{f}} {B[1]:{f}} {B[2]:{f}}", "fix_modify fB energy yes"]
-        names.setdefault(spec.field, ("none",))
-        names["_uniform"] = ("fix", "fB")
-    for term, how in names.items():
-        if how[0] == "pair":
-            cmds.append(f"compute e_{term} all pair {how[1]}")
-        elif how[0] == "contact":
-            cmds.append(f"compute e_{term} all pair/local force")
-    cmds.append("thermo_style custom step pe ebond " +
-                " ".join(f"c_e_{t}" for t, h in names.items() if h[0] == "pair") +
-                (" f_fB" if "_uniform" in names else ""))
-    cmds.append("thermo_modify norm no")
-    return cmds, names
+        energy.setdefault(spec.field, []).append(("fix", "fB"))
+    shown = [f"c_{i}" for v in energy.values() for k, i in v if k == "compute"]
+    cmds += ["thermo_style custom step pe ebond " + " ".join(shown) + (" f_fB" if spec.field else ""),
+             "thermo_modify norm no"]
+    return cmds, energy
 
 
 def md_commands(model, spec, timestep_ms, steps, damping_ms=None, thermo=100, dump=None, seed=12345):
@@ -259,6 +237,12 @@ def write_lammps_input(model, directory, terms=("springs", "dipoles"), field=Non
     path = directory / f"in.{name}"
     path.write_text("\n".join(body) + "\n")
     return path
+
+
+def neighbor_skin_cm(spec):
+    """LAMMPS' neighbour skin (cm): the contact term's Verlet skin, else LAMMPS' cgs default."""
+    c = spec.contact
+    return 0.1 if c is None else float(_cm(max(c.nlist.skin, 1e-6)))
 
 
 def deck_box(model, spec, pad_cm=0.5):

@@ -25,7 +25,7 @@ _counter = itertools.count()
 DETERMINISTIC = {
     "General.Terminal": 0,
     "General.NumThreads": 1,
-    "Mesh.Algorithm": 6,
+    "Mesh.Algorithm": 5,
     "Mesh.RandomSeed": 1,
     "Mesh.RandomFactor": 1e-9,
     "Mesh.MeshSizeFromPoints": 0,

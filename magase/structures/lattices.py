@@ -65,6 +65,14 @@ def _hex_nodes(rings):
     return np.array(uv, float), edges, np.array([[1.0, 0.0], [0.5, math.sqrt(3) / 2]])
 
 
+def _hex_ring(u):
+    return max(abs(u[0]), abs(u[1]), abs(u[0] + u[1]))
+
+
+def _on_perimeter(ua, ub, rings):
+    return rings is not None and _hex_ring(ua) == rings and _hex_ring(ub) == rings
+
+
 def _directions(pattern, direction, uv_magnets):
     d = np.asarray(_gmsh.unit_vector(direction, "direction"))
     n = len(uv_magnets)
@@ -83,11 +91,13 @@ def _directions(pattern, direction, uv_magnets):
 
 def _lattice(kind, name, uv, edges, basis, *, beam_length, beam_width, thickness, case,
              magnet_size, mid_cases, mid_magnets, E, density, magnetization, magnet_volume,
-             magnet_density, pattern, direction, lc, msh):
+             magnet_density, pattern, direction, lc, msh, perimeter_offset=0.0, rings=None):
     check_positive(beam_length=beam_length, beam_width=beam_width, thickness=thickness, case=case,
                    magnet_size=magnet_size, E=E, density=density, magnetization=magnetization,
                    magnet_volume=magnet_volume, magnet_density=magnet_density, lc=lc)
     require(beam_width < case, f"beam_width ({beam_width} mm) must be smaller than the case side ({case} mm)")
+    require(abs(perimeter_offset) < (case - beam_width) / 2,
+            f"perimeter_offset ({perimeter_offset} mm) would move the outer beams off their cases")
     require(magnet_size < case, f"magnet_size ({magnet_size} mm) must be smaller than the case side "
                                 f"({case} mm): the case needs a wall around its magnet")
     pitch = beam_length + case  # centre-to-centre distance of neighbouring cases
@@ -106,7 +116,13 @@ def _lattice(kind, name, uv, edges, basis, *, beam_length, beam_width, thickness
             length = float(np.hypot(*d))
             r = occ.addRectangle(0, -beam_width / 2, 0, length, beam_width)
             occ.rotate([(2, r)], 0, 0, 0, 0, 0, 1, math.atan2(d[1], d[0]))
-            occ.translate([(2, r)], xy[a][0], xy[a][1], 0)
+            shift = np.zeros(2)
+            if perimeter_offset and _on_perimeter(uv[a], uv[b], rings):
+                normal = np.array([-d[1], d[0]]) / length
+                if normal @ (xy[a] + xy[b]) < 0:  # the lattice is centred: outward is away from 0
+                    normal = -normal
+                shift = perimeter_offset * normal
+            occ.translate([(2, r)], xy[a][0] + shift[0], xy[a][1] + shift[1], 0)
             shapes.append((2, r))
         body, _ = occ.fuse(shapes[:1], shapes[1:])
         holes = [(2, occ.addRectangle(c[0] - magnet_size / 2, c[1] - magnet_size / 2, 0,
@@ -197,13 +213,20 @@ def compact_square_lattice(*, cells=(3, 3), beam_length=9.0, **kw):
 def triangular_lattice(*, rings=1, chiral=False, beam_length=10.5, beam_width=1.5, thickness=1.5,
                        case=3.75, magnet_size=2.0, mid_cases=True, E=3.0, density=1.25e-3,
                        magnetization=ZOU_MAGNETIZATION, magnet_volume=ZOU_VOLUME,
-                       magnet_density=7.5e-3, pattern=None, direction=0.0, lc=0.25, msh=None):
+                       magnet_density=7.5e-3, pattern=None, direction=0.0, lc=0.25,
+                       perimeter_offset=None, msh=None):
     """Triangular beam lattice filling a hexagon of ``rings`` cells (published: 1, six triangles).
 
     chiral: magnets in the mid cases too and pattern "uniform" (default False).
     Beams along the lattice vectors at 60 and 120 deg meet the axis-aligned
     cases obliquely, as in the published meshes.
+    perimeter_offset: outward shift of the beams on the hexagon's perimeter
+        (mm). Default: as the published meshes, w (sqrt(3) - 1) / 2 = 0.549 mm
+        for w = 1.5 (their outer edges lie on a hexagon of circumradius R + w,
+        R the corner distance); 0 puts them on the corner-to-corner lines.
     """
+    if perimeter_offset is None:
+        perimeter_offset = beam_width * (math.sqrt(3) - 1) / 2
     check_count(rings=rings)
     uv, edges, basis = _hex_nodes(rings)
     return _lattice("triangular_lattice", "triangular", uv, edges, basis, beam_length=beam_length,
@@ -212,7 +235,7 @@ def triangular_lattice(*, rings=1, chiral=False, beam_length=10.5, beam_width=1.
                     magnetization=magnetization, magnet_volume=magnet_volume,
                     magnet_density=magnet_density,
                     pattern=pattern or ("uniform" if chiral else "checkerboard"),
-                    direction=direction, lc=lc, msh=msh)
+                    direction=direction, lc=lc, msh=msh, perimeter_offset=perimeter_offset, rings=rings)
 
 
 square_lattice.__doc__ += _DOC_COMMON

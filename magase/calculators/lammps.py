@@ -1,0 +1,291 @@
+"""The LAMMPS backend: the same energy terms evaluated by LAMMPS, in-process.
+
+Install with ``pip install "magase[lammps]"`` (the PyPI ``lammps`` wheel, built
+against MPICH, and the ``mpich`` wheel). That wheel's ``liblammps.so`` needs
+``libmpi.so.12``, which the ``mpich`` wheel installs outside the dynamic
+loader's path; :func:`load_lammps` loads it first (``RTLD_GLOBAL``), so no
+``LD_LIBRARY_PATH`` is needed. The ``lmp`` and ``mpirun`` commands that the
+wheels install run the standalone decks of :func:`write_lammps_input`.
+
+:class:`LammpsCalculator` is a :class:`~magase.calculators.MagnetoMechanical`
+whose terms are evaluated by one LAMMPS instance (``run 0`` per
+configuration; see :mod:`magase.calculators.lammps_deck` for the styles).
+Everything around the terms -- body poses, moments rotating with their
+bodies, torques turned into force couples, results -- is the numba
+calculator's own code, so the two are interchangeable under FixRigid, ASE
+optimizers and MD drivers, and ``term_energies`` has the same keys.
+
+Limits: contact is the conservative Hookean part only (no damping or friction
+in-process); walls, indenters and user-callable fields have no LAMMPS form
+here and raise :class:`~magase.errors.ParameterError`.
+"""
+from __future__ import annotations
+
+import ctypes
+import shutil
+import tempfile
+from pathlib import Path
+
+import numpy as np
+from ase.calculators.calculator import all_changes
+
+from .. import units
+from ..errors import NonFiniteError, ParameterError
+from ..io.lammps_data import write_lammps_data
+from .base import Term
+from .lammps_deck import big_cutoff, deck_box, neighbor_skin_cm, setup_commands, spec_from_terms, write_lammps_input
+from .magneto import MagnetoMechanical
+
+__all__ = ["LammpsCalculator", "LammpsEngine", "load_lammps", "lammps_available", "write_lammps_input"]
+
+_MODULE = None
+
+
+def _preload_mpi():
+    """Load the ``mpich`` wheel's libmpi globally, so that liblammps.so resolves it."""
+    try:
+        from importlib import metadata
+        files = metadata.files("mpich") or []
+    except Exception:  # no mpich wheel: a system MPI (or a serial LAMMPS) may still work
+        return None
+    for f in files:
+        if f.name.startswith("libmpi.so.12"):
+            path = Path(f.locate())
+            if path.exists():
+                ctypes.CDLL(str(path), mode=ctypes.RTLD_GLOBAL)
+                return path
+    return None
+
+
+def load_lammps():
+    """The ``lammps`` Python module, ready to create instances (ImportError says how to install)."""
+    global _MODULE
+    if _MODULE is None:
+        try:
+            _preload_mpi()
+            import lammps
+            lammps.lammps(cmdargs=["-log", "none", "-screen", "none", "-nocite"]).close()
+        except (ImportError, OSError) as exc:
+            raise ImportError(f"the LAMMPS backend needs the PyPI 'lammps' and 'mpich' packages: "
+                              f"pip install 'magase[lammps]' ({type(exc).__name__}: {exc})") from exc
+        _MODULE = lammps
+    return _MODULE
+
+
+def lammps_available():
+    """(True, version) if LAMMPS can be loaded, else (False, the reason)."""
+    try:
+        mod = load_lammps()
+    except ImportError as exc:
+        return False, str(exc)
+    lmp = mod.lammps(cmdargs=["-log", "none", "-screen", "none", "-nocite"])
+    try:
+        return True, lmp.version()
+    finally:
+        lmp.close()
+
+
+class LammpsEngine:
+    """One LAMMPS instance evaluating a set of bound magase terms (internal units in and out).
+
+    ``evaluate(positions (N, 2) mm, dipoles (N, 3) A m^2)`` returns
+    (energies {term name: mJ}, forces (N, 2) N, torques (N,) N mm about z).
+    Term parameters (a field's strength, a source's current) are re-read on
+    every call; a change of structure (terms, number of sources) rebuilds
+    the instance. ``workdir`` keeps the data file (default: a temporary folder).
+    """
+
+    def __init__(self, model, terms, workdir=None):
+        self.model = model
+        self.terms = list(terms)
+        self._workdir = workdir
+        self._lmp = None
+        self._tmp = None
+        self.n_setups = 0  # full LAMMPS setups (neighbour builds) so far, for tests and tuning
+        self.n_calls = 0
+        self._build(spec_from_terms(self.terms))
+
+    # ------------------------------------------------------------ life cycle
+    def _build(self, spec):
+        self.close()
+        mod = load_lammps()
+        if self._workdir is None:
+            self._tmp = tempfile.mkdtemp(prefix="magase-lammps-")
+        folder = Path(self._workdir or self._tmp)
+        folder.mkdir(parents=True, exist_ok=True)
+        data = write_lammps_data(self.model, folder / "model.lam", box=deck_box(self.model, spec))
+        self._big = big_cutoff(self.model, spec)
+        cmds, self._energy = setup_commands(self.model, spec, data, self._big)
+        self._lmp = mod.lammps(cmdargs=["-log", "none", "-screen", "none", "-nocite"])
+        self._lmp.commands_list(cmds)
+        self.spec, self._structure = spec, spec.structure()
+        self._skin = neighbor_skin_cm(spec) * units.factor("cm")
+        self._ref = None
+        self._B = np.asarray(spec.B, float).copy()
+        self.commands = cmds
+
+    def close(self):
+        if self._lmp is not None:
+            self._lmp.close()
+            self._lmp = None
+        if self._tmp is not None:
+            shutil.rmtree(self._tmp, ignore_errors=True)
+            self._tmp = None
+
+    def __del__(self):
+        try:
+            self.close()
+        except Exception:
+            pass
+
+    # ------------------------------------------------------------ evaluation
+    def _sync_parameters(self, spec):
+        """Push field parameters that may change between calls (no rebuild)."""
+        if not np.array_equal(spec.B, self._B):
+            B = np.asarray(spec.B) / units.factor("G")
+            self._lmp.commands_list([f"fix fB magnets efield {B[0]:.17g} {B[1]:.17g} {B[2]:.17g}",
+                                     "fix_modify fB energy yes"])
+            self._B = np.asarray(spec.B, float).copy()
+
+    def evaluate(self, positions, dipoles):
+        spec = spec_from_terms(self.terms)
+        if spec.structure() != self._structure:
+            self._build(spec)
+        else:
+            self._sync_parameters(spec)
+        pos = np.asarray(positions, float)[:, :2]
+        self._check_cutoff(pos, spec)
+        L, n = self._lmp, self.model.n_atoms
+        cm, emu = units.factor("cm"), units.factor("emu")
+        ids = L.numpy.extract_atom("id")
+        row = np.asarray(ids, np.int64) - 1
+        own = row < n
+        x = L.numpy.extract_atom("x")
+        mu = L.numpy.extract_atom("mu")
+        x[own, :2] = pos[row[own]] / cm
+        x[own, 2] = 0.0
+        mu[own, :3] = np.asarray(dipoles, float)[row[own]] / emu
+        for s, (p, m) in enumerate(spec.sources):
+            k = np.flatnonzero(row == n + s)
+            x[k] = np.asarray(p) / cm
+            mu[k, :3] = np.asarray(m) / emu
+        mu[:, 3] = np.linalg.norm(mu[:, :3], axis=1)
+        # a neighbour list is valid until some atom moved half the skin; bonds never need one
+        full = self._ref is None or np.abs(pos - self._ref).max(initial=0.0) > 0.5 * self._skin
+        self.n_calls += 1
+        L.command(f"reset_timestep {self.n_calls}")  # computes are re-evaluated on a new step only
+        L.command("run 0 post no" if full else "run 0 pre no post no")
+        if full:
+            self._ref = pos.copy()
+            self.n_setups += 1
+        f = L.numpy.extract_atom("f")
+        tq = L.numpy.extract_atom("torque")
+        forces = np.zeros((n, 2))
+        torques = np.zeros(n)
+        forces[row[own]] = f[own, :2] * units.factor("dyn")
+        torques[row[own]] = tq[own, 2] * units.factor("dyn") * cm
+        return self._energies(), forces, torques
+
+    def _energies(self):
+        L = self._lmp
+        thermo = L.last_thermo()
+        erg = units.factor("erg")
+        out = {}
+        for term, sources in self._energy.items():
+            e = 0.0
+            for kind, ident in sources:
+                if kind == "thermo":
+                    e += thermo[ident]
+                elif kind == "compute":
+                    e += thermo[f"c_{ident}"]
+                elif kind == "fix":
+                    e += thermo[f"f_{ident}"]
+                else:  # Hookean contact: U = F^2 / 2k from each touching pair's force
+                    e += self._contact_energy(ident)
+            out[term] = float(e) * erg
+        return out
+
+    def _contact_energy(self, ident):
+        c = self.spec.contact
+        L = self._lmp
+        from lammps import LMP_STYLE_LOCAL, LMP_TYPE_VECTOR
+        F = L.numpy.extract_compute(ident, LMP_STYLE_LOCAL, LMP_TYPE_VECTOR)
+        if F is None or len(F) == 0:
+            return 0.0
+        # the pairs' stiffness: every touching pair's sets come from its atoms' types
+        if len(set(c.kmat[c.kmat > 0].tolist())) != 1:
+            raise ParameterError(f"{c.name}: the LAMMPS contact energy needs one stiffness for all "
+                                 "set pairs; forces are exact either way")
+        k = float(c.kmat[c.kmat > 0][0]) / units.factor("dyn/cm")
+        return float((np.asarray(F) ** 2).sum() / (2.0 * k))
+
+    def _check_cutoff(self, pos, spec):
+        """'All pairs' is a cutoff of 10 x the initial span: rebuild if the magnets spread beyond it."""
+        mags = self.model.magnets
+        pts = [np.column_stack([pos[mags], np.zeros(len(mags))])] + [p[None] for p, _ in spec.sources]
+        pts = np.vstack(pts) / units.factor("cm")
+        if len(pts) > 1 and np.ptp(pts, axis=0).sum() > 0.5 * self._big:
+            self._big = 4.0 * float(np.ptp(pts, axis=0).sum())
+            self._build(spec)
+
+
+class _LammpsTerm(Term):
+    """Stands in for one magase term; the first of them carries all LAMMPS forces and torques."""
+
+    def __init__(self, engine, term, carries_forces):
+        self.engine, self.term, self.carries = engine, term, carries_forces
+        self.name = term.name
+        self._cache = None
+
+    def compute(self, state):
+        key = id(state)
+        cache = self.engine._last
+        if cache is None or cache[0] != key:
+            if not np.isfinite(state.positions).all():
+                raise NonFiniteError("non-finite positions reached the LAMMPS backend")
+            self.engine._last = (key, state, *self.engine.evaluate(state.positions, state.dipoles))
+            cache = self.engine._last
+        _, _, energies, forces, torques = cache
+        if self.carries:
+            state.forces += forces
+            state.torques += torques
+        return energies.get(self.name, 0.0)
+
+    def results(self):
+        return self.term.results() if hasattr(self.term, "results") else {}
+
+    def state_key(self):
+        return self.term.state_key()
+
+
+class LammpsCalculator(MagnetoMechanical):
+    """:class:`MagnetoMechanical` with its terms evaluated by LAMMPS (same arguments).
+
+    model, terms, field, dipole_cutoff, extra_terms: as for MagnetoMechanical
+    (supported: springs, dipoles with or without cutoff, UniformField,
+    DipoleSource and FieldSum fields, conservative Contact). workdir: a folder
+    to keep LAMMPS' data file in (default: temporary). Extra result:
+    ``lammps_setups`` (neighbour-list builds so far).
+    """
+
+    def __init__(self, model, terms=("springs", "dipoles"), field=None, dipole_cutoff=None,
+                 extra_terms=(), workdir=None, **kwargs):
+        super().__init__(model, terms=terms, field=field, dipole_cutoff=dipole_cutoff,
+                         extra_terms=extra_terms, **kwargs)
+        for t in self.terms:
+            if getattr(t, "dissipative", False):
+                raise ParameterError(f"{t.name}: the LAMMPS backend evaluates contact without damping "
+                                     "or friction; set dissipative=False (quasi-static) or use "
+                                     "MagnetoMechanical for MD with friction")
+        self.engine = LammpsEngine(model, self.terms, workdir=workdir)
+        self.engine._last = None
+        self.terms = [_LammpsTerm(self.engine, t, i == 0) for i, t in enumerate(self.terms)]
+
+    def calculate(self, atoms=None, properties=("energy",), system_changes=all_changes):
+        self.engine._last = None  # never reuse an evaluation across calls
+        super().calculate(atoms, properties, system_changes)
+        self.results["lammps_setups"] = self.engine.n_setups
+
+    def term(self, name):
+        t = super().term(name)
+        return t.term if isinstance(t, _LammpsTerm) else t
