@@ -12,10 +12,12 @@ move the grip by assigning it, or by ``set_time(t)`` = ``velocity * t``):
   common, mass-weighted amount (a body or a clamp on a slide, e.g. S1's
   magnets restricted to horizontal translation).
 
-:meth:`Grip.get_reaction` is the force (N, (2,)) the structure exerts on the
-grip: minus the sum of the raw calculator forces on the gripped atoms, keeping
-the components the grip holds (for a line grip, the part across the line).
-Stress-strain curves are built from it.
+:meth:`Grip.get_reaction` is the force (N, (2,)) the grip applies to hold its
+atoms: minus the sum of the raw calculator forces on them, keeping the
+components the grip holds (for a line grip, the part across the line). A grip
+pulling a bar in tension reports a reaction along its pull; stress-strain
+curves are built from it. (Walls and indenters report the opposite: the force
+on the wall.)
 
 With rigid bodies: a grip holding all atoms of a body must act *before*
 FixRigid, so that FixRigid sees a body that does not rotate (it rotates the
@@ -141,8 +143,9 @@ class Grip:
         return n if not self.rigid else 2 * n - 1
 
     def index_shuffle(self, atoms, ind):
-        # ind: old indices of the atoms that remain, in their new order (ASE convention)
-        where = {int(old): new for new, old in enumerate(ind)}
+        # ind (indices, slice or mask) picks the old atoms that remain, in their new order
+        ind = np.arange(len(atoms))[ind]
+        where = {int(old): new for new, old in enumerate(np.atleast_1d(ind))}
         keep = [k for k, i in enumerate(self.index) if int(i) in where]
         if not keep:
             raise IndexError(f"{self.name}: all gripped atoms were removed")
@@ -164,7 +167,7 @@ class Grip:
 
     # ------------------------------------------------------------ observables
     def get_reaction(self, atoms, forces=None):
-        """Force (N, (2,)) on the grip: minus the held part of the raw forces on its atoms.
+        """Force (N, (2,)) the grip applies: minus the held part of the raw forces on its atoms.
 
         forces : (N, 2 or 3) raw calculator forces; default
         ``atoms.get_forces(apply_constraint=False)``.

@@ -8,6 +8,7 @@ from ase.optimize import BFGS, FIRE, LBFGS
 from magase.calculators import MagnetoMechanical, UniformField
 from magase.constraints import FixRigid
 from magase.model import Model
+from magase.optimize import RigidBodyFilter
 
 from conftest import perturbed, two_block_materials
 
@@ -144,3 +145,39 @@ def test_bad_dof_is_named(block_mesh):
         fix.set_dof("left", "sideways")
     with pytest.raises(KeyError, match="middle"):
         fix.set_dof("middle", "fixed")
+
+
+def test_filter_generalized_forces_are_the_energy_gradient(block_mesh):
+    model, atoms = _scene(block_mesh, seed=6)
+    filt = RigidBodyFilter(atoms)
+    x0 = filt.get_positions()
+    g = filt.get_forces()
+    h = 1e-6
+    rows = list(range(len(filt.free) - 3, len(filt)))  # a few free atoms and every body row
+    for r in rows:
+        for c in range(3 if r >= len(filt.free) else 2):
+            e = []
+            for s in (1, -1):
+                x = x0.copy()
+                x[r, c] += s * h
+                filt.set_positions(x)
+                e.append(atoms.get_potential_energy())
+            filt.set_positions(x0)
+            assert -(e[0] - e[1]) / (2 * h) == pytest.approx(g[r, c], abs=1e-6 * np.abs(g).max())
+
+
+@pytest.mark.parametrize("opt", [FIRE, LBFGS])
+def test_filter_minimization_respects_dof_and_rigidity(block_mesh, opt):
+    model = Model.from_mesh(block_mesh, two_block_materials(E=3.0, m=0.05))
+    model.set_body_dof("right", "x")
+    atoms = perturbed(model.to_atoms(), scale=0.02, seed=7)
+    atoms.calc = MagnetoMechanical(model, field=UniformField.polar(60.0, 90.0))
+    fix = next(c for c in atoms.constraints if isinstance(c, FixRigid))
+    c0, th0 = fix.poses(atoms)
+    kw = dict(maxstep=0.05) if opt is LBFGS else dict(dt=0.05, maxstep=0.05)
+    opt(RigidBodyFilter(atoms), logfile=None, **kw).run(fmax=1e-5, steps=400)
+    c1, th1 = fix.poses(atoms)
+    assert c1[1, 1] == pytest.approx(c0[1, 1], abs=1e-12) and th1[1] == pytest.approx(th0[1], abs=1e-12)
+    assert abs(th1[0] - th0[0]) > 1e-3
+    assert _rigid_error(atoms, model) < 1e-10
+    _check_orientation(atoms, model)

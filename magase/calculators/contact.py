@@ -40,7 +40,7 @@ import numpy as np
 from ..errors import NonFiniteError, ParameterError
 from .base import Term
 from .neighbors import VerletList
-from .walls import check_positive, select_atoms
+from .walls import check_positive, check_size, select_atoms
 
 
 @numba.njit(cache=True)
@@ -262,6 +262,7 @@ class Contact(Term):
         skin = self._skin if self._skin is not None else 0.5 * float(self.rad.max(initial=0.0))
         self.nlist = VerletList(idx, self.rad, self.setid, kmat > 0, body, le, skin=skin if skin > 0 else 1.0)
         self.set_names = names
+        self.n_atoms = n
         self.reset_history()
 
     def reset_history(self):
@@ -273,6 +274,7 @@ class Contact(Term):
     # ------------------------------------------------------------ evaluation
     def compute(self, state):
         pos = state.positions
+        check_size(pos, self.n_atoms, self.name)
         rebuilt = self.nlist.update(pos)
         pairs = self.nlist.pairs
         if not self.dissipative:

@@ -21,7 +21,7 @@ import numpy as np
 
 from ..errors import ParameterError
 from .base import Term
-from .walls import check_positive, point2, select_atoms
+from .walls import check_positive, check_size, point2, select_atoms
 
 
 @numba.njit(cache=True)
@@ -92,8 +92,10 @@ class CylindricalIndenter(Term):
 
     def bind(self, model):
         self.idx = select_atoms(model, self.atoms, f"{self.name}: atoms")
+        self.n_atoms = len(model.positions)
 
     def compute(self, state):
+        check_size(state.positions, self.n_atoms, self.name)
         e, reaction, count = cylinder_indent(state.positions, self.idx, np.asarray(self.center, float),
                                              self.radius, self.stiffness, state.forces)
         self._results = {f"{self.name}_reaction": reaction, f"{self.name}_center": np.array(self.center, float),

@@ -33,7 +33,7 @@ from .. import units
 from ..errors import NonFiniteError, ParameterError
 from ..io.lammps_data import write_lammps_data
 from .base import Term
-from .lammps_deck import big_cutoff, deck_box, neighbor_skin_cm, setup_commands, spec_from_terms, write_lammps_input
+from .lammps_deck import big_cutoff, deck_box, setup_commands, spec_from_terms, write_lammps_input
 from .magneto import MagnetoMechanical
 
 __all__ = ["LammpsCalculator", "LammpsEngine", "load_lammps", "lammps_available", "write_lammps_input"]
@@ -86,14 +86,55 @@ def lammps_available():
 
 
 class LammpsEngine:
-    """One LAMMPS instance evaluating a set of bound magase terms (internal units in and out).
+    """LAMMPS evaluating a set of bound magase terms (internal units in and out).
 
     ``evaluate(positions (N, 2) mm, dipoles (N, 3) A m^2)`` returns
     (energies {term name: mJ}, forces (N, 2) N, torques (N,) N mm about z).
     Term parameters (a field's strength, a source's current) are re-read on
-    every call; a change of structure (terms, number of sources) rebuilds
-    the instance. ``workdir`` keeps the data file (default: a temporary folder).
+    every call; a change of structure (number of sources) rebuilds. Contact
+    runs in an instance of its own when other pair styles are present:
+    LAMMPS reports a granular pair's force (hence its Hookean energy
+    F^2 / 2k) only through ``compute pair/local``, which a hybrid holding
+    ``lj/cut/dipole/cut`` refuses. ``workdir`` keeps the data files.
     """
+
+    def __init__(self, model, terms, workdir=None):
+        from .contact import Contact
+
+        terms = list(terms)
+        groups = [[t for t in terms if not isinstance(t, Contact)], [t for t in terms if isinstance(t, Contact)]]
+        groups = [g for g in groups if g] or [[]]
+        self.model = model
+        self.instances = [_Instance(model, g, None if workdir is None else Path(workdir) / f"part{i}")
+                          for i, g in enumerate(groups)]
+        self.contact_results = {}
+
+    @property
+    def spec(self):
+        return self.instances[-1].spec
+
+    @property
+    def n_setups(self):
+        return sum(i.n_setups for i in self.instances)
+
+    def evaluate(self, positions, dipoles):
+        n = self.model.n_atoms
+        energies, forces, torques = {}, np.zeros((n, 2)), np.zeros(n)
+        for inst in self.instances:
+            e, f, t = inst.evaluate(positions, dipoles)
+            energies.update(e)
+            forces += f
+            torques += t
+            self.contact_results.update(inst.contact_results)
+        return energies, forces, torques
+
+    def close(self):
+        for inst in self.instances:
+            inst.close()
+
+
+class _Instance:
+    """One LAMMPS instance for one :class:`LammpsSpec` (see :class:`LammpsEngine`)."""
 
     def __init__(self, model, terms, workdir=None):
         self.model = model
@@ -103,6 +144,7 @@ class LammpsEngine:
         self._tmp = None
         self.n_setups = 0  # full LAMMPS setups (neighbour builds) so far, for tests and tuning
         self.n_calls = 0
+        self.contact_results = {}
         self._build(spec_from_terms(self.terms))
 
     # ------------------------------------------------------------ life cycle
@@ -114,13 +156,12 @@ class LammpsEngine:
         folder = Path(self._workdir or self._tmp)
         folder.mkdir(parents=True, exist_ok=True)
         data = write_lammps_data(self.model, folder / "model.lam", box=deck_box(self.model, spec))
-        self._big = big_cutoff(self.model, spec)
+        self._big = max(big_cutoff(self.model, spec), getattr(self, "_big", 0.0))
         cmds, self._energy = setup_commands(self.model, spec, data, self._big)
         self._lmp = mod.lammps(cmdargs=["-log", "none", "-screen", "none", "-nocite"])
         self._lmp.commands_list(cmds)
         self.spec, self._structure = spec, spec.structure()
-        self._skin = neighbor_skin_cm(spec) * units.factor("cm")
-        self._ref = None
+        self._fresh = True
         self._B = np.asarray(spec.B, float).copy()
         self.commands = cmds
 
@@ -146,6 +187,7 @@ class LammpsEngine:
             self._lmp.commands_list([f"fix fB magnets efield {B[0]:.17g} {B[1]:.17g} {B[2]:.17g}",
                                      "fix_modify fB energy yes"])
             self._B = np.asarray(spec.B, float).copy()
+            self._fresh = True  # a new fix needs a full setup
 
     def evaluate(self, positions, dipoles):
         spec = spec_from_terms(self.terms)
@@ -170,14 +212,15 @@ class LammpsEngine:
             x[k] = np.asarray(p) / cm
             mu[k, :3] = np.asarray(m) / emu
         mu[:, 3] = np.linalg.norm(mu[:, :3], axis=1)
-        # a neighbour list is valid until some atom moved half the skin; bonds never need one
-        full = self._ref is None or np.abs(pos - self._ref).max(initial=0.0) > 0.5 * self._skin
+        # After the first full setup, one step without any integrator: positions stay put,
+        # LAMMPS rebuilds neighbour lists only when an atom moved half the skin, and the
+        # new step number makes every compute evaluate afresh. ("run 0 pre no" would
+        # recompute nothing.)
         self.n_calls += 1
-        L.command(f"reset_timestep {self.n_calls}")  # computes are re-evaluated on a new step only
-        L.command("run 0 post no" if full else "run 0 pre no post no")
-        if full:
-            self._ref = pos.copy()
+        L.command("run 0 post no" if self._fresh else "run 1 pre no post no")
+        if self._fresh:
             self.n_setups += 1
+            self._fresh = False
         f = L.numpy.extract_atom("f")
         tq = L.numpy.extract_atom("torque")
         forces = np.zeros((n, 2))
@@ -211,21 +254,25 @@ class LammpsEngine:
         from lammps import LMP_STYLE_LOCAL, LMP_TYPE_VECTOR
         F = L.numpy.extract_compute(ident, LMP_STYLE_LOCAL, LMP_TYPE_VECTOR)
         if F is None or len(F) == 0:
-            return 0.0
-        # the pairs' stiffness: every touching pair's sets come from its atoms' types
+            F = np.zeros(0)
         if len(set(c.kmat[c.kmat > 0].tolist())) != 1:
             raise ParameterError(f"{c.name}: the LAMMPS contact energy needs one stiffness for all "
                                  "set pairs; forces are exact either way")
         k = float(c.kmat[c.kmat > 0][0]) / units.factor("dyn/cm")
-        return float((np.asarray(F) ** 2).sum() / (2.0 * k))
+        F = np.asarray(F)
+        touching = F[F > 0]
+        self.contact_results = {f"{c.name}_count": int(touching.size),
+                                f"{c.name}_max_overlap": float(touching.max(initial=0.0) / k) * units.factor("cm"),
+                                f"{c.name}_tangential_energy": 0.0}
+        return float((F ** 2).sum() / (2.0 * k))
 
     def _check_cutoff(self, pos, spec):
-        """'All pairs' is a cutoff of 10 x the initial span: rebuild if the magnets spread beyond it."""
+        """'All pairs' is a cutoff of twice the initial span: rebuild if the magnets spread beyond it."""
         mags = self.model.magnets
         pts = [np.column_stack([pos[mags], np.zeros(len(mags))])] + [p[None] for p, _ in spec.sources]
         pts = np.vstack(pts) / units.factor("cm")
-        if len(pts) > 1 and np.ptp(pts, axis=0).sum() > 0.5 * self._big:
-            self._big = 4.0 * float(np.ptp(pts, axis=0).sum())
+        if len(pts) > 1 and np.ptp(pts, axis=0).sum() > 0.9 * self._big:
+            self._big = 2.0 * float(np.ptp(pts, axis=0).sum())
             self._build(spec)
 
 
@@ -252,7 +299,9 @@ class _LammpsTerm(Term):
         return energies.get(self.name, 0.0)
 
     def results(self):
-        return self.term.results() if hasattr(self.term, "results") else {}
+        # the wrapped term never ran: only what LAMMPS measured is reported
+        return dict(getattr(self.engine, "contact_results", {})) if self.name == getattr(
+            self.engine.spec.contact, "name", None) else {}
 
     def state_key(self):
         return self.term.state_key()

@@ -100,12 +100,14 @@ def _cm(x):
     return np.asarray(x, float) / units.factor("cm")
 
 
-def setup_commands(model, spec: LammpsSpec, data_file, big_cutoff_cm):
+def setup_commands(model, spec: LammpsSpec, data_file, big_cutoff_cm, contact_energy=True):
     """Commands from ``units`` to the computes: everything but time integration.
 
     Returns (commands, energy) where energy maps each term name to a list of
     where its energy is read: ("thermo", "ebond"), ("compute", id) of a
     ``compute pair``, ("fix", id) or ("contact", id) of a ``compute pair/local force``.
+    The contact energy needs ``pair/local``, which LAMMPS refuses once a dipole
+    style (no ``single()``) is in the hybrid: contact_energy=False leaves it out.
     """
     f = ".17g"
     c = spec.contact
@@ -157,17 +159,25 @@ def setup_commands(model, spec: LammpsSpec, data_file, big_cutoff_cm):
             cmds += [f"pair_coeff {types} {label} {args}" for types, args in coeffs]
             if kind == "compute":
                 cmds.append(f"compute e{i} all pair {label}")
-            else:
+            elif contact_energy:
                 cmds.append(f"compute e{i} contact pair/local force")
+            else:
+                continue
             energy.setdefault(term, []).append((kind, f"e{i}"))
     else:
         cmds.append("pair_style none")
     # only bonded (1-2) pairs are excluded: contact between second neighbours is real
     cmds.append("special_bonds lj/coul 0.0 1.0 1.0")
-    cmds += [f"neighbor {neighbor_skin_cm(spec):{f}} multi", "neigh_modify every 1 delay 0 check yes",
+    # per-type neighbour collections: the long dipole cutoff must not size the bins and
+    # ghost shells of the thousands of atoms that only have short-range partners
+    cmds += [f"neighbor {neighbor_skin_cm(spec):{f}} multi", "comm_modify mode multi",
+             "neigh_modify every 1 delay 0 check yes",
              "neigh_modify exclude type 6 6"]
     if c is not None:
         cmds += ["comm_modify vel yes", "neigh_modify exclude molecule/intra rigid"]
+    # bonds reach across processors: ghosts must cover the longest bond (x 1.5 for stretch)
+    lmax = float(_cm(np.max(model.bond_r0, initial=0.0)))
+    cmds.append(f"comm_modify cutoff/multi * {max(1.5 * lmax, 0.1):{f}}")
     if spec.field:
         B = np.asarray(spec.B) / units.factor("G")
         cmds += [f"fix fB magnets efield {B[0]:{f}} {B[1]:{f}} {B[2]:{f}}", "fix_modify fB energy yes"]
@@ -230,7 +240,8 @@ def write_lammps_input(model, directory, terms=("springs", "dipoles"), field=Non
     directory.mkdir(parents=True, exist_ok=True)
     data = write_lammps_data(model, directory / f"{name}.lam", rigid_ids=True,
                              box=deck_box(model, spec))
-    cmds, _ = setup_commands(model, spec, data.name, big_cutoff(model, spec))
+    cmds, _ = setup_commands(model, spec, data.name, big_cutoff(model, spec),
+                             contact_energy=not (spec.dipoles or spec.sources))
     body = [f"# magase deck for {model!r}", "# units cgs: cm, g, s, dyn, erg, G; run with: lmp -in "
             f"in.{name}"] + cmds
     body += ["run 0"] if md is None else md_commands(model, spec, **md)
@@ -256,6 +267,6 @@ def deck_box(model, spec, pad_cm=0.5):
 
 
 def big_cutoff(model, spec):
-    """A dipole cutoff (cm) beyond every pair, for "all pairs": 10 x the span of atoms and sources."""
+    """A dipole cutoff (cm) beyond every pair, for "all pairs": twice the span of atoms and sources."""
     box = deck_box(model, spec)
-    return 10.0 * float(np.linalg.norm(box[:, 1] - box[:, 0]))
+    return 2.0 * float(np.linalg.norm(box[:, 1] - box[:, 0]))

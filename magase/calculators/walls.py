@@ -89,6 +89,12 @@ def select_atoms(model, atoms, label) -> np.ndarray:
     return out
 
 
+def check_size(positions, n, name):
+    """The numba kernels do not bounds-check: refuse positions of another system."""
+    if positions.shape[0] != n:
+        raise ParameterError(f"{name}: got positions of {positions.shape[0]} atoms; it was bound to {n}")
+
+
 def unit_vector(v, what):
     d = np.asarray(v, float).reshape(-1)
     if d.size != 2 or not np.isfinite(d).all() or np.hypot(*d) == 0:
@@ -173,8 +179,10 @@ class FlatWall(Term):
 
     def bind(self, model):
         self.idx = select_atoms(model, self.atoms, f"{self.name}: atoms")
+        self.n_atoms = len(model.positions)
 
     def compute(self, state):
+        check_size(state.positions, self.n_atoms, self.name)
         e, reaction, count = type(self)._kernel(state.positions, self.idx, np.asarray(self.position, float),
                                                 self.normal, self.strength, self.cutoff, state.forces)
         self._results = {f"{self.name}_reaction": reaction, f"{self.name}_position": np.array(self.position, float),
