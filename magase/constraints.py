@@ -52,6 +52,39 @@ def _parse_dof(dof, name):
     return 1, d / n, int(rot)
 
 
+class FixPlanar(FixConstraint):
+    """Keep every atom in its plane z = const: no z motion, no z force or momentum.
+
+    ASE's FixedPlane does the same for listed atoms, but its copy() round-trips
+    the index list through todict, which dominates a step for 1e4+ atoms;
+    this one holds no per-atom data.
+    """
+
+    def adjust_positions(self, atoms, new):
+        new[:, 2] = atoms.positions[:, 2]
+
+    def adjust_forces(self, atoms, forces):
+        forces[:, 2] = 0.0
+
+    def adjust_momenta(self, atoms, momenta):
+        momenta[:, 2] = 0.0
+
+    def get_removed_dof(self, atoms):
+        return len(atoms)
+
+    def index_shuffle(self, atoms, ind):
+        pass
+
+    def copy(self):
+        return FixPlanar()
+
+    def todict(self):
+        return {"name": "FixPlanar", "kwargs": {}}
+
+    def __repr__(self):
+        return "FixPlanar()"
+
+
 class FixRigid(FixConstraint):
     """Planar rigid bodies (see module docstring).
 
@@ -143,9 +176,10 @@ class FixRigid(FixConstraint):
         self.adjust_forces(atoms, momenta)
 
     def get_removed_dof(self, atoms):
+        # z of body atoms is counted by FixPlanar; here only the in-plane rigid links
         counts = np.diff(self.bodies.starts)
-        kept = np.where(self.tmask == 2, 2, self.tmask) + self.rmask
-        return int((3 * counts - kept).sum())
+        kept = self.tmask + self.rmask
+        return int((2 * counts - kept).sum())
 
     def index_shuffle(self, atoms, ind):
         new, alive = self.bodies.subset(ind)

@@ -201,9 +201,8 @@ class Model:
         Symbols only help viewers: H elastic, C rigid, Fe magnet sites.
         """
         from ase import Atoms
-        from ase.constraints import FixedPlane
 
-        from .constraints import FixRigid
+        from .constraints import FixPlanar, FixRigid
 
         n = self.n_atoms
         numbers = np.where(self.body < 0, 1, 6)
@@ -218,10 +217,7 @@ class Model:
         atoms.new_array("boundary", self.boundary.astype(np.int64))
         atoms.new_array("radius", self.radius.copy())
         atoms.new_array("part", self.part.astype(np.int64))
-        cons = []
-        free = np.flatnonzero(self.body < 0)
-        if len(free):
-            cons.append(FixedPlane(free, (0, 0, 1)))
+        cons = [FixPlanar()]
         if self.body.max(initial=-1) >= 0:
             dof = {self.body_index(k): v for k, v in self.body_dof.items()}
             cons.append(FixRigid(self.body, self.positions, self.masses, dof=dof, names=self.body_names))

@@ -174,7 +174,7 @@ class RigidBodies:
 
     def poses(self, positions):
         """(centroids (K, 2) mm, angles (K,) rad) of the bodies in ``positions``."""
-        pos = np.ascontiguousarray(np.asarray(positions, float)[:, :2])
+        pos = np.asarray(positions, float)  # (N, 2) or (N, 3): the kernels read columns 0 and 1
         return _poses(pos, self.order, self.starts, self.ref, self.w)
 
     def place(self, out, centroids, angles):

@@ -236,7 +236,9 @@ def test_normal_damping_dissipates():
     _, ke0, ke1, _ = _collide(0.0)
     assert ke1 == pytest.approx(ke0, rel=1e-3)  # no damping: elastic
     v, ke0, ke1, mass = _collide(0.0, damping=20.0)
-    assert 0.3 * ke0 < ke1 < 0.8 * ke0  # restitution^2 = 0.64 at 7 % of critical damping
+    # 7 % of critical damping: restitution^2 = exp(-2 pi z / sqrt(1 - z^2)) = 0.64 for a linear
+    # damper; the never-attractive normal force ends the contact a little early (0.656)
+    assert 0.62 < ke1 / ke0 < 0.70
     assert np.abs((mass[:, None] * v).sum(0)).max() < 1e-12  # momentum is still conserved
 
 
@@ -244,7 +246,7 @@ def test_friction_dissipates_tangential_motion():
     v_free, ke0, ke_free, _ = _collide(0.6)
     v, ke0, ke1, mass = _collide(0.6, tangential_stiffness=10.0, friction=0.5)
     assert ke_free == pytest.approx(ke0, rel=1e-3)
-    assert ke1 < 0.99 * ke0
+    assert ke1 < 0.9 * ke0
     assert np.abs((mass[:, None] * v).sum(0)).max() < 1e-12
     # friction turned the pair: the y velocities differ from the frictionless bounce
     assert abs(v[0, 1] - v_free[0, 1]) > 1e-3
@@ -321,7 +323,7 @@ def test_bad_inputs_raise_named_errors():
 
 
 # ---------------------------------------------------------------- with the core model
-def _two_frames(side=5.0, hole=1.6, gap=0.8, magnet_d=1.2, lc=0.7):
+def _two_frames(side=5.0, hole=1.6, gap=1.2, magnet_d=1.2, lc=0.7):
     """Two soft square frames (a hole each, a disk magnet each) side by side along x."""
     gmsh = pytest.importorskip("gmsh")
     from magase import Mesh
@@ -381,7 +383,7 @@ def test_two_frames_attract_and_rest_in_contact():
     assert LBFGS(atoms, maxstep=0.05, alpha=10.0, logfile=None).run(fmax=1e-5, steps=1000)
     pos = atoms.positions[:, :2]
     gap = pos[side["ela2"], 0].min() - pos[side["ela1"], 0].max()
-    assert gap < gap0 - 0.2  # the magnets pulled the frames together ...
+    assert gap < gap0 - 0.4  # the magnets pulled the frames together ...
     res = atoms.calc.results
     assert res["contact_count"] >= 2 and res["term_energies"]["contact"] > 0  # ... into contact
     assert res["contact_max_overlap"] < 0.01 * model.radius.max()
@@ -395,6 +397,6 @@ def test_two_frames_attract_and_rest_in_contact():
         mine = side[me][model.boundary[side[me]]]
         tris = model.triangles[np.isin(model.triangles, side[other]).all(1)]
         assert len(tris) > 50 and not _inside(pos[mine], pos, tris).any()
-        # the detector does see a node pushed 0.3 mm into the other frame
-        shifted = pos[mine] + (0.3 if me == "ela1" else -0.3) * np.array([1.0, 0.0])
+        # the detector does see nodes pushed 0.2 mm into the other frame
+        shifted = pos[mine] + (gap + 0.2) * np.array([1.0 if me == "ela1" else -1.0, 0.0])
         assert _inside(shifted, pos, tris).any()

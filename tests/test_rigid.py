@@ -109,7 +109,7 @@ def test_restricted_and_fixed_bodies(block_mesh):
     assert np.allclose(c1[0], c0[0], atol=1e-12) and th1[0] == pytest.approx(th0[0], abs=1e-12)
     assert c1[1, 1] == pytest.approx(c0[1, 1], abs=1e-12) and th1[1] == pytest.approx(th0[1], abs=1e-12)
     assert abs(c1[1, 0] - c0[1, 0]) > 1e-4  # it did move along x
-    assert fix.get_removed_dof(atoms) == 3 * len(fix.bodies.order) - 1
+    assert fix.get_removed_dof(atoms) == 2 * len(fix.bodies.order) - 1
 
 
 def test_orientation_edit_is_never_stale(block_mesh):

@@ -44,28 +44,29 @@ from .walls import check_positive, check_size, select_atoms
 
 
 @numba.njit(cache=True)
-def hooke_contact(pos, idx, rad, setid, kmat, pairs, forces):
-    """Conservative Hookean contact over candidate ``pairs``; adds into ``forces`` (N, 2).
+def hooke_contact(pos, atoms, reach, stiff, forces):
+    """Conservative Hookean contact; adds into ``forces`` (N, 2).
 
-    Returns (energy mJ, number of touching pairs, largest overlap mm).
+    atoms (P, 2): atom indices of each candidate pair; reach (P,) = r_a + r_b
+    (mm); stiff (P,) k (N/mm). Per-pair tables, built once per list rebuild,
+    spare the hot loop three indirections. Returns (energy mJ, number of
+    touching pairs, largest overlap mm).
     """
     e = 0.0
     count = 0
     worst = 0.0
-    for p in range(pairs.shape[0]):
-        a = pairs[p, 0]
-        b = pairs[p, 1]
-        i = idx[a]
-        j = idx[b]
+    for p in range(atoms.shape[0]):
+        i = atoms[p, 0]
+        j = atoms[p, 1]
         dx = pos[i, 0] - pos[j, 0]
         dy = pos[i, 1] - pos[j, 1]
-        s = rad[a] + rad[b]
+        s = reach[p]
         d2 = dx * dx + dy * dy
         if d2 >= s * s or d2 == 0.0:  # coincident nodes: no direction to push along
             continue
         d = np.sqrt(d2)
         delta = s - d
-        k = kmat[setid[a], setid[b]]
+        k = stiff[p]
         e += 0.5 * k * delta * delta
         f = k * delta / d
         forces[i, 0] += f * dx
@@ -83,9 +84,10 @@ def granular_contact(pos, vel, has_vel, xprev, has_prev, idx, rad, setid, kmat, 
     """Hookean contact with normal damping and Coulomb friction with history.
 
     vel (N, 2) mm/ms (ignored unless has_vel); xprev (M, 2) node positions at
-    the previous evaluation (ignored unless has_prev); hist (P,) tangential
-    stretch per pair (mm), updated in place. Returns (elastic normal energy mJ,
-    touching pairs, largest overlap mm, stored tangential energy mJ).
+    the previous evaluation (ignored unless has_prev), overwritten with the
+    current ones; hist (P,) tangential stretch per pair (mm), updated in place.
+    Returns (elastic normal energy mJ, touching pairs, largest overlap mm,
+    stored tangential energy mJ).
     """
     e = 0.0
     et = 0.0
@@ -141,6 +143,9 @@ def granular_contact(pos, vel, has_vel, xprev, has_prev, idx, rad, setid, kmat, 
         forces[j, 1] -= fy
         count += 1
         worst = max(worst, delta)
+    for a in range(idx.size):
+        xprev[a, 0] = pos[idx[a], 0]
+        xprev[a, 1] = pos[idx[a], 1]
     return e, count, worst, et
 
 
@@ -269,7 +274,9 @@ class Contact(Term):
         """Forget all tangential springs (start of a new MD run)."""
         self._hist = np.zeros(len(self.nlist.pairs))
         self._hist_pairs = self.nlist.pairs
-        self._xprev = None
+        self._xprev = np.zeros((self.idx.size, 2))
+        self._table_pairs = None
+        self._has_prev = False
 
     # ------------------------------------------------------------ evaluation
     def compute(self, state):
@@ -278,7 +285,11 @@ class Contact(Term):
         rebuilt = self.nlist.update(pos)
         pairs = self.nlist.pairs
         if not self.dissipative:
-            e, count, worst = hooke_contact(pos, self.idx, self.rad, self.setid, self.kmat, pairs, state.forces)
+            if rebuilt or self._table_pairs is not pairs:
+                self._table = (np.ascontiguousarray(self.idx[pairs]), self.rad[pairs].sum(1),
+                               self.kmat[self.setid[pairs[:, 0]], self.setid[pairs[:, 1]]])
+                self._table_pairs = pairs
+            e, count, worst = hooke_contact(pos, *self._table, state.forces)
             et = 0.0
         else:
             if rebuilt or self._hist_pairs is not pairs:
@@ -289,13 +300,11 @@ class Contact(Term):
                 self._hist_pairs = pairs
             vel = state.velocities
             has_vel = vel is not None
-            prev = self._xprev
             e, count, worst, et = granular_contact(
-                pos, vel if has_vel else np.zeros((1, 2)), has_vel,
-                prev if prev is not None else np.zeros((1, 2)), prev is not None,
+                pos, vel if has_vel else self._xprev, has_vel, self._xprev, self._has_prev,
                 self.idx, self.rad, self.setid, self.kmat, self.mass, pairs, self._hist,
                 self.gamma_n, self.kt, self.gamma_t, self.mu, state.forces)
-            self._xprev = pos[self.idx]
+            self._has_prev = True
         if not np.isfinite(e):
             bad = self.idx[~np.isfinite(pos[self.idx]).all(1)]
             where = f"atom {bad[0]} at {pos[bad[0]]}" if bad.size else "a contact force"

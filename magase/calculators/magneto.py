@@ -22,7 +22,7 @@ Results: ``energy``, ``free_energy``, ``forces`` (N, 3) in N, and
 from __future__ import annotations
 
 import numpy as np
-from ase.calculators.calculator import Calculator, all_changes
+from ase.calculators.calculator import Calculator, PropertyNotImplementedError, all_changes
 
 from ..errors import NonFiniteError, ParameterError
 from ..rigid import RigidBodies
@@ -84,7 +84,6 @@ class MagnetoMechanical(Calculator):
             t.bind(model)
         self.bodies = RigidBodies(model.body, model.positions, model.masses)
         self.time = 0.0
-        self._keys = None
 
     # ------------------------------------------------------------ terms
     def term(self, name) -> Term:
@@ -97,20 +96,58 @@ class MagnetoMechanical(Calculator):
         return [t.state_key() for t in self.terms] + [self.time]
 
     # ------------------------------------------------------------ ASE
+    # ASE's default cache copies the whole Atoms twice per evaluation and
+    # compares arrays with isclose; for 1e4-1e5 atoms that costs more than
+    # the physics. The cache here is a snapshot of exactly what the result
+    # depends on: positions, moments and their angles, the atom count, and
+    # the terms' own parameters, compared exactly.
+    def _snapshot(self, atoms):
+        return (len(atoms), atoms.positions.copy(),
+                None if "dipole" not in atoms.arrays else atoms.arrays["dipole"].copy(),
+                None if "dipole_angle" not in atoms.arrays else atoms.arrays["dipole_angle"].copy(),
+                self._term_keys())
+
     def check_state(self, atoms, tol=1e-15):
-        changes = super().check_state(atoms, tol)
-        if self.atoms is not None:
-            for name in ("dipole", "dipole_angle"):
-                x, y = self.atoms.arrays.get(name), atoms.arrays.get(name)
-                if (x is None) != (y is None) or (x is not None and not np.array_equal(x, y)):
-                    changes.append(name)
-        if self._keys is not None and not _same(self._keys, self._term_keys()):
+        snap = getattr(self, "_snap", None)
+        if snap is None:
+            return list(all_changes)
+        changes = []
+        if len(atoms) != snap[0]:
+            return list(all_changes)
+        if not np.array_equal(atoms.positions, snap[1]):
+            changes.append("positions")
+        for k, name in ((2, "dipole"), (3, "dipole_angle")):
+            x = atoms.arrays.get(name)
+            if (x is None) != (snap[k] is None) or (x is not None and not np.array_equal(x, snap[k])):
+                changes.append(name)
+        if not _same(snap[4], self._term_keys()):
             changes.append("terms")
         return changes
 
-    def current_dipoles(self, atoms):
-        """Moments (N, 3) in A m^2 of ``atoms``, rotated with their bodies; and their body angles (N,)."""
-        _, th = self.bodies.poses(atoms.positions)
+    def get_property(self, name, atoms=None, allow_calculation=True):
+        if name not in self.implemented_properties:
+            raise PropertyNotImplementedError(f"{name} property not implemented")
+        if atoms is None:
+            atoms = self.atoms
+            if atoms is None:
+                raise ValueError("no atoms given and none calculated before")
+        elif self.check_state(atoms):
+            self.results = {}
+        if name not in self.results:
+            if not allow_calculation:
+                return None
+            self.calculate(atoms, [name], all_changes)
+        result = self.results[name]
+        return result.copy() if isinstance(result, np.ndarray) else result
+
+    def reset(self):
+        super().reset()
+        self._snap = None
+
+    def current_dipoles(self, atoms, check=True, pos2d=None):
+        """Moments (N, 3) in A m^2 of ``atoms``, turned with their bodies; body angle per atom (N,);
+        indices of the magnets."""
+        _, th = self.bodies.poses(atoms.positions if pos2d is None else pos2d)
         ang = self.bodies.atom_angles(th)
         mu = atoms.arrays.get("dipole")
         if mu is None:  # atoms made elsewhere: moments of the model at rest (angle 0)
@@ -120,16 +157,16 @@ class MagnetoMechanical(Calculator):
         mu = np.array(mu, dtype=float)
         members = self.bodies.order
         rows = members[np.any(mu[members] != 0.0, axis=1)]
-        loose = np.flatnonzero(np.any(mu != 0.0, axis=1) & (self.bodies.body < 0)) if len(mu) else []
-        if len(loose):
-            raise ParameterError(f"atom {loose[0]} carries a dipole {mu[loose[0]].tolist()} A m^2 "
-                                 "but belongs to no rigid body; a magnet must be a rigid body")
+        if check:
+            loose = np.flatnonzero(np.any(mu != 0.0, axis=1) & (self.bodies.body < 0))
+            if len(loose):
+                raise ParameterError(f"atom {loose[0]} carries a dipole {mu[loose[0]].tolist()} A m^2 "
+                                     "but belongs to no rigid body; a magnet must be a rigid body")
         if len(rows):
             mu[rows] = _rotate(mu[rows], ang[rows] - synced[rows])
         return mu, ang, rows
 
     def calculate(self, atoms=None, properties=("energy",), system_changes=all_changes):
-        super().calculate(atoms, properties, system_changes)
         atoms = self.atoms if atoms is None else atoms
         n = len(atoms)
         if n != self.model.n_atoms:
@@ -139,7 +176,11 @@ class MagnetoMechanical(Calculator):
             bad = int(np.flatnonzero(~np.isfinite(pos3).all(1))[0])
             raise NonFiniteError(f"atom {bad} has non-finite position {pos3[bad].tolist()}")
         pos = np.ascontiguousarray(pos3[:, :2])
-        mu, ang, magnets = self.current_dipoles(atoms)
+        snap = getattr(self, "_snap", None)
+        dip = atoms.arrays.get("dipole")
+        # the O(N) search for misplaced dipoles only when the moments changed
+        check = snap is None or dip is None or snap[2] is None or not np.array_equal(dip, snap[2])
+        mu, ang, magnets = self.current_dipoles(atoms, check=check, pos2d=pos)
         vel = None
         if any(t.needs_velocities for t in self.terms) and atoms.has("momenta"):
             vel = np.ascontiguousarray(atoms.get_velocities()[:, :2])
@@ -162,15 +203,21 @@ class MagnetoMechanical(Calculator):
             raise NonFiniteError(f"non-finite result: energy terms {bad}, "
                                  f"first atom with non-finite force {atom[:1].tolist()}")
         torques = np.zeros((n, 3))
-        torques[:, 2] = state.torques
+        torques[magnets, 2] = state.torques[magnets]
         self.results = {"energy": energy, "free_energy": energy, "forces": forces,
                         "term_energies": energies, "torques": torques, "body_torques": tau_body,
                         **extra}
         # keep the arrays in step with the bodies, for trajectories and viewers
-        for a in (atoms, self.atoms):
-            a.arrays["dipole"] = mu.copy()
-            a.arrays["dipole_angle"] = ang.copy()
-        self._keys = self._term_keys()
+        if dip is None or dip.shape != mu.shape:
+            atoms.arrays["dipole"] = mu.copy()
+        else:
+            dip[magnets] = mu[magnets]
+        if "dipole_angle" in atoms.arrays:
+            atoms.arrays["dipole_angle"][self.bodies.order] = ang[self.bodies.order]
+        else:
+            atoms.arrays["dipole_angle"] = ang.copy()
+        self.atoms = atoms  # for get_property(name) without atoms; the cache is the snapshot
+        self._snap = self._snapshot(atoms)
 
     # ------------------------------------------------------------ conveniences
     def get_term_energies(self, atoms=None):
