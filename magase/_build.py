@@ -44,13 +44,7 @@ def build_model(cls, mesh, materials, springs="regular", keep_interior=False):
     thick = np.array([table[g][1].thickness for g in gid])
     dens = np.array([table[g][1].density for g in gid])
 
-    # rigid bodies, in order of first appearance among the materials
-    body_names = []
-    for _, (_, m) in sorted(table.items()):
-        if m.kind != "elastic" and m.body not in body_names:
-            body_names.append(m.body)
-    tri_body = np.array([-1 if is_el[t] else body_names.index(table[gid[t]][1].body) for t in range(T)],
-                        dtype=np.int64)
+    tri_body, body_names = _rigid_bodies(mesh, table, is_el)
     node_body = np.full(P, -1, np.int64)
     rt = np.flatnonzero(tri_body >= 0)
     for k in range(3):
@@ -78,16 +72,15 @@ def build_model(cls, mesh, materials, springs="regular", keep_interior=False):
     for g, (name, m) in sorted(table.items()):
         if m.kind != "magnet":
             continue
-        ts = np.flatnonzero(gid == g)
-        if len(ts) == 0:
-            continue
-        area = mesh.areas[ts].sum()
-        cent = (mesh.areas[ts, None] * mesh.points[tri[ts]].mean(1)).sum(0) / area
         d = np.asarray(m.direction, float).reshape(-1)
         if d.shape != (3,) or not np.isfinite(d).all() or np.linalg.norm(d) == 0:
             raise ModelError(f"magnet {name!r}: direction {m.direction!r} must be a nonzero 3-vector")
-        mom = magnet_moment(m, area, name) * d / np.linalg.norm(d)
-        sites.append((cent, body_names.index(m.body), mom, g))
+        for b in np.unique(tri_body[gid == g]):  # one site per separate magnet of the group
+            ts = np.flatnonzero((gid == g) & (tri_body == b))
+            area = mesh.areas[ts].sum()
+            cent = (mesh.areas[ts, None] * mesh.points[tri[ts]].mean(1)).sum(0) / area
+            mom = magnet_moment(m, area, name) * d / np.linalg.norm(d)
+            sites.append((cent, int(b), mom, g))
 
     old = np.flatnonzero(keep)
     new_index = np.full(P, -1, np.int64)
@@ -153,6 +146,55 @@ def build_model(cls, mesh, materials, springs="regular", keep_interior=False):
                 part_names={g: n for g, (n, _) in table.items()}, materials={n: m for n, m in table.values()},
                 info={"mesh": mesh.source, "springs": springs, "keep_interior": bool(keep_interior)})
     return model
+
+
+def _rigid_bodies(mesh, table, is_el):
+    """Body index of each triangle (-1 elastic) and the body names.
+
+    Rigid triangles with the same body name form one body per connected piece:
+    a group that holds nine separate magnets gives nine bodies, named
+    ``name#1`` ... ``name#9`` by centroid (y, then x). Pieces that touch (a
+    magnet in its case) share a body.
+    """
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    tri, gid = mesh.triangles, mesh.tri_group
+    rt = np.flatnonzero(~is_el)
+    names = []
+    for _, (_, m) in sorted(table.items()):
+        if m.kind != "elastic" and m.body not in names:
+            names.append(m.body)
+    tri_name = np.full(len(tri), -1, np.int64)
+    for t in rt:
+        tri_name[t] = names.index(table[gid[t]][1].body)
+    tri_body = np.full(len(tri), -1, np.int64)
+    body_names = []
+    if len(rt) == 0:
+        return tri_body, body_names
+    P = len(mesh.points)
+    for k, name in enumerate(names):
+        ts = rt[tri_name[rt] == k]
+        t = tri[ts]
+        g = coo_matrix((np.ones(2 * len(ts)), (np.r_[t[:, 0], t[:, 1]], np.r_[t[:, 1], t[:, 2]])),
+                       shape=(P, P))
+        _, lab = connected_components(g, directed=False)
+        comp = lab[t[:, 0]]
+        pieces = np.unique(comp)
+        if len(pieces) == 1:
+            tri_body[ts] = len(body_names)
+            body_names.append(name)
+            continue
+        cents = []
+        for c in pieces:
+            sel = comp == c
+            a = mesh.areas[ts[sel]]
+            cent = (a[:, None] * mesh.points[t[sel]].mean(1)).sum(0) / a.sum()
+            cents.append((round(cent[1], 6), round(cent[0], 6), c))
+        for j, (_, _, c) in enumerate(sorted(cents), start=1):
+            tri_body[ts[comp == c]] = len(body_names)
+            body_names.append(f"{name}#{j}")
+    return tri_body, body_names
 
 
 def _rigid_masses(masses, pos, body, node_mass, node_body, points, keep, n_mesh, K):

@@ -178,5 +178,6 @@ class Grip:
         return -(f - self._along(f, m)).sum(axis=0)
 
     def __repr__(self):
-        mode = "fixed" if self.direction is None else f"line {self.direction.tolist()}" + (" rigid" if self.rigid else "")
+        mode = "fixed" if self.direction is None else f"line {self.direction.tolist()}"
+        mode += " rigid" if self.rigid else ""
         return f"Grip({self.name!r}, {self.index.size} atoms, {mode}, displacement={self.displacement.tolist()})"

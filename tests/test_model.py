@@ -195,3 +195,19 @@ def test_dipole_on_an_elastic_atom_is_refused(block_model):
     atoms.arrays["dipole"][el] = [0.0, 0.1, 0.0]
     with pytest.raises(ParameterError, match=f"atom {el}"):
         atoms.get_potential_energy()
+
+
+def test_a_group_of_separate_magnets_gives_one_body_and_one_dipole_each(block_mesh):
+    """Both disks in one group 'M', both cases in one group 'C', all one body name: two bodies."""
+    m = block_mesh
+    tg = m.tri_group.copy()
+    tg[np.isin(tg, [m.groups["M1"], m.groups["M2"]])] = 10
+    tg[np.isin(tg, [m.groups["C1"], m.groups["C2"]])] = 11
+    mesh = Mesh.from_arrays(m.points, m.triangles, tg, {"ela": m.groups["ela"], "M": 10, "C": 11})
+    model = Model.from_mesh(mesh, {"ela": Elastic(3.0, 1.5), "C": Rigid("end", 1.5),
+                                   "M": Magnet("end", 1.5, moment=5e-3)})
+    assert model.body_names == ["end#1", "end#2"] or sorted(model.body_names) == ["end#1", "end#2"]
+    assert len(model.magnets) == 2
+    assert sorted(model.body[model.magnets].tolist()) == [0, 1]
+    # numbered by centroid: #1 is the left one here (same y, smaller x)
+    assert model.positions[model.magnets][np.argsort(model.body[model.magnets])][0, 0] < 0

@@ -282,7 +282,6 @@ class _LammpsTerm(Term):
     def __init__(self, engine, term, carries_forces):
         self.engine, self.term, self.carries = engine, term, carries_forces
         self.name = term.name
-        self._cache = None
 
     def compute(self, state):
         key = id(state)

@@ -226,8 +226,11 @@ class MagnetoMechanical(Calculator):
         return dict(self.results["term_energies"])
 
     def set_time(self, t_ms):
-        """Time (ms) handed to terms that move on a prescribed path."""
+        """Time (ms): moves every term on a prescribed path (walls, indenters) to it."""
         self.time = float(t_ms)
+        for t in self.terms:
+            if hasattr(t, "set_time"):
+                t.set_time(self.time)
 
 
 def _same(a, b):
