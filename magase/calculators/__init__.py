@@ -4,6 +4,7 @@ from .contact import Contact
 from .dipoles import Dipoles
 from .fields import CallableField, DipoleSource, ExternalField, FieldSum, UniformField
 from .indenter import CylindricalIndenter
+from .lammps import LammpsCalculator, write_lammps_input  # imports lammps only when used
 from .magneto import MagnetoMechanical
 from .neighbors import VerletList
 from .springs import Springs
@@ -11,4 +12,4 @@ from .walls import HarmonicWall, SoftWall
 
 __all__ = ["State", "Term", "Springs", "Dipoles", "ExternalField", "UniformField", "DipoleSource",
            "FieldSum", "CallableField", "MagnetoMechanical", "Contact", "HarmonicWall", "SoftWall",
-           "CylindricalIndenter", "VerletList"]
+           "CylindricalIndenter", "VerletList", "LammpsCalculator", "write_lammps_input"]
