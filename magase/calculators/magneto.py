@@ -26,6 +26,7 @@ from ase.calculators.calculator import Calculator, PropertyNotImplementedError, 
 
 from ..errors import NonFiniteError, ParameterError
 from ..rigid import RigidBodies
+from ._fast import copy_xy, first_loose_dipole, moment_rows, same_array, to_xyz
 from .base import State, Term
 from .dipoles import Dipoles
 from .fields import ExternalField
@@ -114,11 +115,10 @@ class MagnetoMechanical(Calculator):
         changes = []
         if len(atoms) != snap[0]:
             return list(all_changes)
-        if not np.array_equal(atoms.positions, snap[1]):
+        if not same_array(atoms.positions, snap[1]):
             changes.append("positions")
         for k, name in ((2, "dipole"), (3, "dipole_angle")):
-            x = atoms.arrays.get(name)
-            if (x is None) != (snap[k] is None) or (x is not None and not np.array_equal(x, snap[k])):
+            if not same_array(atoms.arrays.get(name), snap[k]):
                 changes.append(name)
         if not _same(snap[4], self._term_keys()):
             changes.append("terms")
@@ -153,14 +153,15 @@ class MagnetoMechanical(Calculator):
         if mu is None:  # atoms made elsewhere: moments of the model at rest (angle 0)
             mu, synced = self.model.dipole, np.zeros(len(atoms))
         else:
-            synced = atoms.arrays.get("dipole_angle", np.zeros(len(atoms)))
+            synced = atoms.arrays.get("dipole_angle")
+            if synced is None:
+                synced = np.zeros(len(atoms))
         mu = np.array(mu, dtype=float)
-        members = self.bodies.order
-        rows = members[np.any(mu[members] != 0.0, axis=1)]
+        rows = moment_rows(mu, self.bodies.order)
         if check:
-            loose = np.flatnonzero(np.any(mu != 0.0, axis=1) & (self.bodies.body < 0))
-            if len(loose):
-                raise ParameterError(f"atom {loose[0]} carries a dipole {mu[loose[0]].tolist()} A m^2 "
+            loose = first_loose_dipole(mu, self.bodies.body)
+            if loose >= 0:
+                raise ParameterError(f"atom {loose} carries a dipole {mu[loose].tolist()} A m^2 "
                                      "but belongs to no rigid body; a magnet must be a rigid body")
         if len(rows):
             mu[rows] = _rotate(mu[rows], ang[rows] - synced[rows])
@@ -175,11 +176,13 @@ class MagnetoMechanical(Calculator):
         if not np.isfinite(pos3).all():
             bad = int(np.flatnonzero(~np.isfinite(pos3).all(1))[0])
             raise NonFiniteError(f"atom {bad} has non-finite position {pos3[bad].tolist()}")
-        pos = np.ascontiguousarray(pos3[:, :2])
+        pos = np.empty((n, 2))
+        copy_xy(np.ascontiguousarray(pos3), pos)
         snap = getattr(self, "_snap", None)
         dip = atoms.arrays.get("dipole")
         # the O(N) search for misplaced dipoles only when the moments changed
-        check = snap is None or dip is None or snap[2] is None or not np.array_equal(dip, snap[2])
+        check = (snap is None or dip is None or snap[2] is None or not same_array(dip, snap[2])
+                 or not same_array(atoms.arrays.get("dipole_angle"), snap[3]))
         mu, ang, magnets = self.current_dipoles(atoms, check=check, pos2d=pos)
         vel = None
         if any(t.needs_velocities for t in self.terms) and atoms.has("momenta"):
@@ -194,14 +197,13 @@ class MagnetoMechanical(Calculator):
         tau_body = self.bodies.body_torques(state.torques) if self.bodies.n_bodies else np.zeros(0)
         if self.bodies.n_bodies:
             self.bodies.add_torque_forces(state.forces, tau_body, pos)
-        forces = np.zeros((n, 3))
-        forces[:, :2] = state.forces
+        forces = np.empty((n, 3))
+        atom = to_xyz(state.forces, forces)
         energy = float(sum(energies.values()))
-        if not np.isfinite(energy) or not np.isfinite(forces).all():
+        if not np.isfinite(energy) or atom >= 0:
             bad = [k for k, v in energies.items() if not np.isfinite(v)]
-            atom = np.flatnonzero(~np.isfinite(forces).all(1))
             raise NonFiniteError(f"non-finite result: energy terms {bad}, "
-                                 f"first atom with non-finite force {atom[:1].tolist()}")
+                                 f"first atom with non-finite force {atom if atom >= 0 else None}")
         torques = np.zeros((n, 3))
         torques[magnets, 2] = state.torques[magnets]
         self.results = {"energy": energy, "free_energy": energy, "forces": forces,
@@ -217,7 +219,14 @@ class MagnetoMechanical(Calculator):
         else:
             atoms.arrays["dipole_angle"] = ang.copy()
         self.atoms = atoms  # for get_property(name) without atoms; the cache is the snapshot
-        self._snap = self._snapshot(atoms)
+        if check or snap is None or snap[3] is None or "dipole_angle" not in atoms.arrays:
+            self._snap = self._snapshot(atoms)
+        else:  # only positions and the rows this call wrote have changed since the last snapshot
+            np.copyto(snap[1], atoms.positions)
+            snap[2][magnets] = atoms.arrays["dipole"][magnets]
+            order = self.bodies.order
+            snap[3][order] = atoms.arrays["dipole_angle"][order]
+            self._snap = (snap[0], snap[1], snap[2], snap[3], self._term_keys())
 
     # ------------------------------------------------------------ conveniences
     def get_term_energies(self, atoms=None):

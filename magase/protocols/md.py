@@ -1,0 +1,148 @@
+"""Damped molecular dynamics (ASE Langevin at T = 0) with a stability guard and blow-up detection.
+
+Velocity Verlet (and Langevin, which is Verlet with friction) is stable for
+dt < 2 / omega_max. We bound omega_max^2 from above with Gershgorin's
+theorem on the mass-weighted stiffness matrix: for atom i,
+
+    omega_i^2 <= sum_bonds 2k (1/m_i + 1/sqrt(m_i m_j))  (+ contact / wall stiffness / m_i)
+
+(U = k (r - r0)^2 has stiffness 2k; an atom of a rigid body moves with the
+body's whole mass). :func:`stable_timestep` returns 2 / max omega_i;
+:func:`run_md` refuses a timestep above ``safety`` times it, and stops with
+:class:`BlowUpError` when an atom moves more than a fraction of the shortest
+bond in one step or the total energy jumps.
+"""
+from __future__ import annotations
+
+import time
+
+import numpy as np
+from ase.md.langevin import Langevin
+
+from ..errors import MagaseError, NonFiniteError, ParameterError
+from ..optimize import RigidBodyFilter
+from .hessian import spring_terms
+
+
+class UnstableTimestepError(ParameterError):
+    """An MD timestep above the stability limit."""
+
+
+class BlowUpError(MagaseError, FloatingPointError):
+    """MD diverged (displacement or energy jump, non-finite values)."""
+
+
+def _term_stiffness(calc, n):
+    """Per-atom stiffness (N/mm) of contact and harmonic walls, an upper bound."""
+    extra = np.zeros(n)
+    for t in getattr(calc, "terms", []):
+        t = getattr(t, "term", t)
+        kind = type(t).__name__
+        if kind == "Contact":
+            k = t._k_all if t._k_all is not None else max(t._pairs.values())
+            idx = getattr(t, "idx", None)
+            # a boundary node touches at most a few others at once; 4 is generous in 2D
+            extra[idx if idx is not None else slice(None)] += 4.0 * k
+        elif kind == "HarmonicWall":
+            extra[t.idx] += 2.0 * t.strength
+    return extra
+
+
+def stable_timestep(atoms, calc=None):
+    """Upper stability limit (ms) of explicit MD on ``atoms``: 2 / omega_max (see module docstring)."""
+    calc = atoms.calc if calc is None else calc
+    n = len(atoms)
+    m = atoms.get_masses().astype(float)
+    body = atoms.arrays.get("body", np.full(n, -1))
+    if (body >= 0).any():
+        M = np.bincount(body[body >= 0], weights=m[body >= 0])
+        m = np.where(body >= 0, M[np.clip(body, 0, None)], m)
+    w2 = _term_stiffness(calc, n) / m
+    for t in spring_terms(calc):
+        i, j = t.bonds[:, 0], t.bonds[:, 1]
+        c = 2.0 * t.k
+        cross = c / np.sqrt(m[i] * m[j])
+        w2 += np.bincount(i, weights=c / m[i] + cross, minlength=n)
+        w2 += np.bincount(j, weights=c / m[j] + cross, minlength=n)
+    wmax = float(np.sqrt(w2.max())) if n else 0.0
+    return np.inf if wmax == 0 else 2.0 / wmax
+
+
+def check_timestep(atoms, timestep, safety=0.9):
+    """Raise UnstableTimestepError if ``timestep`` (ms) exceeds ``safety`` x the stability limit."""
+    limit = stable_timestep(atoms)
+    if not (timestep > 0 and np.isfinite(timestep)):
+        raise UnstableTimestepError(f"MD timestep: expected a finite value > 0 ms, got {timestep!r}")
+    if timestep > safety * limit:
+        raise UnstableTimestepError(
+            f"MD timestep {timestep:.3g} ms exceeds {safety} x the stability limit {limit:.3g} ms "
+            f"(2/omega_max from the stiffest bonds and lightest nodes); use timestep <= {safety * limit:.3g} ms")
+    return limit
+
+
+def _shortest_bond(calc):
+    r0 = [t.r0[t.r0 > 0] for t in spring_terms(calc)]
+    r0 = np.concatenate(r0) if r0 else np.zeros(0)
+    return float(r0.min()) if r0.size else 1.0
+
+
+def run_md(atoms, timestep, steps, friction, fmax=None, check_every=10, load=None, safety=0.9,
+           jump=0.2, observer=None):
+    """Damped MD (Langevin, T = 0, ``fixcm=False``) for ``steps`` steps of ``timestep`` ms.
+
+    friction : 1/ms (the paper's damping time tau gives friction = 1/tau).
+    fmax : N; stop early once the largest generalized force (RigidBodyFilter) is below it.
+    load : callable(fraction in (0, 1]) applied every ``check_every`` steps (a ramp).
+    jump : blow-up if any atom moves more than ``jump`` x the shortest bond in one step.
+    Returns a dict: converged, steps, fmax_N, energy_mJ, wall_s, stable_dt_ms.
+    """
+    t0 = time.perf_counter()
+    limit = check_timestep(atoms, timestep, safety)
+    steps = int(steps)
+    dyn = Langevin(atoms, timestep, temperature_K=0.0, friction=float(friction), fixcm=False, logfile=None)
+    filt = RigidBodyFilter(atoms)
+    lmin = _shortest_bond(atoms.calc)
+    state = {"pos": atoms.positions.copy(), "etot": None, "done": 0, "fmax": np.inf}
+
+    def total_energy():
+        return atoms.get_potential_energy() + atoms.get_kinetic_energy()
+
+    state["etot"] = total_energy()
+    done = 0
+    converged = False
+    while done < steps:
+        chunk = min(check_every, steps - done)
+        try:
+            dyn.run(chunk)
+        except NonFiniteError as err:
+            raise BlowUpError(f"MD blew up after {done + chunk} steps of {timestep:.3g} ms: {err}") from err
+        done += chunk
+        pos = atoms.positions
+        move = np.sqrt(((pos - state["pos"]) ** 2).sum(1)).max() / chunk
+        e = total_energy()
+        if not np.isfinite(e) or move > jump * lmin:
+            raise BlowUpError(f"MD blew up after {done} steps of {timestep:.3g} ms: an atom moved "
+                              f"{move:.3g} mm per step (limit {jump * lmin:.3g} mm), energy {e:.6g} mJ; "
+                              f"reduce the timestep (stability limit {limit:.3g} ms) or the loading rate")
+        if state["etot"] is not None and e - state["etot"] > 10.0 * (abs(state["etot"]) + 1e-9) and load is None:
+            raise BlowUpError(f"MD blew up after {done} steps: total energy jumped from "
+                              f"{state['etot']:.6g} to {e:.6g} mJ with a constant load")
+        state["pos"] = pos.copy()
+        state["etot"] = e
+        if load is not None:
+            load(min(1.0, done / steps))
+        if observer is not None:
+            observer()
+        if fmax is not None:
+            f = filt.get_forces()
+            state["fmax"] = float(np.sqrt((f**2).sum(1)).max())
+            if state["fmax"] < fmax and load is None:
+                converged = True
+                break
+    if fmax is not None and not converged:
+        f = filt.get_forces()
+        state["fmax"] = float(np.sqrt((f**2).sum(1)).max())
+        converged = state["fmax"] < fmax
+    return {"converged": bool(converged), "steps": done, "fmax_N": state["fmax"],
+            "energy_mJ": float(atoms.get_potential_energy()), "wall_s": time.perf_counter() - t0,
+            "stable_dt_ms": limit}

@@ -1,0 +1,156 @@
+"""relax(): one load increment's relaxation, by any solver, never silently unconverged.
+
+Solvers (``solver=``):
+
+* ``"newton"`` -- :class:`~magase.protocols.newton.SparseNewton`, spring-Hessian
+  preconditioned L-BFGS (the default: fastest in ``benchmarks/bench_solvers.py``);
+* ``"lbfgs"``, ``"bfgs"``, ``"fire"``, ``"fire2"`` -- ASE's optimizers with
+  step sizes scaled to the model (mm, N/mm), not ASE's Angstrom/eV defaults;
+  BFGS keeps a dense Hessian and is refused above ``BFGS_MAX_DOF``;
+* ``"md"`` -- damped MD (ASE Langevin, T = 0) until the force tolerance,
+  with ``md=MDSettings(...)``;
+* ``"auto"`` -- ``"newton"``, then ``"lbfgs"`` from where it stopped if it
+  failed (both attempts are recorded).
+
+Every minimization runs through :class:`magase.optimize.RigidBodyFilter`, so
+``fmax`` (N) means the same for atoms and rigid bodies (a body's torque
+counts as tau / L, L its radius of gyration). :func:`relax` returns a
+:class:`Relaxation`; ``converged`` is True only when the largest generalized
+force is below ``fmax`` -- a budget that runs out is a failure with advice.
+"""
+from __future__ import annotations
+
+import time
+from dataclasses import asdict, dataclass, field
+
+import numpy as np
+from ase.optimize import BFGS, FIRE, LBFGS
+
+from ..errors import ParameterError
+from ..optimize import RigidBodyFilter
+from .hessian import generalized_hessian, max_stiffness
+from .md import run_md
+from .newton import SparseNewton
+
+SOLVERS = ("auto", "newton", "lbfgs", "bfgs", "fire", "fire2", "md")
+BFGS_MAX_DOF = 3000
+
+
+@dataclass
+class MDSettings:
+    """Damped-MD settings. timestep: ms; friction: 1/ms (1 / damping time); steps per
+    relaxation or per dynamic increment; check_every: steps between blow-up/force checks."""
+    timestep: float = 1e-4
+    friction: float = 1.0
+    steps: int = 20000
+    check_every: int = 20
+    safety: float = 0.9
+
+
+@dataclass
+class Relaxation:
+    """Outcome of one relaxation. fmax_N: largest generalized force reached (N)."""
+    converged: bool
+    solver: str
+    steps: int
+    fmax_N: float
+    energy_mJ: float
+    wall_s: float
+    message: str = ""
+    attempts: list = field(default_factory=list)
+
+    def todict(self):
+        return asdict(self)
+
+
+def generalized_fmax(atoms):
+    """Largest generalized force (N) of ``atoms`` through RigidBodyFilter."""
+    f = RigidBodyFilter(atoms).get_forces()
+    return float(np.sqrt((f**2).sum(1)).max()) if len(f) else 0.0
+
+
+def _scales(filt):
+    """(largest stiffness bound, median diagonal stiffness) of the springs, N/mm."""
+    H, held = generalized_hessian(filt)
+    d = H.diagonal()[~held]
+    return max(max_stiffness(H), 1e-12), float(np.median(d)) if d.size else 1.0
+
+
+def _advice(solver, steps):
+    return {"newton": f"raise steps (was {steps}), or try solver='lbfgs'; a wall or contact much "
+                      "stiffer than the springs slows it",
+            "lbfgs": f"raise steps (was {steps}) or try solver='newton'",
+            "bfgs": f"raise steps (was {steps}) or try solver='newton'",
+            "fire": f"raise steps (was {steps}); FIRE creeps along soft bending modes, try 'newton'",
+            "fire2": f"raise steps (was {steps}); try 'newton'",
+            "md": f"raise md.steps (was {steps}) or the friction; try a quasi-static solver"}[solver]
+
+
+def _make(solver, filt, maxstep, logfile):
+    kmax, kmed = _scales(filt) if solver in ("fire", "fire2", "lbfgs", "bfgs") else (None, None)
+    if solver == "newton":
+        return SparseNewton(filt, logfile=logfile, maxstep=maxstep or 5.0)
+    if solver == "lbfgs":
+        # ASE's LBFGS uses H0 = 1/alpha at every step: alpha ~ a typical stiffness (N/mm)
+        return LBFGS(filt, logfile=logfile, maxstep=maxstep or 0.5, alpha=kmed)
+    if solver == "bfgs":
+        if 3 * len(filt) > BFGS_MAX_DOF:
+            raise ParameterError(f"solver 'bfgs' keeps a dense {3 * len(filt)}^2 Hessian; expected at most "
+                                 f"{BFGS_MAX_DOF} coordinates, use 'newton' or 'lbfgs'")
+        return BFGS(filt, logfile=logfile, maxstep=maxstep or 0.5, alpha=kmed)
+    if solver in ("fire", "fire2"):
+        # FIRE moves x += dt v, v += dt F with unit mass: stable for dt < 2 / sqrt(k_max)
+        dt = 0.5 / np.sqrt(kmax)
+        if solver == "fire2":
+            from ase.optimize import FIRE2
+            return FIRE2(filt, logfile=logfile, maxstep=maxstep or 0.5, dt=dt, dtmax=10 * dt)
+        return FIRE(filt, logfile=logfile, maxstep=maxstep or 0.5, dt=dt, dtmax=10 * dt)
+    raise ParameterError(f"unknown solver {solver!r}; expected one of {SOLVERS}")
+
+
+def _minimize(atoms, solver, fmax, steps, maxstep, logfile):
+    t0 = time.perf_counter()
+    filt = RigidBodyFilter(atoms)
+    opt = _make(solver, filt, maxstep, logfile)
+    opt.run(fmax=fmax, steps=steps)
+    fm = generalized_fmax(atoms)
+    ok = fm < fmax
+    return Relaxation(ok, solver, int(opt.nsteps), fm, float(atoms.get_potential_energy()),
+                      time.perf_counter() - t0, "" if ok else
+                      f"{solver}: fmax {fm:.3g} N > {fmax:.3g} N after {opt.nsteps} steps; {_advice(solver, steps)}")
+
+
+def relax(atoms, solver="auto", fmax=1e-5, steps=2000, maxstep=None, md=None, logfile=None):
+    """Relax ``atoms`` (with calculator and constraints) to generalized fmax < ``fmax`` N.
+
+    solver : one of SOLVERS (module docstring). steps : step budget (MD: md.steps).
+    maxstep : mm, largest move of a coordinate row per step (solver default if None).
+    md : MDSettings for solver="md". Returns a :class:`Relaxation`; never raises on
+    non-convergence (check ``.converged``), raises on bad input or MD blow-up.
+    """
+    if solver not in SOLVERS:
+        raise ParameterError(f"unknown solver {solver!r}; expected one of {SOLVERS}")
+    if not (fmax > 0):
+        raise ParameterError(f"fmax: expected a force tolerance > 0 N, got {fmax!r}")
+    if solver == "md":
+        md = md or MDSettings()
+        atoms.set_momenta(np.zeros((len(atoms), 3)), apply_constraint=False)
+        out = run_md(atoms, md.timestep, md.steps, md.friction, fmax=fmax, check_every=md.check_every,
+                     safety=md.safety)
+        ok = out["converged"]
+        return Relaxation(ok, "md", out["steps"], out["fmax_N"], out["energy_mJ"], out["wall_s"],
+                          "" if ok else f"md: fmax {out['fmax_N']:.3g} N > {fmax:.3g} N after {out['steps']} "
+                          f"steps; {_advice('md', md.steps)}")
+    if solver != "auto":
+        return _minimize(atoms, solver, fmax, steps, maxstep, logfile)
+    first = _minimize(atoms, "newton", fmax, steps, maxstep, logfile)
+    if first.converged:
+        return first
+    second = _minimize(atoms, "lbfgs", fmax, steps, None, logfile)
+    second.attempts = [first.todict()]
+    second.solver = "newton>lbfgs"
+    second.steps += first.steps
+    second.wall_s += first.wall_s
+    if not second.converged:
+        second.message = first.message + " | " + second.message
+    return second
