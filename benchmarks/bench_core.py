@@ -88,7 +88,8 @@ def main(argv=None):
         m = lattice_model(int(n))
         pos = m.positions * 1.001
         f = np.zeros_like(pos)
-        t = best(lambda: spring_energy_forces(pos, m.bonds, m.bond_k, m.bond_r0, f))
+        bi, bj = (np.ascontiguousarray(m.bonds[:, c], dtype=np.int32) for c in (0, 1))
+        t = best(lambda: spring_energy_forces(pos, bi, bj, m.bond_k, m.bond_r0, f))
         print(f"{m.n_atoms:9d} {len(m.bonds):9d} {t / len(m.bonds) * 1e9:16.2f}")
     print(f"\n{'magnets':>9} {'pairs':>9} {'dipoles us/pair':>16}")
     for nm in [10, 40, 200] if args.quick else [10, 40, 200, 1000]:

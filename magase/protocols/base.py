@@ -1,0 +1,295 @@
+"""The increment loop shared by every protocol: load, relax, observe, write, resume.
+
+A protocol is a list of load values. For increment i, :meth:`Protocol.run`
+
+1. applies the load of increment i (``apply(i)``, absolute: the state of the
+   loads follows from i alone, which is what makes resuming exact);
+2. relaxes (:func:`~magase.protocols.solvers.relax`, quasi-static) or runs
+   damped MD with the load ramped from the previous value (``dynamic=True``);
+3. records observables: the load value, the energy and energy by term, the
+   relaxation's fmax / steps / solver / wall time, and the protocol's own
+   (reactions, angles, gaps) -- one row;
+4. writes, in ``out``: a frame of ``trajectory.extxyz`` (arrays ``body``,
+   ``dipole``, ``forces`` ... intact), ``observables.csv``, ``results.json``
+   and ``checkpoint.npz`` (exact positions, momenta, moments, rows).
+
+An interrupted run started again with the same ``out`` resumes after the
+last checkpoint and gives the same final result (quasi-static: bit for bit).
+A relaxation that misses its tolerance is recorded in the row
+(``converged`` = 0) and in ``results.json["failures"]`` with advice, never
+reported as converged.
+"""
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from .. import analysis
+from .solvers import MDSettings, Relaxation, generalized_fmax, relax
+from .md import run_md
+
+TRAJ, CSV, RESULTS, CHECKPOINT = "trajectory.extxyz", "observables.csv", "results.json", "checkpoint.npz"
+
+
+@dataclass
+class ProtocolResult:
+    """rows: one dict per completed increment; failures: rows' failure records."""
+    name: str
+    rows: list
+    failures: list
+    wall_s: float
+    out: str | None = None
+    summary: dict = field(default_factory=dict)
+    complete: bool = True
+
+    def column(self, key):
+        """One observable over the increments, as an array."""
+        return np.array([r.get(key, np.nan) for r in self.rows])
+
+    @property
+    def converged(self):
+        return not self.failures
+
+
+def _atomic_write(path, text):
+    tmp = Path(str(path) + ".tmp")
+    tmp.write_text(text)
+    os.replace(tmp, path)
+
+
+def _jsonable(x):
+    if isinstance(x, dict):
+        return {str(k): _jsonable(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [_jsonable(v) for v in x]
+    if isinstance(x, np.ndarray):
+        return x.tolist()
+    if isinstance(x, (np.integer,)):
+        return int(x)
+    if isinstance(x, (np.floating,)):
+        return float(x)
+    if isinstance(x, (np.bool_,)):
+        return bool(x)
+    return x
+
+
+def backend_name(calc):
+    return "lammps" if type(calc).__name__ == "LammpsCalculator" else "numba"
+
+
+class Protocol:
+    """Base protocol (see module docstring). Subclasses set ``parameter`` (column name with
+    unit, e.g. ``"B_mT"``), implement :meth:`set_value` and optionally :meth:`observe`,
+    :meth:`summary`, ``plots``.
+
+    atoms : ase.Atoms with calculator and constraints (from ``model.to_atoms()``).
+    values : sequence of load values, one per increment.
+    solver, fmax (N), steps, maxstep (mm), md (:class:`MDSettings`): see :func:`relax`.
+    dynamic : with solver="md", run md.steps MD steps per increment with the load
+        ramped linearly from the previous value (the paper's way); no equilibrium required.
+    observables : extra callables atoms -> dict of scalars, recorded every increment.
+    """
+
+    name = "protocol"
+    parameter = "value"
+    plots: list = []
+
+    def __init__(self, atoms, values, *, solver="auto", fmax=1e-5, steps=2000, maxstep=None, md=None,
+                 dynamic=False, observables=(), name=None):
+        self.atoms = atoms
+        self.values = list(values)
+        self.solver, self.fmax, self.steps, self.maxstep = solver, float(fmax), int(steps), maxstep
+        self.md = md if md is not None else (MDSettings() if solver == "md" else None)
+        self.dynamic = bool(dynamic)
+        if self.dynamic and solver != "md":
+            raise ValueError("dynamic=True runs MD: give solver='md' and md=MDSettings(...)")
+        self.extra_observables = list(observables)
+        if name is not None:
+            self.name = name
+
+    # ------------------------------------------------------------ to override
+    def set_value(self, value):
+        """Put the load at ``value`` (absolute)."""
+        raise NotImplementedError
+
+    def apply(self, i):
+        """Set every load as it is at increment ``i``."""
+        self.set_value(self.values[i])
+
+    def observe(self) -> dict:
+        """Protocol-specific observables of the relaxed ``self.atoms``."""
+        return {}
+
+    def summary(self, rows) -> dict:
+        """Key quantities (with units in their names) from the rows."""
+        return {}
+
+    def parameters(self) -> dict:
+        """Parameters with units, for results.json."""
+        return {}
+
+    # ------------------------------------------------------------ the loop
+    def _fingerprint(self):
+        key = json.dumps(_jsonable([self.name, [repr(v) for v in self.values], len(self.atoms), self.solver,
+                                    self.fmax, self.steps, self.dynamic, self.parameters()]), sort_keys=True)
+        return hashlib.sha1(key.encode()).hexdigest()
+
+    def _relax(self, i):
+        a = self.atoms
+        if not self.dynamic:
+            self.apply(i)
+            return relax(a, self.solver, self.fmax, self.steps, self.maxstep, self.md)
+        v1 = self.values[i]
+        v0 = self.values[i - 1] if i > 0 else v1
+        numeric = all(isinstance(v, (int, float, np.number)) for v in (v0, v1))
+        if numeric:
+            self.set_value(v0)
+            load = lambda f: self.set_value(v0 + f * (v1 - v0))  # noqa: E731
+        else:
+            self.apply(i)
+            load = None
+        md = self.md
+        out = run_md(a, md.timestep, md.steps, md.friction, check_every=md.check_every, load=load,
+                     safety=md.safety)
+        self.apply(i)
+        fm = generalized_fmax(a)
+        return Relaxation(fm < self.fmax, "md-dynamic", out["steps"], fm, float(a.get_potential_energy()),
+                          out["wall_s"], "")
+
+    def _row(self, i, rel):
+        a = self.atoms
+        v = self.values[i]
+        row = {"increment": i, self.parameter: v if isinstance(v, (int, float, np.number)) else str(v),
+               "energy_mJ": float(a.get_potential_energy())}
+        for k, e in a.calc.results.get("term_energies", {}).items():
+            row[f"E_{k}_mJ"] = float(e)
+        row.update({"fmax_N": rel.fmax_N, "converged": int(rel.converged), "steps": rel.steps,
+                    "solver": rel.solver, "relax_s": round(rel.wall_s, 4)})
+        row.update(self.observe())
+        for fn in self.extra_observables:
+            row.update(fn(a))
+        return _jsonable(row)
+
+    def _write_frame(self, path, row):
+        from ase.io import write
+        a = self.atoms.copy()
+        a.set_constraint()
+        f = self.atoms.get_forces(apply_constraint=False)
+        a.calc = None
+        a.new_array("forces_raw", f)
+        a.info.update({k: v for k, v in row.items() if isinstance(v, (int, float, str))})
+        write(path, a, format="extxyz", append=True)
+
+    def _checkpoint(self, out, nxt, rows, failures, wall):
+        a = self.atoms
+        data = {"positions": a.positions, "momenta": a.get_momenta(), "next": np.array(nxt),
+                "rows": np.array(json.dumps(rows)), "failures": np.array(json.dumps(failures)),
+                "wall": np.array(wall), "fingerprint": np.array(self._fingerprint())}
+        for k in ("dipole", "dipole_angle"):
+            if k in a.arrays:
+                data[k] = a.arrays[k]
+        tmp = out / (CHECKPOINT + ".tmp.npz")
+        np.savez(tmp, **data)
+        os.replace(tmp, out / CHECKPOINT)
+
+    def _restore(self, out):
+        ck = out / CHECKPOINT
+        if not ck.exists():
+            return None
+        d = np.load(ck, allow_pickle=False)
+        if str(d["fingerprint"]) != self._fingerprint():
+            return None  # a different protocol in this folder: start afresh
+        a = self.atoms
+        nxt = int(d["next"])
+        if nxt > 0:
+            self.apply(nxt - 1)
+        a.set_positions(d["positions"], apply_constraint=False)
+        a.set_momenta(d["momenta"], apply_constraint=False)
+        for k in ("dipole", "dipole_angle"):
+            if k in d:
+                a.arrays[k] = d[k].copy()
+        return nxt, json.loads(str(d["rows"])), json.loads(str(d["failures"])), float(d["wall"])
+
+    def _results(self, rows, failures, wall, complete):
+        a = self.atoms
+        return _jsonable({
+            "protocol": self.name, "status": "complete" if complete else "running",
+            "increments": len(self.values), "completed": len(rows),
+            "parameter": self.parameter, "parameters": self.parameters(),
+            "solver": self.solver, "fmax_N": self.fmax, "steps": self.steps, "dynamic": self.dynamic,
+            "md": None if self.md is None else vars(self.md),
+            "backend": backend_name(a.calc), "atoms": len(a), "wall_time_s": wall,
+            "key_quantities": self.summary(rows) if rows else {},
+            "failures": failures, "converged": not failures,
+            "files": {"trajectory": TRAJ, "observables": CSV}, "plots": self.plots})
+
+    def run(self, out=None, resume=True, progress=None, stop_after=None, plot=True):
+        """Run every increment (see module docstring); returns a :class:`ProtocolResult`.
+
+        out : folder for the outputs (None: nothing written, no resume).
+        resume : continue from ``out``'s checkpoint if it belongs to this protocol.
+        progress : tqdm bar (None: only on a terminal).
+        stop_after : stop after this many increments (as if interrupted; for tests).
+        """
+        from tqdm.auto import tqdm
+        out = None if out is None else Path(out)
+        start, rows, failures, wall0 = 0, [], [], 0.0
+        if out is not None:
+            out.mkdir(parents=True, exist_ok=True)
+            got = self._restore(out) if resume else None
+            if got is None:
+                for f in (TRAJ, CSV, RESULTS, CHECKPOINT):
+                    (out / f).unlink(missing_ok=True)
+            else:
+                start, rows, failures, wall0 = got
+                _truncate_frames(out / TRAJ, start)
+        t0 = time.perf_counter()
+        show = sys.stderr.isatty() if progress is None else progress
+        bar = tqdm(total=len(self.values), initial=start, desc=self.name, disable=not show, leave=False)
+        complete = True
+        for i in range(start, len(self.values)):
+            if stop_after is not None and i - start >= stop_after:
+                complete = False
+                break
+            rel = self._relax(i)
+            row = self._row(i, rel)
+            rows.append(row)
+            if not rel.converged and not self.dynamic:
+                failures.append({"increment": i, self.parameter: row[self.parameter], "message": rel.message})
+            wall = wall0 + time.perf_counter() - t0
+            if out is not None:
+                self._write_frame(out / TRAJ, row)
+                _atomic_write(out / CSV, analysis.rows_to_csv(rows))
+                self._checkpoint(out, i + 1, rows, failures, wall)
+                _atomic_write(out / RESULTS, json.dumps(self._results(rows, failures, wall, False), indent=1))
+            bar.update(1)
+            bar.set_postfix(fmax=f"{rel.fmax_N:.1e}", ok=rel.converged)
+        bar.close()
+        wall = wall0 + time.perf_counter() - t0
+        res = ProtocolResult(self.name, rows, failures, wall, None if out is None else str(out),
+                             self.summary(rows) if rows else {}, complete)
+        if out is not None:
+            _atomic_write(out / RESULTS, json.dumps(self._results(rows, failures, wall, complete), indent=1))
+            if plot and complete and self.plots:
+                from .plots import plot_folder
+                plot_folder(out)
+        return res
+
+
+def _truncate_frames(path, n):
+    """Keep the first n frames of an extxyz file (frames written after the last checkpoint go)."""
+    if not path.exists():
+        return
+    from ase.io import read, write
+    frames = read(path, index=":", format="extxyz")
+    if len(frames) != n:
+        path.unlink()
+        for a in frames[:n]:
+            write(path, a, format="extxyz", append=True)
