@@ -183,3 +183,30 @@ def test_mirror_symmetry_of_the_magnet_pair(block_mesh):
     p[:, 0] *= -1
     b.set_positions(p, apply_constraint=False)
     assert b.get_potential_energy() == pytest.approx(e0, rel=1e-10)
+
+
+def test_relabelling_the_mesh_nodes_changes_nothing(block_mesh):
+    """Same scene, nodes numbered in another order: same energy, same forces per node."""
+    rng = np.random.default_rng(11)
+    m = block_mesh
+    perm = rng.permutation(len(m.points))  # new node k is old node perm[k]
+    inv = np.argsort(perm)
+    from magase import Mesh
+    m2 = Mesh.from_arrays(m.points[perm], inv[m.triangles], m.tri_group, m.groups)
+    mats = two_block_materials(m=0.05, dirs=((1, 0, 0), (0.6, 0.8, 0)))
+    a, b = Model.from_mesh(m, mats), Model.from_mesh(m2, mats)
+    disp = rng.normal(scale=0.05, size=(len(m.points), 2))
+    results = []
+    for model, d in ((a, disp), (b, disp[perm])):
+        atoms = model.to_atoms()
+        p = atoms.positions.copy()
+        node = model.mesh_node
+        p[node >= 0, :2] += np.where((model.body[node >= 0] < 0)[:, None], d[node[node >= 0]], 0.0)
+        atoms.set_positions(p, apply_constraint=False)
+        atoms.calc = MagnetoMechanical(model, field=UniformField((10.0, 5.0, 0.0)))
+        f = atoms.get_forces(apply_constraint=False)
+        orig = np.where(node >= 0, perm[node] if model is b else node, -1)
+        results.append((atoms.get_potential_energy(), {int(o): f[i] for i, o in enumerate(orig) if o >= 0}))
+    assert results[0][0] == pytest.approx(results[1][0], rel=1e-12)
+    for k, v in results[0][1].items():
+        assert np.allclose(v, results[1][1][k], rtol=1e-9, atol=1e-12)

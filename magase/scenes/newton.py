@@ -219,7 +219,7 @@ class Newton:
         st = self._state(pos)
         for t in self.aterms:  # refresh pair tables (contact) at these positions; forces for the curvature term
             t.compute(st)
-        H = (T.T @ atom_hessian(self.aterms, pos, self.n) @ T).tolil()
+        H = (T.T @ atom_hessian(self.aterms, pos, self.n) @ T).tocsc()
         nf = self.free.size
         if dirs:
             b = self.fix.bodies
@@ -251,11 +251,9 @@ class Newton:
             for m, (k, v) in enumerate(dirs):
                 V[3 * k:3 * k + 3, m] = v
             Hb = V.T @ Hm @ V
-            nz = np.flatnonzero(np.abs(Hb).sum(1) > 0)
-            for a in nz:
-                for bb in np.flatnonzero(Hb[a]):
-                    H[2 * nf + a, 2 * nf + bb] += Hb[a, bb]
-        H = H.tocsc()
+            m = H.shape[0]
+            a, bb = np.nonzero(Hb)
+            H = H + sp.coo_matrix((Hb[a, bb], (a + 2 * nf, bb + 2 * nf)), shape=(m, m)).tocsc()
         return 0.5 * (H + H.T)
 
     def gradient(self, pos, dirs):
