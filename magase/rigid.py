@@ -21,22 +21,27 @@ import numpy as np
 
 
 @numba.njit(cache=True)
+def _centroid(pos, order, starts, w, k):
+    """Total weight and mass-weighted centroid of body k."""
+    W = 0.0
+    cx = 0.0
+    cy = 0.0
+    for a in range(starts[k], starts[k + 1]):
+        i = order[a]
+        W += w[a]
+        cx += w[a] * pos[i, 0]
+        cy += w[a] * pos[i, 1]
+    return W, cx / W, cy / W
+
+
+@numba.njit(cache=True)
 def _poses(pos, order, starts, ref, w):
     """Centroid (K, 2) and angle (K,) of each body from positions (N, 2)."""
     K = len(starts) - 1
     c = np.zeros((K, 2))
     th = np.zeros(K)
     for k in range(K):
-        W = 0.0
-        cx = 0.0
-        cy = 0.0
-        for a in range(starts[k], starts[k + 1]):
-            i = order[a]
-            W += w[a]
-            cx += w[a] * pos[i, 0]
-            cy += w[a] * pos[i, 1]
-        cx /= W
-        cy /= W
+        W, cx, cy = _centroid(pos, order, starts, w, k)
         S = 0.0
         C = 0.0
         for a in range(starts[k], starts[k + 1]):
@@ -72,16 +77,7 @@ def _project(vec, pos, order, starts, w, tmask, tdir, rmask):
     redistributed as w_i (F / W + tau / I z x b_i), the motion of a rigid body.
     """
     for k in range(len(starts) - 1):
-        W = 0.0
-        cx = 0.0
-        cy = 0.0
-        for a in range(starts[k], starts[k + 1]):
-            i = order[a]
-            W += w[a]
-            cx += w[a] * pos[i, 0]
-            cy += w[a] * pos[i, 1]
-        cx /= W
-        cy /= W
+        W, cx, cy = _centroid(pos, order, starts, w, k)
         Fx = 0.0
         Fy = 0.0
         tau = 0.0
@@ -121,16 +117,7 @@ def _torque_forces(forces, torque_on_body, pos, order, starts, w):
         tau = torque_on_body[k]
         if tau == 0.0:
             continue
-        W = 0.0
-        cx = 0.0
-        cy = 0.0
-        for a in range(starts[k], starts[k + 1]):
-            i = order[a]
-            W += w[a]
-            cx += w[a] * pos[i, 0]
-            cy += w[a] * pos[i, 1]
-        cx /= W
-        cy /= W
+        W, cx, cy = _centroid(pos, order, starts, w, k)
         I = 0.0
         for a in range(starts[k], starts[k + 1]):
             i = order[a]
