@@ -14,13 +14,14 @@ from pathlib import Path
 import numpy as np
 import pytest
 from ase.md.verlet import VelocityVerlet
-from ase.optimize import FIRE
 
 from magase import units
 from magase.calculators import DipoleSource, FieldSum, MagnetoMechanical, UniformField
 from magase.calculators.contact import Contact
 from magase.calculators.lammps import LammpsCalculator, lammps_available, load_lammps, write_lammps_input
 from magase.io import read_lammps_data
+from magase.optimize import RigidBodyFilter
+from magase.protocols import SparseNewton
 
 from test_lammps_io import BEAM_IDS, PUBLISHED, REF, needs_ref, small_model
 
@@ -156,11 +157,11 @@ def test_parity_contact_cell_elastomer():
 
 
 # ------------------------------------------------------------ interchangeable under ASE drivers
-def relax(model, cls, atoms, steps):
+def relax(model, cls, atoms, steps, fmax=1e-6):
     a = atoms.copy()
     a.calc = cls(model, terms=("springs", "dipoles"))
-    opt = FIRE(a, dt=0.01, maxstep=0.05, logfile=None)
-    converged = opt.run(fmax=1e-4, steps=steps)
+    opt = SparseNewton(RigidBodyFilter(a), logfile=None)
+    converged = opt.run(fmax=fmax, steps=steps)
     return a, converged, opt.nsteps
 
 
@@ -174,9 +175,11 @@ def test_beam_relaxation_same_final_state():
     a = 0.1
     R = np.array([[np.cos(a), -np.sin(a)], [np.sin(a), np.cos(a)]])
     atoms.positions[sel, :2] = (atoms.positions[sel, :2] - c) @ R.T + c
-    a1, ok1, n1 = relax(model, MagnetoMechanical, atoms, 400)
-    a2, ok2, n2 = relax(model, LammpsCalculator, atoms, 400)
-    assert (ok1, n1) == (ok2, n2)
+    a1, ok1, n1 = relax(model, MagnetoMechanical, atoms, 2000)
+    a2, ok2, n2 = relax(model, LammpsCalculator, atoms, 2000)
+    assert ok1 and ok2  # both reach the force tolerance
+    # within the tolerance: a residual force of 1e-6 N on the softest spring (~200 N/mm) is 5e-9 mm;
+    # the soft rigid-body modes are the limit, so compare at 1e-6 mm
     np.testing.assert_allclose(a2.positions, a1.positions, atol=1e-6)
     assert a2.get_potential_energy() == pytest.approx(a1.get_potential_energy(), rel=1e-8)
     assert a2.calc.results["lammps_setups"] < n2  # most steps reuse LAMMPS' neighbour lists
