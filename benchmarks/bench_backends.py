@@ -6,9 +6,11 @@ boundary nodes have contact diameters. Each backend is warmed up (numba
 compiled, LAMMPS set up), then evaluated ``--repeat`` times on freshly
 jiggled positions (1e-6 mm, so LAMMPS keeps its neighbour lists as it would
 in a relaxation); the median is reported, with LAMMPS' first call (instance
-setup and neighbour build) beside it.
+setup and neighbour build) beside it. ``--fixes`` adds a floor (HarmonicWall)
+and a cylindrical indenter under the middle, both moving a little every call
+(LAMMPS: fix wall/harmonic and fix indent following equal-style variables).
 
-    python benchmarks/bench_backends.py [--repeat 20] [--markdown]
+    python benchmarks/bench_backends.py [--repeat 20] [--markdown] [--fixes]
 """
 from __future__ import annotations
 
@@ -21,6 +23,8 @@ import numpy as np
 
 from magase.calculators import MagnetoMechanical, UniformField
 from magase.calculators.contact import Contact
+from magase.calculators.indenter import CylindricalIndenter
+from magase.calculators.walls import HarmonicWall
 from magase.calculators.lammps import LammpsCalculator, lammps_available
 from magase.io import read_lammps_data
 
@@ -34,23 +38,30 @@ FILES = {
 }
 
 
-def terms_for(model):
+def terms_for(model, fixes=False):
     terms = ["springs", "dipoles"]
     if (model.radius > 0).any():
         terms.append(Contact(100.0))
+    if fixes:
+        lo, hi = model.positions.min(0), model.positions.max(0)
+        mid = 0.5 * (lo + hi)
+        terms += [HarmonicWall((0.0, lo[1] + 0.3), (0, 1), 50.0, velocity=(0.0, 1e-6), name="floor"),
+                  CylindricalIndenter((mid[0], lo[1] - 4.0), 5.0, 30.0, velocity=(0.0, 1e-6))]
     return dict(terms=tuple(terms), field=UniformField((0.0, 80.0, 0.0)))
 
 
-def time_calls(model, cls, repeat, seed=0):
+def time_calls(model, cls, repeat, seed=0, fixes=False):
     atoms = model.to_atoms()
-    atoms.calc = cls(model, **terms_for(model))
+    atoms.calc = cls(model, **terms_for(model, fixes))
     t0 = time.perf_counter()
     atoms.get_forces()
     first = time.perf_counter() - t0
     rng = np.random.default_rng(seed)
     times = []
-    for _ in range(repeat):
+    for k in range(repeat):
         atoms.positions[:, :2] += rng.normal(0.0, 1e-6, (len(atoms), 2))
+        if fixes:
+            atoms.calc.set_time(k + 1.0)
         t0 = time.perf_counter()
         atoms.get_potential_energy()
         atoms.get_forces()
@@ -62,6 +73,7 @@ def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeat", type=int, default=20)
     ap.add_argument("--markdown", action="store_true", help="print a README table")
+    ap.add_argument("--fixes", action="store_true", help="add a moving floor wall and indenter")
     args = ap.parse_args(argv)
     ok, why = lammps_available()
     if not ok:
@@ -72,9 +84,10 @@ def main(argv=None):
     rows = []
     for name, ids in FILES.items():
         model = read_lammps_data(REF / name, rigid_ids=None if ids is None else REF / ids)
-        _, t_numba, _ = time_calls(model, MagnetoMechanical, args.repeat)
-        first, t_lmp, calc = time_calls(model, LammpsCalculator, args.repeat)
-        terms = "+".join(t if isinstance(t, str) else t.name for t in terms_for(model)["terms"]) + "+field"
+        _, t_numba, _ = time_calls(model, MagnetoMechanical, args.repeat, fixes=args.fixes)
+        first, t_lmp, calc = time_calls(model, LammpsCalculator, args.repeat, fixes=args.fixes)
+        terms = "+".join(t if isinstance(t, str) else t.name
+                         for t in terms_for(model, args.fixes)["terms"]) + "+field"
         rows.append((name, model.n_atoms, len(model.bonds), terms, t_numba * 1e3, t_lmp * 1e3,
                      t_lmp / t_numba, first * 1e3, calc.engine.n_setups))
         calc.engine.close()

@@ -156,9 +156,7 @@ class FixRigid(FixConstraint):
         if b.n_bodies == 0:
             return
         c0, th0 = b.poses(atoms.positions)
-        c1, th1 = b.poses(new)
-        dc = c1 - c0
-        dth = np.angle(np.exp(1j * (th1 - th0)))  # wrap to (-pi, pi]
+        dc, dth = b.increments(atoms.positions, new)
         one = self.tmask == 1
         if one.any():
             dc[one] = (dc[one] * self.tdir[one]).sum(1)[:, None] * self.tdir[one]

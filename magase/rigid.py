@@ -57,6 +57,42 @@ def _poses(pos, order, starts, ref, w):
 
 
 @numba.njit(cache=True)
+def _increments(old, new, order, starts, w):
+    """Rigid increment (dc (K, 2), dtheta (K,)) best matching a displacement field.
+
+    The mass-weighted projection of d = new - old onto the rigid motions of
+    each body about its centroid b = old - c: dc = sum w d / W and
+    dtheta = sum w (b x d) / I. Applied as an exact rotation, this is the
+    Verlet update of (c, theta) when d = dt v + dt^2 f / 2m with rigid v: no
+    chord-versus-arc bias, which a best-fit angle (Kabsch) of the displaced
+    points would put into every MD step.
+    """
+    K = len(starts) - 1
+    dc = np.zeros((K, 2))
+    dth = np.zeros(K)
+    for k in range(K):
+        W, cx, cy = _centroid(old, order, starts, w, k)
+        dx = 0.0
+        dy = 0.0
+        S = 0.0
+        I = 0.0
+        for a in range(starts[k], starts[k + 1]):
+            i = order[a]
+            ux = new[i, 0] - old[i, 0]
+            uy = new[i, 1] - old[i, 1]
+            bx = old[i, 0] - cx
+            by = old[i, 1] - cy
+            dx += w[a] * ux
+            dy += w[a] * uy
+            S += w[a] * (bx * uy - by * ux)
+            I += w[a] * (bx * bx + by * by)
+        dc[k, 0] = dx / W
+        dc[k, 1] = dy / W
+        dth[k] = S / I if I > 0.0 else 0.0
+    return dc, dth
+
+
+@numba.njit(cache=True)
 def _place(out, order, starts, ref, c, th):
     """Write the rigid positions c + R(theta) ref of every body into out (N, >=2)."""
     for k in range(len(starts) - 1):
@@ -163,6 +199,10 @@ class RigidBodies:
         """(centroids (K, 2) mm, angles (K,) rad) of the bodies in ``positions``."""
         pos = np.asarray(positions, float)  # (N, 2) or (N, 3): the kernels read columns 0 and 1
         return _poses(pos, self.order, self.starts, self.ref, self.w)
+
+    def increments(self, old, new):
+        """(dc (K, 2), dtheta (K,)): the rigid motion closest to moving ``old`` to ``new``."""
+        return _increments(np.asarray(old, float), np.asarray(new, float), self.order, self.starts, self.w)
 
     def place(self, out, centroids, angles):
         """Write rigid body positions for the given poses into ``out`` (N, 2 or 3)."""

@@ -44,12 +44,12 @@ def pinwheel_energy(theta, B_mT, field_deg=90.0):
     return K_SPRING * ((r - r0) ** 2).sum() - MOMENT * B_mT * np.cos(theta - phi)
 
 
-def pinwheel_angle(B_mT, field_deg=90.0):
-    """Equilibrium angle (deg) of the independent energy, by a bounded scalar minimization."""
-    from scipy.optimize import minimize_scalar
-    res = minimize_scalar(lambda t: pinwheel_energy(t, B_mT, field_deg), bounds=(-np.pi / 2, np.pi / 2),
-                          method="bounded", options={"xatol": 1e-12})
-    return np.degrees(res.x)
+def pinwheel_angle(B_mT, field_deg=90.0, start_deg=0.0):
+    """Equilibrium angle (deg) of the independent energy: the local minimum reached from ``start_deg``."""
+    from scipy.optimize import minimize
+    res = minimize(lambda t: pinwheel_energy(t[0], B_mT, field_deg), [np.radians(start_deg)], method="BFGS",
+                   options={"gtol": 1e-14})
+    return float(np.degrees(res.x[0]))
 
 
 def strip_model(nx=13, ny=3, dx=1.0, E=10.0, h=1.0):

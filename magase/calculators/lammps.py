@@ -15,9 +15,28 @@ bodies, torques turned into force couples, results -- is the numba
 calculator's own code, so the two are interchangeable under FixRigid, ASE
 optimizers and MD drivers, and ``term_energies`` has the same keys.
 
-Limits: contact is the conservative Hookean part only (no damping or friction
-in-process); walls, indenters and user-callable fields have no LAMMPS form
-here and raise :class:`~magase.errors.ParameterError`.
+Walls and indenters are LAMMPS fixes (``fix wall/harmonic``, ``fix
+wall/region`` on a plane for an oblique harmonic wall, ``fix wall/lepton`` for
+the soft cosine wall, ``fix indent ... cylinder ... side out``); their
+energies land in ``term_energies`` under the terms' names and their
+reactions (the fix's global vector) in ``<name>_reaction``, with
+``<name>_position`` / ``<name>_center`` and ``<name>_count`` (atoms in range,
+counted from positions) as the numba terms report them. Positions are
+re-set on every call, so a moved wall or indenter is never stale.
+
+Limits:
+
+* contact is the conservative Hookean part only (no damping or friction);
+* LAMMPS' granular pair styles tally no energy, so the contact energy is
+  U = sum F^2 / 2k from each touching pair's normal force (``compute
+  pair/local force``, exact for the Hookean law); that compute needs
+  ``single()`` from every pair sub-style, which ``lj/cut/dipole/cut`` lacks,
+  so with dipoles or a field the contact runs in a second LAMMPS instance
+  (springs + contact + walls share one). It needs one stiffness for all
+  set pairs;
+* a SoftWall with an oblique normal (fix wall/lepton takes axis faces only,
+  fix wall/region has no cosine style) and user-callable fields have no
+  LAMMPS form and raise :class:`~magase.errors.ParameterError`.
 """
 from __future__ import annotations
 
@@ -33,7 +52,8 @@ from .. import units
 from ..errors import NonFiniteError, ParameterError
 from ..io.lammps_data import write_lammps_data
 from .base import Term
-from .lammps_deck import big_cutoff, deck_box, setup_commands, spec_from_terms, write_lammps_input
+from .lammps_deck import (big_cutoff, deck_box, position_commands, setup_commands, spec_from_terms,
+                          wall_commands, wall_depth_cm, wall_offset_cm, write_lammps_input)
 from .magneto import MagnetoMechanical
 
 __all__ = ["LammpsCalculator", "LammpsEngine", "load_lammps", "lammps_available", "write_lammps_input"]
@@ -92,22 +112,29 @@ class LammpsEngine:
     (energies {term name: mJ}, forces (N, 2) N, torques (N,) N mm about z).
     Term parameters (a field's strength, a source's current) are re-read on
     every call; a change of structure (number of sources) rebuilds. Contact
-    runs in an instance of its own when other pair styles are present:
+    runs in an instance of its own when dipoles or a field are present:
     LAMMPS reports a granular pair's force (hence its Hookean energy
     F^2 / 2k) only through ``compute pair/local``, which a hybrid holding
     ``lj/cut/dipole/cut`` refuses. ``workdir`` keeps the data files.
+    ``term_results`` maps term names to their extra results.
     """
 
     def __init__(self, model, terms, workdir=None):
         from .contact import Contact
+        from .dipoles import Dipoles
+        from .fields import ExternalField
 
         terms = list(terms)
-        groups = [[t for t in terms if not isinstance(t, Contact)], [t for t in terms if isinstance(t, Contact)]]
+        dipolar = any(isinstance(t, (Dipoles, ExternalField)) for t in terms)
+        if dipolar:
+            groups = [[t for t in terms if not isinstance(t, Contact)], [t for t in terms if isinstance(t, Contact)]]
+        else:
+            groups = [terms]
         groups = [g for g in groups if g] or [[]]
         self.model = model
         self.instances = [_Instance(model, g, None if workdir is None else Path(workdir) / f"part{i}")
                           for i, g in enumerate(groups)]
-        self.contact_results = {}
+        self.term_results = {}
 
     @property
     def spec(self):
@@ -125,7 +152,7 @@ class LammpsEngine:
             energies.update(e)
             forces += f
             torques += t
-            self.contact_results.update(inst.contact_results)
+            self.term_results.update(inst.term_results)
         return energies, forces, torques
 
     def close(self):
@@ -144,7 +171,8 @@ class _Instance:
         self._tmp = None
         self.n_setups = 0  # full LAMMPS setups (neighbour builds) so far, for tests and tuning
         self.n_calls = 0
-        self.contact_results = {}
+        self.term_results = {}
+        self._offsets = None
         self._build(spec_from_terms(self.terms))
 
     # ------------------------------------------------------------ life cycle
@@ -157,7 +185,11 @@ class _Instance:
         folder.mkdir(parents=True, exist_ok=True)
         data = write_lammps_data(self.model, folder / "model.lam", box=deck_box(self.model, spec))
         self._big = max(big_cutoff(self.model, spec), getattr(self, "_big", 0.0))
-        cmds, self._energy = setup_commands(self.model, spec, data, self._big)
+        if self._offsets is None or len(self._offsets) != len(spec.walls):
+            self._offsets = [wall_offset_cm(w, self.model.positions) for w in spec.walls]
+        cmds, self._energy = setup_commands(self.model, spec, data, self._big, offsets=self._offsets)
+        self._reactions = wall_commands(spec, self._offsets)[2] if (spec.walls or spec.indenters) else {}
+        self._placed = position_commands(spec, self._offsets)
         self._lmp = mod.lammps(cmdargs=["-log", "none", "-screen", "none", "-nocite"])
         self._lmp.commands_list(cmds)
         self.spec, self._structure = spec, spec.structure()
@@ -188,14 +220,27 @@ class _Instance:
                                      "fix_modify fB energy yes"])
             self._B = np.asarray(spec.B, float).copy()
             self._fresh = True  # a new fix needs a full setup
+        placed = position_commands(spec, self._offsets)
+        if placed != self._placed:  # moved walls and indenters: equal-style variables, no new setup
+            self._lmp.commands_list([c for c, old in zip(placed, self._placed) if c != old])
+            self._placed = placed
+
+    def _check_walls(self, pos, spec):
+        """Rebuild with deeper LAMMPS wall planes if an atom went more than D / 2 behind a wall."""
+        deep = [wall_depth_cm(w, pos) for w in spec.walls]
+        if any(d > 0.5 * D for d, D in zip(deep, self._offsets)):
+            self._offsets = [max(D, wall_offset_cm(w, pos)) for w, D in zip(spec.walls, self._offsets)]
+            self._build(spec)
 
     def evaluate(self, positions, dipoles):
         spec = spec_from_terms(self.terms)
-        if spec.structure() != self._structure:
-            self._build(spec)
-        else:
-            self._sync_parameters(spec)
         pos = np.asarray(positions, float)[:, :2]
+        if spec.structure() != self._structure:
+            self._offsets = [wall_offset_cm(w, pos) for w in spec.walls]
+            self._build(spec)
+        if spec.walls:
+            self._check_walls(pos, spec)
+        self._sync_parameters(spec)
         self._check_cutoff(pos, spec)
         L, n = self._lmp, self.model.n_atoms
         cm, emu = units.factor("cm"), units.factor("emu")
@@ -227,7 +272,34 @@ class _Instance:
         torques = np.zeros(n)
         forces[row[own]] = f[own, :2] * units.factor("dyn")
         torques[row[own]] = tq[own, 2] * units.factor("dyn") * cm
-        return self._energies(), forces, torques
+        energies = self._energies()
+        self._fix_results(spec, pos)
+        return energies, forces, torques
+
+    def _fix_results(self, spec, pos):
+        """Reactions (N) from the wall and indenter fixes' global vectors; positions; counts."""
+        from lammps import LMP_STYLE_GLOBAL, LMP_TYPE_VECTOR
+        dyn = units.factor("dyn")
+        for t in list(spec.walls) + list(spec.indenters):
+            fid, how = self._reactions[t.name]
+            if how[0] == "dim":
+                reaction = np.zeros(2)
+                reaction[how[1]] = how[2] * self._lmp.extract_fix(fid, LMP_STYLE_GLOBAL, LMP_TYPE_VECTOR, 0, 0)
+            else:
+                reaction = np.array([self._lmp.extract_fix(fid, LMP_STYLE_GLOBAL, LMP_TYPE_VECTOR, k, 0)
+                                     for k in range(2)])
+            reaction = reaction * dyn
+            p = pos[t.idx]
+            if t in spec.walls:
+                s = (p - np.asarray(t.position, float)) @ t.normal
+                self.term_results[t.name] = {f"{t.name}_reaction": reaction,
+                                             f"{t.name}_position": np.array(t.position, float),
+                                             f"{t.name}_count": int((s < t.cutoff).sum())}
+            else:
+                r2 = ((p - np.asarray(t.center, float)) ** 2).sum(1)
+                self.term_results[t.name] = {f"{t.name}_reaction": reaction,
+                                             f"{t.name}_center": np.array(t.center, float),
+                                             f"{t.name}_count": int((r2 < t.radius ** 2).sum())}
 
     def _energies(self):
         L = self._lmp
@@ -261,7 +333,7 @@ class _Instance:
         k = float(c.kmat[c.kmat > 0][0]) / units.factor("dyn/cm")
         F = np.asarray(F)
         touching = F[F > 0]
-        self.contact_results = {f"{c.name}_count": int(touching.size),
+        self.term_results[c.name] = {f"{c.name}_count": int(touching.size),
                                 f"{c.name}_max_overlap": float(touching.max(initial=0.0) / k) * units.factor("cm"),
                                 f"{c.name}_tangential_energy": 0.0}
         return float((F ** 2).sum() / (2.0 * k))
@@ -299,8 +371,7 @@ class _LammpsTerm(Term):
 
     def results(self):
         # the wrapped term never ran: only what LAMMPS measured is reported
-        return dict(getattr(self.engine, "contact_results", {})) if self.name == getattr(
-            self.engine.spec.contact, "name", None) else {}
+        return dict(self.engine.term_results.get(self.name, {}))
 
     def state_key(self):
         return self.term.state_key()
@@ -311,7 +382,8 @@ class LammpsCalculator(MagnetoMechanical):
 
     model, terms, field, dipole_cutoff, extra_terms: as for MagnetoMechanical
     (supported: springs, dipoles with or without cutoff, UniformField,
-    DipoleSource and FieldSum fields, conservative Contact). workdir: a folder
+    DipoleSource and FieldSum fields, conservative Contact, HarmonicWall,
+    SoftWall on an axis-aligned face, CylindricalIndenter). workdir: a folder
     to keep LAMMPS' data file in (default: temporary). Extra result:
     ``lammps_setups`` (neighbour-list builds so far).
     """
@@ -337,3 +409,11 @@ class LammpsCalculator(MagnetoMechanical):
     def term(self, name):
         t = super().term(name)
         return t.term if isinstance(t, _LammpsTerm) else t
+
+    def set_time(self, t_ms):
+        """Time (ms): moves every wrapped term on a prescribed path (walls, indenters) to it."""
+        self.time = float(t_ms)
+        for t in self.terms:
+            inner = t.term if isinstance(t, _LammpsTerm) else t
+            if hasattr(inner, "set_time"):
+                inner.set_time(self.time)

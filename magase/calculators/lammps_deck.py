@@ -16,8 +16,34 @@ field       uniform part: ``fix efield`` with B in gauss as E in statvolt/cm
             second ``lj/cut/dipole/cut`` (exact energy -m.B, gradient force
             and torque; the paper's Sec. 3.3 trick)
 contact     ``pair_style granular`` Hookean normal force between contact sets
-            (types 7, 8, ...), bonded pairs and pairs in one body excluded
+            (types 7, 8, ...), bonded pairs and pairs in one body excluded.
+            Granular styles tally no energy; it is sum F^2 / 2k over the
+            pairs of ``compute pair/local force``, which LAMMPS refuses in a
+            hybrid holding ``lj/cut/dipole/cut`` (no ``single()``): a deck
+            with dipoles or field sources prints no contact energy (forces
+            are exact), and in-process the contact gets its own instance
+walls       HarmonicWall: ``fix wall/harmonic`` on an xlo/xhi/ylo/yhi face, or
+            ``fix wall/region`` harmonic on a ``region plane`` for an oblique
+            normal; SoftWall: ``fix wall/lepton`` with the cosine law on an
+            axis-aligned face (no oblique form: ParameterError)
+indenter    ``fix indent K cylinder z cx cy R side out`` (``side out``: atoms
+            inside the radius are pushed out, F = K (R - r)^2)
 ==========  ==============================================================
+
+Walls: LAMMPS stops with "Particle on or inside fix wall surface" once an
+atom reaches its wall plane, while magase's walls keep pushing however deep
+an atom is. So the LAMMPS plane stands a distance D (cm, see
+:func:`wall_offset_cm`) behind the magase line, on the far side, with cutoff
+c + D: the distance to it is s + D, and eps ((c + D) - (s + D))^2 =
+eps (c - s)^2 exactly (round-off of D, ~1e-15 cm). The calculator rebuilds
+with a larger D if an atom goes deeper than D / 2. Wall and indenter
+positions are equal-style variables (``v_w0p``, ``v_i0x`` ...), re-set on
+every in-process call; in the deck they move as position + velocity * time
+(a ``path`` callable is frozen at its current point there), and D is fixed:
+an atom that gets more than D behind its wall stops the run with LAMMPS'
+"Particle on or inside fix wall surface". LAMMPS' ``fix indent`` divides by
+r, so an atom exactly on the indenter's axis gets a NaN force (magase: no
+force), which the calculator reports as a NonFiniteError.
 
 Geometry: 3D with every atom at z = 0 (``dimension 2`` cannot hold a source
 below the plane). In-plane forces and torques about z are exactly the planar
@@ -36,7 +62,9 @@ from ..errors import ParameterError
 from ..io.lammps_data import MAGNET, SOURCE, write_lammps_data
 from .dipoles import Dipoles
 from .fields import DipoleSource, ExternalField, FieldSum, UniformField
+from .indenter import CylindricalIndenter
 from .springs import Springs
+from .walls import HarmonicWall, SoftWall
 
 CONTACT_TYPE0 = 7  # first atom type of the contact sets (6 = field sources)
 
@@ -51,11 +79,16 @@ class LammpsSpec:
     B: np.ndarray = _field(default_factory=lambda: np.zeros(3))  # mT, the uniform part
     sources: list = _field(default_factory=list)  # [(position (3,) mm relative to the plane, moment (3,) A m^2)]
     contact: object = None  # the Contact term
+    walls: list = _field(default_factory=list)  # HarmonicWall / SoftWall terms (fixes w0, w1, ...)
+    indenters: list = _field(default_factory=list)  # CylindricalIndenter terms (fixes i0, i1, ...)
 
     def structure(self):
-        """What forces a new LAMMPS instance when it changes."""
+        """What forces a new LAMMPS instance when it changes (not wall or indenter positions)."""
         return (self.springs, self.dipoles, self.dipole_cutoff, self.field, len(self.sources),
-                id(self.contact))
+                id(self.contact),
+                tuple((id(w), tuple(np.asarray(w.normal, float).tolist()), float(w.strength), float(w.cutoff))
+                      for w in self.walls),
+                tuple((id(i), float(i.radius), float(i.stiffness)) for i in self.indenters))
 
 
 def _field_parts(f, spec, z):
@@ -90,18 +123,140 @@ def spec_from_terms(terms) -> LammpsSpec:
             if spec.contact is not None:
                 raise ParameterError("the LAMMPS backend takes one Contact term")
             spec.contact = t
+        elif isinstance(t, (HarmonicWall, SoftWall)):
+            if isinstance(t, SoftWall) and wall_face(t) is None:
+                raise ParameterError(
+                    f"{t.name}: a SoftWall with the oblique normal {t.normal.tolist()} has no LAMMPS form: "
+                    "its cosine law U = A [1 + cos(pi s / c)] exists only as fix wall/lepton, which takes "
+                    "xlo/xhi/ylo/yhi faces, and fix wall/region has no cosine (soft) style; use an "
+                    "axis-aligned normal, a HarmonicWall, or MagnetoMechanical")
+            spec.walls.append(t)
+        elif isinstance(t, CylindricalIndenter):
+            spec.indenters.append(t)
         else:
             raise ParameterError(f"term {t.name!r} ({type(t).__name__}) has no LAMMPS form yet; the "
-                                 "LAMMPS backend evaluates Springs, Dipoles, ExternalField and Contact")
+                                 "LAMMPS backend evaluates Springs, Dipoles, ExternalField, Contact, "
+                                 "HarmonicWall, SoftWall and CylindricalIndenter")
     return spec
+
+
+#: face -> (dimension, normal component along it)
+_FACES = {"xlo": (0, 1.0), "xhi": (0, -1.0), "ylo": (1, 1.0), "yhi": (1, -1.0)}
+
+
+def wall_face(wall):
+    """The LAMMPS face (xlo, xhi, ylo, yhi) of an axis-aligned wall, None for an oblique one."""
+    n = np.asarray(wall.normal, float)
+    for face, (dim, sign) in _FACES.items():
+        if abs(n[dim] - sign) <= 1e-15 and abs(n[1 - dim]) <= 1e-15:
+            return face
+    return None
+
+
+def wall_depth_cm(wall, positions):
+    """How far (cm, >= 0) the deepest of the wall's atoms is behind the magase line."""
+    s = (np.asarray(positions, float)[wall.idx, :2] - np.asarray(wall.position, float)) @ wall.normal
+    return float(_cm(max(0.0, -float(s.min()))))
+
+
+def wall_offset_cm(wall, positions):
+    """D (cm): how far behind the magase line the LAMMPS wall plane stands (see the module docstring)."""
+    span = float(_cm(np.ptp(np.asarray(positions, float)[:, :2], axis=0).sum()))
+    return max(1.0, span) + 2.0 * wall_depth_cm(wall, positions)
+
+
+def _group(name, idx):
+    """``group name id ...`` with runs of consecutive indices (0-based) as LAMMPS ranges a:b."""
+    ids = np.asarray(idx, np.int64) + 1
+    if ids.size == 0:
+        raise ParameterError(f"group {name}: no atoms")
+    cut = np.flatnonzero(np.diff(ids) != 1) + 1
+    runs = [(r[0], r[-1]) for r in np.split(ids, cut)]
+    return f"group {name} id " + " ".join(f"{a}" if a == b else f"{a}:{b}" for a, b in runs)
+
+
+def position_commands(spec, offsets, moving=False):
+    """``variable ... equal`` lines placing every wall and indenter (cm); moving: + velocity * time."""
+    f = ".17g"
+    vel = units.factor("cm") / units.factor("s")  # mm/ms per cm/s
+    out = []
+
+    def var(name, value, v):
+        expr = f"{value:{f}}"
+        if moving and v != 0.0:
+            expr = f"{value:{f}}+({v / vel:{f}})*time"
+        out.append(f"variable {name} equal {expr}")
+
+    for i, w in enumerate(spec.walls):
+        D, p, face = offsets[i], _cm(w.position), wall_face(w)
+        if face is not None:
+            dim, sign = _FACES[face]
+            var(f"w{i}p", p[dim] - sign * D, w.velocity[dim])
+        else:
+            for k, ax in enumerate("xy"):
+                var(f"w{i}{ax}", p[k] - D * w.normal[k], w.velocity[k])
+    for i, ind in enumerate(spec.indenters):
+        c = _cm(ind.center)
+        v = ind.velocity if ind.path is None else np.zeros(2)
+        var(f"i{i}x", c[0], v[0])
+        var(f"i{i}y", c[1], v[1])
+    return out
+
+
+def wall_commands(spec, offsets):
+    """Groups and fixes of the walls and indenters (after :func:`position_commands`).
+
+    Returns (commands, energy {term name: [("fix", id)]}, reactions {term name: (fix id, how)})
+    where how turns the fix's global vector into the reaction (N) on the wall: ("dim", d, sign)
+    or ("xy", 1.0).
+    """
+    f = ".17g"
+    cmds, energy, react = [], {}, {}
+    eps_unit = units.factor("dyn/cm")  # k (N/mm) -> epsilon (erg/cm^2)
+    for i, w in enumerate(spec.walls):
+        D, c, face = offsets[i], float(_cm(w.cutoff)), wall_face(w)
+        cmds.append(_group(f"gw{i}", w.idx))
+        if isinstance(w, HarmonicWall):
+            eps = w.strength / eps_unit
+            if face is not None:
+                cmds.append(f"fix w{i} gw{i} wall/harmonic {face} v_w{i}p {eps:{f}} 1.0 {c + D:{f}} units box")
+                # fix wall/harmonic's vector is already the force on the wall
+                react[w.name] = (f"w{i}", ("dim", _FACES[face][0], 1.0))
+            else:
+                n = w.normal
+                cmds += [f"region rw{i} plane v_w{i}x v_w{i}y 0.0 {n[0]:{f}} {n[1]:{f}} 0.0 units box",
+                         f"fix w{i} gw{i} wall/region rw{i} harmonic {eps:{f}} 1.0 {c + D:{f}}"]
+                react[w.name] = (f"w{i}", ("xy", 1.0))
+        else:  # SoftWall: A [1 + cos(pi (r - D) / c)], flat 2 A behind the line (r <= D)
+            A = w.strength / units.factor("erg")
+            law = f"{A:{f}}*(1+cos({np.pi:{f}}*max(r-{D:{f}},0)/{c:{f}}))"
+            cmds.append(f'fix w{i} gw{i} wall/lepton {face} v_w{i}p "{law}" {c + D:{f}} units box')
+            # fix wall/lepton's vector is the force on the atoms
+            react[w.name] = (f"w{i}", ("dim", _FACES[face][0], -1.0))
+        cmds.append(f"fix_modify w{i} energy yes")
+        energy[w.name] = [("fix", f"w{i}")]
+    K_unit = units.factor("dyn") / units.factor("cm") ** 2  # N/mm^2 per dyn/cm^2
+    for i, ind in enumerate(spec.indenters):
+        cmds += [_group(f"gi{i}", ind.idx),
+                 f"fix i{i} gi{i} indent {ind.stiffness / K_unit:{f}} cylinder z v_i{i}x v_i{i}y "
+                 f"{float(_cm(ind.radius)):{f}} side out units box",
+                 f"fix_modify i{i} energy yes"]
+        energy[ind.name] = [("fix", f"i{i}")]
+        react[ind.name] = (f"i{i}", ("xy", 1.0))  # fix indent's vector: the force on the indenter
+    return cmds, energy, react
 
 
 def _cm(x):
     return np.asarray(x, float) / units.factor("cm")
 
 
-def setup_commands(model, spec: LammpsSpec, data_file, big_cutoff_cm, contact_energy=True):
+def setup_commands(model, spec: LammpsSpec, data_file, big_cutoff_cm, contact_energy=True, offsets=None,
+                   moving=False):
     """Commands from ``units`` to the computes: everything but time integration.
+
+    offsets: D (cm) of each wall of ``spec.walls`` (default :func:`wall_offset_cm` at the
+    model's rest positions); moving: walls and indenters move with their velocity in LAMMPS
+    time (the standalone deck) instead of sitting where they are (in-process).
 
     Returns (commands, energy) where energy maps each term name to a list of
     where its energy is read: ("thermo", "ebond"), ("compute", id) of a
@@ -182,9 +337,15 @@ def setup_commands(model, spec: LammpsSpec, data_file, big_cutoff_cm, contact_en
         B = np.asarray(spec.B) / units.factor("G")
         cmds += [f"fix fB magnets efield {B[0]:{f}} {B[1]:{f}} {B[2]:{f}}", "fix_modify fB energy yes"]
         energy.setdefault(spec.field, []).append(("fix", "fB"))
+    if spec.walls or spec.indenters:
+        if offsets is None:
+            offsets = [wall_offset_cm(w, model.positions) for w in spec.walls]
+        wc, we, _ = wall_commands(spec, offsets)
+        cmds += position_commands(spec, offsets, moving=moving) + wc
+        energy.update(we)
     shown = [f"c_{i}" for v in energy.values() for k, i in v if k == "compute"]
-    cmds += ["thermo_style custom step pe ebond " + " ".join(shown) + (" f_fB" if spec.field else ""),
-             "thermo_modify norm no"]
+    fixes = [f"f_{i}" for v in energy.values() for k, i in v if k == "fix"]
+    cmds += ["thermo_style custom step pe ebond " + " ".join(shown + fixes), "thermo_modify norm no"]
     return cmds, energy
 
 
@@ -227,7 +388,8 @@ def write_lammps_input(model, directory, terms=("springs", "dipoles"), field=Non
     terms / field / dipole_cutoff / extra_terms: as for
     :class:`~magase.calculators.MagnetoMechanical`. md: None (the deck ends
     with ``run 0`` and prints the energies) or a dict of :func:`md_commands`
-    keywords (timestep_ms, steps, damping_ms, thermo, dump). Run it with
+    keywords (timestep_ms, steps, damping_ms, thermo, dump). Walls and indenters start
+    where they are now and move with their ``velocity`` in LAMMPS time. Run it with
     ``lmp -in in.<name>`` or ``mpirun -np N lmp -in in.<name>`` inside
     ``directory``. Returns the deck's path.
     """
@@ -241,7 +403,7 @@ def write_lammps_input(model, directory, terms=("springs", "dipoles"), field=Non
     data = write_lammps_data(model, directory / f"{name}.lam", rigid_ids=True,
                              box=deck_box(model, spec))
     cmds, _ = setup_commands(model, spec, data.name, big_cutoff(model, spec),
-                             contact_energy=not (spec.dipoles or spec.sources))
+                             contact_energy=not (spec.dipoles or spec.sources), moving=True)
     body = [f"# magase deck for {model!r}", "# units cgs: cm, g, s, dyn, erg, G; run with: lmp -in "
             f"in.{name}"] + cmds
     body += ["run 0"] if md is None else md_commands(model, spec, **md)

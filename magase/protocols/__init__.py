@@ -19,7 +19,9 @@ during each increment, as the paper). ``run(out)`` writes into ``out``:
 ``trajectory.extxyz`` (``ase gui``; arrays body, dipole, forces_raw ...),
 ``observables.csv``, ``results.json`` (parameters with units, key
 quantities, solver, backend, wall time, failures), PNG plots and
-``checkpoint.npz``; run it again with the same ``out`` to resume.
+``checkpoint.npz``. ``ase.io.read`` files the per-atom ``dipole`` under
+``atoms.calc.results``; :func:`read_trajectory` puts it back in the arrays.
+Run it again with the same ``out`` to resume.
 
 * :class:`FieldRamp` -- uniform field magnitude (``B_mT``) or direction sweep;
 * :class:`CurrentRamp` -- current (A) of a DipoleSource (coil);
@@ -36,7 +38,7 @@ quantities, solver, backend, wall time, failures), PNG plots and
   :func:`stable_timestep` -- damped MD with a stability guard;
 * :func:`make_calculator` -- the calculator of either backend.
 """
-from .base import Protocol, ProtocolResult
+from .base import Protocol, ProtocolResult, read_trajectory
 from .bisect import bisect
 from .loading import DisplacementLoading, Indentation, loading_path
 from .locking import lock_shape
@@ -47,7 +49,7 @@ from .scan import GapScan
 from .solvers import SOLVERS, MDSettings, Relaxation, generalized_fmax, relax
 from .solvers_backend import BACKENDS, make_calculator
 
-__all__ = ["Protocol", "ProtocolResult", "FieldRamp", "CurrentRamp", "DisplacementLoading", "Indentation",
+__all__ = ["Protocol", "ProtocolResult", "read_trajectory", "FieldRamp", "CurrentRamp", "DisplacementLoading", "Indentation",
            "loading_path", "GapScan", "lock_shape", "bisect", "relax", "Relaxation", "MDSettings", "SOLVERS",
            "SparseNewton", "run_md", "stable_timestep", "check_timestep", "BlowUpError",
            "UnstableTimestepError", "generalized_fmax", "make_calculator", "BACKENDS"]

@@ -283,12 +283,31 @@ class Protocol:
         return res
 
 
+def read_trajectory(path, index=":"):
+    """Frames of a magase extxyz trajectory with every per-atom array in ``atoms.arrays``.
+
+    ``ase.io.read`` files a per-atom array named like a calculator property
+    (``dipole``) under ``atoms.calc.results``; this puts it back in the arrays
+    so frames carry it as ``model.to_atoms()`` does.
+    """
+    from ase.io import read
+    frames = read(path, index=index, format="extxyz")
+    one = not isinstance(frames, list)
+    for a in [frames] if one else frames:
+        res = getattr(a.calc, "results", {})
+        dip = res.get("dipole")
+        if dip is not None and np.ndim(dip) == 2 and len(dip) == len(a):
+            a.new_array("dipole", np.asarray(dip, float))
+            res.pop("dipole")
+    return frames
+
+
 def _truncate_frames(path, n):
     """Keep the first n frames of an extxyz file (frames written after the last checkpoint go)."""
     if not path.exists():
         return
-    from ase.io import read, write
-    frames = read(path, index=":", format="extxyz")
+    from ase.io import write
+    frames = read_trajectory(path)
     if len(frames) != n:
         path.unlink()
         for a in frames[:n]:

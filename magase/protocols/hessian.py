@@ -21,14 +21,17 @@ import scipy.sparse as sp
 from ..calculators.springs import Springs
 
 
-def spring_hessian(pos, bonds, k, r0, n):
-    """(2n, 2n) CSR Gauss-Newton Hessian (N/mm) of U = sum k (r - r0)^2 at planar positions ``pos``."""
+def spring_hessian(pos, bonds, k, r0, n, exact=False):
+    """(2n, 2n) CSR Hessian (N/mm) of U = sum k (r - r0)^2 at planar positions ``pos``:
+    Gauss-Newton (compressed bonds' negative geometric stiffness clamped to 0) or ``exact``."""
     i, j = bonds[:, 0], bonds[:, 1]
     d = pos[i] - pos[j]
     r = np.linalg.norm(d, axis=1)
     u = d / np.where(r > 0, r, 1.0)[:, None]
     c = 2.0 * k
-    g = c * np.clip(1.0 - r0 / np.where(r > 0, r, np.inf), 0.0, None)
+    g = c * (1.0 - r0 / np.where(r > 0, r, np.inf))
+    if not exact:
+        g = np.clip(g, 0.0, None)
     # block = g I + (c - g) u u^T, entries (a, b) for a, b in {x, y}
     blk = (c - g)[:, None, None] * u[:, :, None] * u[:, None, :]
     blk[:, 0, 0] += g
@@ -98,7 +101,7 @@ def spring_terms(calc):
     return out
 
 
-def generalized_hessian(filt, forces=None):
+def generalized_hessian(filt, forces=None, exact=False):
     """(3R, 3R) CSR Hessian of the springs in the filter's coordinates, and the held-row mask.
 
     forces: (N, 3) raw forces, for the rotational term (optional).
@@ -109,7 +112,7 @@ def generalized_hessian(filt, forces=None):
     pos = np.ascontiguousarray(atoms.positions[:, :2])
     Hx = sp.csr_matrix((2 * n, 2 * n))
     for t in spring_terms(atoms.calc):
-        Hx = Hx + spring_hessian(pos, t.bonds, t.k, t.r0, n)
+        Hx = Hx + spring_hessian(pos, t.bonds, t.k, t.r0, n, exact)
     J = jacobian(filt)
     H = (J.T @ Hx @ J).tocsr()
     if filt.K and forces is not None:
@@ -119,7 +122,7 @@ def generalized_hessian(filt, forces=None):
         fr = (forces[b.order, :2] * rel).sum(1)
         rot = np.bincount(b.body_of, weights=fr, minlength=filt.K) / filt.L**2
         idx = 3 * (len(filt.free) + np.arange(filt.K)) + 2
-        H = H + sp.csr_matrix((np.clip(rot, 0, None), (idx, idx)), shape=H.shape)
+        H = H + sp.csr_matrix((rot if exact else np.clip(rot, 0, None), (idx, idx)), shape=H.shape)
     held = held_rows(filt)
     keep = sp.diags((~held).astype(float))
     H = (keep @ H @ keep + sp.diags(held.astype(float))).tocsr()
@@ -129,3 +132,28 @@ def generalized_hessian(filt, forces=None):
 def max_stiffness(H):
     """Gershgorin bound (N/mm) on the largest eigenvalue of a symmetric matrix."""
     return float(np.abs(H).sum(axis=1).max()) if H.shape[0] else 0.0
+
+
+def unstable_direction(filt, forces=None, tol=1e-8):
+    """Unit direction (3R,) of negative curvature of the exact spring Hessian, or None.
+
+    A Newton-type method stops wherever the gradient vanishes, saddles included
+    (a compressed straight strip, a beam pressed by its magnets). The eigenvalues
+    nearest zero (shift-invert) tell: a clearly negative one is a buckling mode.
+    """
+    from scipy.sparse.linalg import eigsh
+    H, held = generalized_hessian(filt, forces, exact=True)
+    n = H.shape[0]
+    if n < 4:
+        return None
+    scale = float(np.abs(H.diagonal()).mean()) or 1.0
+    try:
+        v0 = np.linspace(1.0, 2.0, n)  # fixed start vector: ARPACK's random one would make runs differ
+        vals, vecs = eigsh(H, k=min(4, n - 2), sigma=-1e-3 * scale, which="LM", tol=1e-8, v0=v0)
+    except Exception:  # no convergence: no verdict
+        return None
+    k = int(np.argmin(vals))
+    if vals[k] >= -tol * scale:
+        return None
+    v = vecs[:, k] * (~held)
+    return v / np.linalg.norm(v)

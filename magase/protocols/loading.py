@@ -105,7 +105,7 @@ class DisplacementLoading(Protocol):
         return np.asarray(getattr(t, "position", getattr(t, "center", None)), float)
 
     def parameters(self):
-        return {"displacements_mm": list(map(float, self.values)), "direction": self.direction.tolist(),
+        return {"displacements_mm": [v if isinstance(v, str) else float(v) for v in self.values], "direction": self.direction.tolist(),
                 "length0_mm": self.length0, "area_mm2": self.area,
                 "target": getattr(self.target, "name", type(self.target).__name__)}
 

@@ -6,8 +6,9 @@ theorem on the mass-weighted stiffness matrix: for atom i,
 
     omega_i^2 <= sum_bonds 2k (1/m_i + 1/sqrt(m_i m_j))  (+ contact / wall stiffness / m_i)
 
-(U = k (r - r0)^2 has stiffness 2k; an atom of a rigid body moves with the
-body's whole mass). :func:`stable_timestep` returns 2 / max omega_i;
+(U = k (r - r0)^2 has stiffness 2k), evaluated in the generalized
+coordinates of RigidBodyFilter so a rigid body counts with its mass and
+moment of inertia. :func:`stable_timestep` returns 2 / max omega_i;
 :func:`run_md` refuses a timestep above ``safety`` times it, and stops with
 :class:`BlowUpError` when an atom moves more than a fraction of the shortest
 bond in one step or the total energy jumps.
@@ -49,22 +50,35 @@ def _term_stiffness(calc, n):
 
 
 def stable_timestep(atoms, calc=None):
-    """Upper stability limit (ms) of explicit MD on ``atoms``: 2 / omega_max (see module docstring)."""
+    """Upper stability limit (ms) of explicit MD on ``atoms``: 2 / omega_max (see module docstring).
+
+    Gershgorin on the mass-weighted spring Hessian in RigidBodyFilter's coordinates
+    (free atoms; a body's x, y and L theta, all with the body's mass, L its radius of
+    gyration), which is how a rigid body actually moves; held coordinates drop out.
+    """
+    from .hessian import generalized_hessian
     calc = atoms.calc if calc is None else calc
+    filt = RigidBodyFilter(atoms)
     n = len(atoms)
     m = atoms.get_masses().astype(float)
-    body = atoms.arrays.get("body", np.full(n, -1))
-    if (body >= 0).any():
-        M = np.bincount(body[body >= 0], weights=m[body >= 0])
-        m = np.where(body >= 0, M[np.clip(body, 0, None)], m)
-    w2 = _term_stiffness(calc, n) / m
-    for t in spring_terms(calc):
-        i, j = t.bonds[:, 0], t.bonds[:, 1]
-        c = 2.0 * t.k
-        cross = c / np.sqrt(m[i] * m[j])
-        w2 += np.bincount(i, weights=c / m[i] + cross, minlength=n)
-        w2 += np.bincount(j, weights=c / m[j] + cross, minlength=n)
-    wmax = float(np.sqrt(w2.max())) if n else 0.0
+    H, held = generalized_hessian(filt)
+    mass = np.repeat(m[filt.free], 3)
+    extra = _term_stiffness(calc, n)
+    kdiag = np.repeat(extra[filt.free], 3)
+    if filt.K:
+        b = filt.fix.bodies
+        M = np.bincount(b.body_of, weights=m[b.order], minlength=filt.K)
+        mass = np.r_[mass, np.repeat(M, 3)]
+        kb = np.bincount(b.body_of, weights=extra[b.order], minlength=filt.K)
+        kdiag = np.r_[kdiag, np.repeat(kb, 3)]
+    live = ~held
+    H = H[live][:, live].tocoo()
+    mass, kdiag = mass[live], kdiag[live]
+    if H.shape[0] == 0:
+        return np.inf
+    w2 = np.bincount(H.row, weights=np.abs(H.data) / np.sqrt(mass[H.row] * mass[H.col]), minlength=H.shape[0])
+    w2 = w2 + kdiag / mass
+    wmax = float(np.sqrt(w2.max()))
     return np.inf if wmax == 0 else 2.0 / wmax
 
 

@@ -28,7 +28,7 @@ from ase.optimize import BFGS, FIRE, LBFGS
 
 from ..errors import ParameterError
 from ..optimize import RigidBodyFilter
-from .hessian import generalized_hessian, max_stiffness
+from .hessian import generalized_hessian, max_stiffness, spring_terms, unstable_direction
 from .md import run_md
 from .newton import SparseNewton
 
@@ -108,11 +108,27 @@ def _make(solver, filt, maxstep, logfile):
     raise ParameterError(f"unknown solver {solver!r}; expected one of {SOLVERS}")
 
 
-def _minimize(atoms, solver, fmax, steps, maxstep, logfile):
+def _minimize(atoms, solver, fmax, steps, maxstep, logfile, escapes=3):
     t0 = time.perf_counter()
     filt = RigidBodyFilter(atoms)
     opt = _make(solver, filt, maxstep, logfile)
     opt.run(fmax=fmax, steps=steps)
+    # a converged Newton run may sit on a saddle (symmetric buckling): push along the
+    # unstable mode and minimize again, so only minima are reported
+    while solver == "newton" and escapes > 0 and opt.nsteps < steps and generalized_fmax(atoms) < fmax:
+        v = unstable_direction(filt, atoms.get_forces(apply_constraint=False))
+        if v is None:
+            break
+        escapes -= 1
+        x = filt.get_positions()
+        e = atoms.get_potential_energy()
+        amp = 0.1 * float(np.median(np.concatenate([t.r0 for t in spring_terms(atoms.calc)])))
+        filt.set_positions(x + (amp * v / np.abs(v).max()).reshape(-1, 3))
+        opt.run(fmax=fmax, steps=steps - opt.nsteps)
+        if atoms.get_potential_energy() >= e - 1e-12 * max(1.0, abs(e)):
+            # the other terms (fields, magnets) held it: it was a minimum after all
+            filt.set_positions(x)
+            break
     fm = generalized_fmax(atoms)
     ok = fm < fmax
     return Relaxation(ok, solver, int(opt.nsteps), fm, float(atoms.get_potential_energy()),
@@ -132,6 +148,8 @@ def relax(atoms, solver="auto", fmax=1e-5, steps=2000, maxstep=None, md=None, lo
         raise ParameterError(f"unknown solver {solver!r}; expected one of {SOLVERS}")
     if not (fmax > 0):
         raise ParameterError(f"fmax: expected a force tolerance > 0 N, got {fmax!r}")
+    # a grip moved since the last step acts only when positions are set: put its atoms in place
+    atoms.set_positions(atoms.get_positions(), apply_constraint=True)
     if solver == "md":
         md = md or MDSettings()
         atoms.set_momenta(np.zeros((len(atoms), 3)), apply_constraint=False)

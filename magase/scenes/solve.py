@@ -1,37 +1,42 @@
-"""Calculators and solvers for the scenes: one call to relax, whatever the backend.
+"""Calculators and the exact-Newton solver for the scenes, plugged into magase.protocols.
 
 :func:`make_calc` builds the ASE calculator for a list of numba terms:
 
 * ``backend="numba"``: :class:`MagnetoMechanical` over the terms;
 * ``backend="lammps"``: a :class:`LammpsCalculator` for the terms LAMMPS has
   (springs, dipoles, uniform fields, conservative contact) plus, summed in,
-  the numba calculator for the rest (walls, indenters), whose LAMMPS forms
-  (``fix wall/harmonic``, ``fix indent``) the in-process backend lacks.
+  the numba calculator for walls and indenters, which the in-process LAMMPS
+  backend does not take (``fix wall/harmonic``, ``fix indent`` in a deck).
 
-The calculator carries ``atom_terms`` and ``magnet_terms``: numba terms
-equal to the backend's, from which :mod:`.newton` builds Hessians.
-
-:func:`relax` minimizes: ``"newton"`` (default, :class:`.newton.Newton`),
-``"fire"`` or ``"lbfgs"`` (ASE optimizers through RigidBodyFilter).
-:func:`md_relax` is damped dynamics (ASE Langevin at T = 0 with the paper's
-damping time) until the forces fall below fmax or the time runs out.
+:func:`relax` with ``solver="exact"`` runs :class:`.newton.Newton` (full
+Hessian, saddle escape); any other name goes to :func:`magase.protocols.relax`
+("newton" = their spring-preconditioned L-BFGS, "lbfgs", "fire", "md", ...).
+:class:`ExactMixin` gives a :class:`magase.protocols.Protocol` the exact
+solver while keeping its increment loop, outputs and resume.
 """
 from __future__ import annotations
 
-import numpy as np
+import copy
+import time
+
 from ase.calculators.calculator import Calculator, all_changes
 
 from ..calculators import (Contact, CylindricalIndenter, Dipoles, ExternalField, HarmonicWall,
                            MagnetoMechanical, Springs)
-from ..optimize import RigidBodyFilter
+from ..protocols import Relaxation, generalized_fmax
+from ..protocols import relax as protocol_relax
 from .newton import Newton
 
 ATOM_TERMS = (Springs, Contact, HarmonicWall, CylindricalIndenter)
 MAGNET_TERMS = (Dipoles, ExternalField)
+LAMMPS_TERMS = (Springs, Contact, Dipoles, ExternalField)
 
 
 class SumCalc(Calculator):
-    """Sum of calculators (energy, forces, term_energies merged); ``model`` of the first."""
+    """Sum of calculators (energy, forces, term_energies merged); ``model`` of the first.
+
+    ``terms`` lists every calculator's terms, so the protocols find walls and indenters.
+    """
 
     implemented_properties = ["energy", "free_energy", "forces"]
     nolabel = True
@@ -41,8 +46,12 @@ class SumCalc(Calculator):
         self.calcs = calcs
         self.model = calcs[0].model
 
+    @property
+    def terms(self):
+        return [t for c in self.calcs for t in c.terms]
+
     def check_state(self, atoms, tol=1e-15):
-        return ["positions"] if any(c.check_state(atoms) for c in self.calcs) or not self.results else []
+        return ["positions"] if any(c.check_state(atoms) for c in self.calcs) else []
 
     def calculate(self, atoms=None, properties=("energy",), system_changes=all_changes):
         super().calculate(atoms, properties, system_changes)
@@ -56,69 +65,59 @@ class SumCalc(Calculator):
 
 
 def make_calc(model, terms, backend="numba"):
-    """ASE calculator of ``terms`` (bound numba Term instances) on the chosen backend."""
+    """ASE calculator of ``terms`` (numba Term instances) on ``backend`` ("numba" or "lammps")."""
     terms = list(terms)
     if backend == "numba":
-        calc = MagnetoMechanical(model, terms=terms)
-    elif backend == "lammps":
-        from ..calculators import LammpsCalculator
-        import copy
-        in_lmp = [copy.deepcopy(t) for t in terms if isinstance(t, (Springs, Contact) + MAGNET_TERMS)]
-        rest = [t for t in terms if not isinstance(t, (Springs, Contact) + MAGNET_TERMS)]
-        lmp = LammpsCalculator(model, terms=in_lmp)
-        calc = SumCalc([lmp, MagnetoMechanical(model, terms=rest)]) if rest else lmp
-        for t in terms:  # the numba copies only serve the Hessian
-            t.bind(model)
-    else:
+        return MagnetoMechanical(model, terms=terms)
+    if backend != "lammps":
         raise ValueError(f"backend: expected 'numba' or 'lammps', got {backend!r}")
-    calc.atom_terms = [t for t in terms if isinstance(t, ATOM_TERMS)]
-    calc.magnet_terms = [t for t in terms if isinstance(t, MAGNET_TERMS)]
+    from ..calculators.lammps import LammpsCalculator
+    lmp = LammpsCalculator(model, terms=[t for t in terms if isinstance(t, LAMMPS_TERMS)])
+    rest = [t for t in terms if not isinstance(t, LAMMPS_TERMS)]
+    calc = SumCalc([lmp, MagnetoMechanical(model, terms=rest)]) if rest else lmp
+    # numba twins of the LAMMPS terms, for the Hessian (same parameters, bound to the model)
+    calc.hessian_terms = [copy.copy(t) for t in terms]
+    for t in calc.hessian_terms:
+        t.bind(model)
     return calc
 
 
-def relax(atoms, solver="newton", fmax=1e-6, steps=500, callback=None, max_step=2.0):
-    """Minimize ``atoms`` (calculator from :func:`make_calc`); returns (converged, steps)."""
-    calc = atoms.calc
-    if solver in (None, "newton"):
-        nw = Newton(atoms, calc.atom_terms, calc.magnet_terms, fmax=fmax, max_step=max_step)
-        ok = nw.run(steps, callback=callback)
-        return ok, nw.nsteps
-    from ase.optimize import FIRE, LBFGS
-    opt = {"fire": lambda f: FIRE(f, logfile=None, dt=0.05, maxstep=0.2),
-           "lbfgs": lambda f: LBFGS(f, logfile=None, maxstep=0.2)}[solver](RigidBodyFilter(atoms))
-    ok = opt.run(fmax=fmax, steps=steps)
-    return bool(ok), opt.nsteps
+def hessian_terms(calc):
+    """(atom terms, magnet terms): numba terms equal to the calculator's, for :class:`Newton`."""
+    terms = getattr(calc, "hessian_terms", None)
+    if terms is None:
+        terms = [getattr(t, "term", t) for t in calc.terms]
+    else:  # keep the twins' parameters in step with the live terms (moved walls, ramped fields)
+        live = {getattr(t, "term", t).name: getattr(t, "term", t) for t in calc.terms}
+        for t in terms:
+            src = live.get(t.name)
+            for attr in ("position", "center", "field"):
+                if src is not None and hasattr(src, attr):
+                    setattr(t, attr, getattr(src, attr))
+    return ([t for t in terms if isinstance(t, ATOM_TERMS)],
+            [t for t in terms if isinstance(t, MAGNET_TERMS)])
 
 
-def md_relax(atoms, timestep, damping, duration, fmax=1e-4, check_every=200, callback=None):
-    """Damped MD (Langevin, T = 0, friction 1/damping) for up to ``duration`` ms.
-
-    timestep, damping, duration: ms. Stops early when the largest generalized
-    force (RigidBodyFilter) is below fmax (N) and the atoms are nearly at rest.
-    Returns (settled, steps, time_ms).
-    """
-    from ase.md.langevin import Langevin
-
-    if not atoms.has("momenta"):
-        atoms.set_momenta(np.zeros((len(atoms), 3)))
-    dyn = Langevin(atoms, timestep=timestep, temperature_K=0.0, friction=1.0 / damping, fixcm=False)
-    filt = RigidBodyFilter(atoms)
-    n = int(round(duration / timestep))
-    done = 0
-    while done < n:
-        k = min(check_every, n - done)
-        dyn.run(k)
-        done += k
-        if callback is not None and callback(atoms, done * timestep):
-            return False, done, done * timestep
-        f = np.linalg.norm(filt.get_forces(), axis=1).max()
-        v = np.abs(atoms.get_velocities()).max()
-        if f < fmax and v < 1e-6:
-            return True, done, done * timestep
-    return False, done, done * timestep
+def relax(atoms, solver="exact", fmax=1e-6, steps=500, max_step=0.5, callback=None, md=None):
+    """Relax ``atoms``; returns a :class:`magase.protocols.Relaxation`."""
+    if solver not in (None, "exact"):
+        return protocol_relax(atoms, solver, fmax=fmax, steps=steps, md=md)
+    t0 = time.perf_counter()
+    aterms, mterms = hessian_terms(atoms.calc)
+    nw = Newton(atoms, aterms, mterms, fmax=fmax, max_step=max_step)
+    ok = nw.run(steps, callback=callback)
+    fm = generalized_fmax(atoms)
+    return Relaxation(bool(ok), "exact", nw.nsteps, fm, float(atoms.get_potential_energy()),
+                      time.perf_counter() - t0, "" if ok else f"exact: fmax {fm:.3g} N after {nw.nsteps} steps")
 
 
-def body_term_energy(atoms):
-    """Energy of each term (mJ) of the last evaluation."""
-    atoms.get_potential_energy()
-    return {k: float(v) for k, v in atoms.calc.results["term_energies"].items()}
+class ExactMixin:
+    """Protocol mixin: ``solver="exact"`` relaxes each increment with :func:`relax`."""
+
+    max_step = 0.5
+
+    def _relax(self, i):
+        if self.solver != "exact":
+            return super()._relax(i)
+        self.apply(i)
+        return relax(self.atoms, "exact", self.fmax, self.steps, self.max_step)

@@ -1,0 +1,267 @@
+"""S1 scenes: the beam with two magnets (paper Sec. 3.1, Figs. 2-3; SCENES.md S1).
+
+* ``beam-stability``: for each modulus, (a) the straight beam relaxed (does it
+  collapse on its own?), (b) the folding test: a cylindrical indenter (R = 7
+  mm) rises from y = -7 to 24.5 mm under the middle while a harmonic wall
+  keeps the magnet centres below y = 2 mm, then both are removed and the beam
+  relaxes, (c) the folded hairpin released, (d) the folded state opened by
+  ``gap_open_mm`` and released. Each final state is classified.
+* ``beam-unfold``: Fig. 3. The hairpin with the cases side by side (angles
+  -/+ 90 deg), both bodies held at each prescribed gap (x translation only),
+  the beam relaxed; energy by term against the gap; the local maximum.
+* ``beam-critical-modulus``: the constrained folding test of Fig. 3 (bodies
+  on x only, start at contact) at trial moduli, bisected to ``tol_MPa``.
+
+Contact between the cases: ``contact="nodes"`` is the paper's granular rule
+(boundary nodes as disks of diameter = longer boundary edge, 100 N/mm);
+``"faces"`` stops the cases face to face (disks of radius case/2 about the
+magnet centres: exact for the parallel faces of the constrained tests), as
+the published non-granular input (no contact diameters) has them meet.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from ..calculators import Contact, CylindricalIndenter, Dipoles, HarmonicWall, Springs
+from ..protocols import GapScan, Indentation, bisect
+from ..structures import beam_with_magnets
+from . import shapes
+from .common import frame, md_settings, save_frames, side_by_side, write_json
+from .solve import ExactMixin, make_calc, relax
+
+MODULI = (1.0, 10.0, 100.0, 1000.0)
+PAPER = {"outcomes": {"1": "collapses (folded from straight)", "10": "bistable", "100": "bistable",
+                      "1000": "always straight", "100_gap2mm": "straightens"},
+         "energy_max_gap_mm": 7.6, "critical_modulus_MPa": (363.0, 364.0)}
+
+
+class ExactIndentation(ExactMixin, Indentation):
+    pass
+
+
+class ExactGapScan(ExactMixin, GapScan):
+    pass
+
+
+def beam_model(E, thickness=10.0, quick=False):
+    """The S1 beam (mm, MPa): case edges 1.5 mm and beam edges 0.2 mm as the published mesh (quick: 0.4)."""
+    return beam_with_magnets(E=float(E), thickness=float(thickness), lc=1.5, lc_beam=0.4 if quick else 0.2)
+
+
+def scaled(model, E):
+    """A copy of ``model`` with modulus E (MPa): every bond stiffness scales with E."""
+    m = model.copy()
+    m.bond_k = model.bond_k * (float(E) / model.info["E_MPa"])
+    m.info["E_MPa"] = float(E)
+    return m
+
+
+def beam_terms(model, contact="nodes", indent=False, stiffness=100.0):
+    """Springs, dipoles (cutoff 120 mm), case contact (N/mm), optionally the indenter and wall."""
+    terms = [Springs(), Dipoles(cutoff=120.0)]
+    if contact == "nodes":
+        terms.append(Contact(stiffness, groups={"case": ["C1", "C2"]}))
+    elif contact == "faces":
+        rad = np.zeros(model.n_atoms)
+        rad[model.magnets] = model.info["case_mm"] / 2
+        terms.append(Contact(stiffness, groups={"magnets": model.magnets}, radius=rad))
+    elif contact is not None:
+        raise ValueError(f"contact: expected 'nodes', 'faces' or None, got {contact!r}")
+    if indent:
+        terms += [CylindricalIndenter((0.0, -7.0), 7.0, 100.0, name="indenter"),
+                  HarmonicWall((0.0, 2.0), (0.0, -1.0), 100.0, atoms=model.magnets, name="wall")]
+    return terms
+
+
+def classify(atoms):
+    """'straight', 'folded' (cases within 3 mm) or 'bent'; with the numbers it used."""
+    from ..analysis import body_gap
+    c, th = shapes.body_poses(atoms)
+    th = (th + 180.0) % 360.0 - 180.0
+    gap = body_gap(atoms, 0, 1)
+    dist = float(np.linalg.norm(c[1] - c[0]))
+    state = "straight" if np.abs(th).max() < 20 and dist > 60 else ("folded" if gap < 3.0 else "bent")
+    return state, {"gap_mm": gap, "centre_distance_mm": dist, "angles_deg": th.tolist()}
+
+
+def _relax(atoms, solver, md):
+    return relax(atoms, solver, fmax=1e-6 if solver == "exact" else 1e-5, steps=3000, md=md)
+
+
+def _release(atoms, solver, md):
+    fix = shapes.rigid_fix(atoms)
+    for k in range(2):
+        fix.set_dof(k, "free")
+    return _relax(atoms, solver, md)
+
+
+def stability(out, quick, solver, backend, moduli, thickness, gap_open_mm, increments, md_timestep,
+              md_damping, md_steps):
+    md = md_settings(md_timestep, md_damping, md_steps) if solver == "md" else None
+    base = beam_model(MODULI[0], thickness, quick)
+    hp = base.to_atoms()
+    hp.calc = make_calc(base, beam_terms(base, contact=None))
+    hairpin = shapes.hairpin(hp, [base.info["case_mm"] + 1.6])  # nodes just short of touching
+    rows = {}
+    for E in moduli:
+        model = scaled(base, E)
+        sub = out / f"E{E:g}MPa"
+        sub.mkdir(exist_ok=True)
+        row, frames = {}, []
+        # (a) straight, on its own
+        a = model.to_atoms()
+        a.calc = make_calc(model, beam_terms(model), backend)
+        r = _relax(a, solver, md)
+        row["straight"], row["straight_detail"] = classify(a)
+        row["straight_converged"] = r.converged
+        frames.append(frame(a))
+        # (b) folding test: indent under the wall, release, relax
+        a = model.to_atoms()
+        terms = beam_terms(model, indent=True)
+        a.calc = make_calc(model, terms, backend)
+        heights = np.linspace(0.0, 31.5, increments + 1)[1:]
+        proto = ExactIndentation(a, "indenter", heights, direction=(0.0, 1.0), release_terms=("indenter", "wall"),
+                                 solver=solver, fmax=1e-6 if solver == "exact" else 1e-5, steps=3000, md=md,
+                                 dynamic=solver == "md")
+        proto.released_calc = make_calc(model, [t for t in terms if t.name not in ("indenter", "wall")], backend)
+        res = proto.run(sub / "indentation", progress=False, plot=False)
+        row["indented"], row["indented_detail"] = classify(a)
+        row["indentation_failures"] = len(res.failures)
+        frames.append(frame(a))
+        # (c) the folded hairpin released
+        a = model.to_atoms()
+        a.calc = make_calc(model, beam_terms(model), backend)
+        a.set_positions(hairpin, apply_constraint=False)
+        r = _release(a, solver, md)
+        row["folded"], row["folded_detail"] = classify(a)
+        frames.append(frame(a))
+        # (d) the folded state opened by gap_open_mm (bodies held while the beam relaxes), released
+        fix = shapes.rigid_fix(a)
+        for k in range(2):
+            fix.set_dof(k, "fixed")
+        shapes.set_separation(a, shapes.centre_distance(a) + gap_open_mm)
+        _relax(a, solver, md)
+        r = _release(a, solver, md)
+        row["opened"], row["opened_detail"] = classify(a)
+        frames.append(frame(a))
+        row["bistable"] = row["straight"] == "straight" and row["folded"] == "folded"
+        row["outcome"] = ("collapses" if row["straight"] == "folded" else "bistable" if row["bistable"]
+                          else "always straight" if row["folded"] == "straight" else "other")
+        save_frames(sub / "final_states.extxyz", frames)
+        side_by_side(sub / "final_states.png", frames, ["straight, relaxed", "indented, released",
+                                                         "folded, released", f"folded + {gap_open_mm} mm, released"],
+                     model, suptitle=f"S1 beam, E = {E:g} MPa, h = {thickness:g} mm")
+        rows[f"{E:g}"] = row
+        write_json(out / "partial.json", rows)
+    return {"paper": PAPER["outcomes"], "parameters": {"moduli_MPa": list(moduli), "thickness_mm": thickness,
+            "gap_open_mm": gap_open_mm, "indenter_increments": increments, "contact": "nodes, 100 N/mm",
+            "atoms": base.n_atoms}, "outcomes": rows,
+            "summary": {k: v["outcome"] for k, v in rows.items()} |
+                       {f"{k}_opened_{gap_open_mm:g}mm": v["opened"] for k, v in rows.items()}}
+
+
+def _contact_hairpin(model, backend="numba"):
+    """Hairpin positions with the cases face to face (centre distance = case side)."""
+    a = model.to_atoms()
+    a.calc = make_calc(model, beam_terms(model, contact=None))
+    return shapes.hairpin(a, [model.info["case_mm"]])
+
+
+def unfold(out, quick, solver, backend, E, thickness, gap_max_mm, gap_step_mm, md_timestep, md_damping, md_steps):
+    md = md_settings(md_timestep, md_damping, md_steps) if solver == "md" else None
+    model = beam_model(E, thickness, quick)
+    pos = _contact_hairpin(model)
+    a = model.to_atoms()
+    a.calc = make_calc(model, beam_terms(model, contact="faces"), backend)
+    a.set_positions(pos, apply_constraint=False)
+    gaps = np.round(np.arange(0.0, gap_max_mm + 1e-9, gap_step_mm), 6)
+    scan = ExactGapScan(a, ("left", "right"), gaps, solver=solver, fmax=1e-6 if solver == "exact" else 1e-5,
+                        steps=3000, md=md)
+    res = scan.run(out / "scan", progress=False)
+    g = res.column("gap_mm")
+    e = res.column("energy_mJ")
+    i = int(np.argmax(np.where((g > 0.5) & (g < gap_max_mm - 0.5), e, -np.inf)))
+    lo, hi = max(i - 2, 0), min(i + 3, len(g))
+    p = np.polyfit(g[lo:hi], e[lo:hi], 2)
+    gmax = float(-p[1] / (2 * p[0]))
+    _fig3(out / "fig3.png", g, res.column("E_springs_mJ"), res.column("E_dipoles_mJ"), e, gmax, E, thickness)
+    return {"paper": {"energy_max_gap_mm": PAPER["energy_max_gap_mm"]},
+            "parameters": {"E_MPa": E, "thickness_mm": thickness, "gaps_mm": [float(gaps[0]), float(gaps[-1]),
+                           gap_step_mm], "constraint": "bodies on x only, angles -/+90 deg", "atoms": model.n_atoms},
+            "energy_max_gap_mm": gmax, "energy_max_mJ": float(np.polyval(p, gmax)),
+            "energy_at_contact_mJ": float(e[0]), "minimum_at_contact": bool(e[0] < e[1]),
+            "gap_mm": g.tolist(), "E_total_mJ": e.tolist(), "E_elastic_mJ": res.column("E_springs_mJ").tolist(),
+            "E_magnetic_mJ": res.column("E_dipoles_mJ").tolist(), "failures": res.failures}
+
+
+def _fig3(path, g, el, mag, tot, gmax, E, h):
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    fig, (ax, bx) = plt.subplots(1, 2, figsize=(9, 3.6))
+    for y, lab in ((tot, "total"), (el, "elastic"), (mag, "magnetic")):
+        ax.plot(g, y, ".-", label=lab)
+    ax.set_xlabel("gap (mm)")
+    ax.set_ylabel("energy (mJ)")
+    ax.legend()
+    ax.set_title(f"(b) E = {E:g} MPa, h = {h:g} mm")
+    near = np.abs(g - gmax) < 4
+    bx.plot(g[near], tot[near], ".-")
+    bx.axvline(gmax, ls="--", c="k", label=f"max at {gmax:.2f} mm (paper 7.6)")
+    bx.set_xlabel("gap (mm)")
+    bx.set_title("(c) close-up")
+    bx.legend()
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+def critical_modulus(out, quick, solver, backend, thickness, lo_MPa, hi_MPa, tol_MPa, contact, open_mm,
+                     md_timestep, md_damping, md_steps):
+    md = md_settings(md_timestep, md_damping, md_steps) if solver == "md" else None
+    base = beam_model(100.0, thickness, quick)
+    start = base.info["case_mm"] + (1.5 if contact == "nodes" else 0.0)  # centre distance at contact
+    a0 = base.to_atoms()
+    a0.calc = make_calc(base, beam_terms(base, contact=None))
+    pos = shapes.hairpin(a0, [start])  # the held beam's shape does not depend on E
+    lin = _linear_estimate(a0, base, start)
+
+    def opens(E, folder):
+        model = scaled(base, E)
+        a = model.to_atoms()
+        a.calc = make_calc(model, beam_terms(model, contact=contact), backend)
+        a.set_positions(pos, apply_constraint=False)
+        fix = shapes.rigid_fix(a)
+        for k in range(2):
+            fix.set_dof(k, "x")
+        gone = lambda *_: shapes.centre_distance(a) > start + open_mm  # noqa: E731
+        if solver == "exact":
+            r = relax(a, "exact", fmax=1e-7, steps=400, callback=lambda nw: gone())
+        else:
+            r = relax(a, solver, fmax=1e-5, steps=3000, md=md)
+        d = shapes.centre_distance(a)
+        return d > start + open_mm, {"centre_distance_mm": d, "converged": r.converged, "steps": r.steps}
+
+    res = bisect(opens, lo_MPa, hi_MPa, tol_MPa, out=out / "bisect", parameter="E_MPa")
+    return {"paper": {"critical_modulus_MPa": PAPER["critical_modulus_MPa"]},
+            "parameters": {"thickness_mm": thickness, "contact": contact, "contact_centre_distance_mm": start,
+                           "bracket_start_MPa": [lo_MPa, hi_MPa], "tol_MPa": tol_MPa, "open_threshold_mm": open_mm,
+                           "atoms": base.n_atoms},
+            "critical_modulus_MPa": list(res["critical"]), "estimate_MPa": res["estimate"],
+            "trials": res["trials"], "linear_estimate": lin}
+
+
+def _linear_estimate(atoms, model, start):
+    """E_c from one held state: the elastic force scales with E, the magnetic one does not."""
+    from ..calculators.base import State
+    pos = np.ascontiguousarray(atoms.positions[:, :2])
+    out = {}
+    for t in (Springs(), Dipoles(cutoff=120.0)):
+        t.bind(model)
+        st = State(positions=pos, dipoles=np.array(atoms.arrays["dipole"]), velocities=None,
+                   forces=np.zeros((len(pos), 2)), torques=np.zeros(len(pos)), magnets=model.magnets)
+        t.compute(st)
+        out[t.name] = float(st.forces[atoms.arrays["body"] == 1, 0].sum())  # x force on the right body
+    E0 = model.info["E_MPa"]
+    return {"centre_distance_mm": start, "elastic_force_N_at_100MPa": out["springs"],
+            "magnetic_force_N": out["dipoles"], "critical_modulus_MPa": -E0 * out["dipoles"] / out["springs"]}

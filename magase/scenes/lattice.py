@@ -1,0 +1,114 @@
+"""S2 scenes, first stage: lattices with weak magnets actuated by a uniform field (paper Sec. 3.2, Fig. 4).
+
+``lattice-actuation``: the four lattices of Fig. 4 under a uniform field ramped to
+80 mT at their published angles (270, 100, 70, 115 deg), springs + field torque
+only, and the compact 3 x 3 lattice at 0 ... 100 mT with the rotation of its
+magnets at each field. The compact lattice's moments alternate +x / -x (as the
+published input); the field is perpendicular to them (90 deg), the direction
+that turns neighbours the opposite ways. The paper's rotations (6.9, 13.5,
+25.2 deg at 20, 40, 80 mT) are those of the four inner magnets; the rows hold
+inner, edge, corner and mean rotations.
+
+Dipole-dipole interaction is left out (SCENES.md): ``check_dipoles=True`` reruns
+the compact ramp with it and reports the change of the rotations.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from .. import analysis
+from ..calculators import Dipoles, ExternalField, Springs, UniformField
+from ..protocols import FieldRamp
+from ..structures import compact_square_lattice, square_lattice, triangular_lattice
+from .common import frame, md_settings, side_by_side
+from .solve import ExactMixin, make_calc
+
+LATTICES = {"square-achiral": (lambda **k: square_lattice(**k), 270.0),
+            "square-chiral": (lambda **k: square_lattice(chiral=True, **k), 100.0),
+            "triangular-achiral": (lambda **k: triangular_lattice(**k), 70.0),
+            "triangular-chiral": (lambda **k: triangular_lattice(chiral=True, **k), 115.0)}
+PAPER_ROTATION = {0: 0.0, 20: 6.9, 40: 13.5, 80: 25.2}
+PUBLISHED_INPUT = "/work/shared/reference/lammps-data/square-achiral-compact-3x3.lam"
+
+
+class ExactFieldRamp(ExactMixin, FieldRamp):
+    pass
+
+
+def _ramp(model, B, angle, out, solver, backend, md, dipoles=False):
+    a = model.to_atoms()
+    field = ExternalField(UniformField((0.0, 0.0, 0.0)))
+    terms = [Springs(), field] + ([Dipoles()] if dipoles else [])
+    a.calc = make_calc(model, terms, backend)
+    start = frame(a)
+    ramp = ExactFieldRamp(a, B, angle_deg=angle, solver=solver, fmax=1e-6 if solver == "exact" else 1e-5,
+                          steps=500, md=md, dynamic=solver == "md")
+    res = ramp.run(out, progress=False, plot=False)
+    return a, start, res
+
+
+def _classes(atoms):
+    """'inner' / 'edge' / 'corner' per body of a square lattice, from the centroids."""
+    c = analysis.body_centroids(atoms)
+    d = np.abs(c - c.mean(0))
+    lim = d.max() - 1e-6 * max(d.max(), 1.0)
+    edge_x, edge_y = d[:, 0] > lim - 1.0, d[:, 1] > lim - 1.0
+    return np.where(edge_x & edge_y, "corner", np.where(edge_x | edge_y, "edge", "inner"))
+
+
+def _rotations(row, atoms, cls):
+    """Mean |rotation| (deg) of the inner, edge and corner magnets from a FieldRamp row."""
+    names = analysis.rigid_fix(atoms).names
+    rot = np.abs([row[f"rot_{n}_deg"] for n in names])
+    out = {f"{k}_deg": float(rot[cls == k].mean()) for k in ("inner", "edge", "corner") if (cls == k).any()}
+    return out | {"mean_deg": float(rot.mean())}
+
+
+def actuation(out, quick, solver, backend, lattices, B_max_mT, increments, compact_fields, compact_source,
+              check_dipoles, md_timestep, md_damping, md_steps):
+    md = md_settings(md_timestep, md_damping, md_steps) if solver == "md" else None
+    lc = 0.5 if quick else 0.25
+    shapes_out = {}
+    for name in lattices:
+        build, angle = LATTICES[name]
+        model = build(lc=lc)
+        B = np.linspace(0.0, B_max_mT, increments + 1)[1:]
+        a, start, res = _ramp(model, B, angle, out / name, solver, backend, md)
+        png = side_by_side(out / f"{name}.png", [start, frame(a)], ["initial", f"{B_max_mT:g} mT at {angle:g} deg"],
+                           model, suptitle=name)
+        rot = np.abs(analysis.body_rotations(a))
+        shapes_out[name] = {"field_angle_deg": angle, "atoms": model.n_atoms, "bonds": int(len(model.bonds)),
+                            "magnets": int(len(model.magnets)), "png": png, "wall_time_s": res.wall_s,
+                            "rotation_mean_deg": float(rot.mean()), "rotation_max_deg": float(rot.max()),
+                            "failures": res.failures}
+    compact = _compact(out, lc, solver, backend, md, compact_fields, compact_source, check_dipoles)
+    return {"paper": {"compact_rotation_deg": PAPER_ROTATION},
+            "parameters": {"E_MPa": 3.0, "thickness_mm": 1.5, "moment_Am2": 5.67e-3, "B_max_mT": B_max_mT,
+                           "increments": increments, "mesh_mm": lc, "terms": "springs + uniform field"},
+            "lattices": shapes_out, "compact": compact}
+
+
+def _compact(out, lc, solver, backend, md, fields, source, check_dipoles):
+    if source == "published":  # the authors' own input, read in place (never copied)
+        from ..io import read_lammps_data
+        model = read_lammps_data(PUBLISHED_INPUT)
+    else:
+        model = compact_square_lattice(lc=lc)
+    B = [float(b) for b in fields]
+    a, start, res = _ramp(model, B, 90.0, out / "compact", solver, backend, md)
+    cls = _classes(start)
+    rows = [{"B_mT": b, **_rotations(r, a, cls)} for b, r in zip(B, res.rows)]
+    side_by_side(out / "compact.png", [start, frame(a)], ["initial", f"{B[-1]:g} mT at 90 deg"], model,
+                 suptitle="square-achiral-compact-3x3")
+    result = {"source": source, "atoms": model.n_atoms, "field_angle_deg": 90.0, "rotations": rows,
+              "wall_time_s": res.wall_s, "failures": res.failures}
+    if check_dipoles:
+        ad, _, resd = _ramp(model, B, 90.0, out / "compact-dipoles", solver, backend, md, dipoles=True)
+        with_dd = []
+        for b, rr, r in zip(B, resd.rows, rows):
+            rd = _rotations(rr, ad, cls)
+            with_dd.append({"B_mT": b, "inner_deg": rd["inner_deg"],
+                            "change_inner_deg": rd["inner_deg"] - r["inner_deg"],
+                            "change_mean_deg": rd["mean_deg"] - r["mean_deg"]})
+        result["dipole_check"] = with_dd
+    return result

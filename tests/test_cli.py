@@ -1,0 +1,40 @@
+"""Command line: list, run beam-relax --quick, plot."""
+from __future__ import annotations
+
+import json
+
+import numpy as np
+
+from magase.cli import main
+from magase.protocols import FieldRamp, read_trajectory
+from protocol_models import pinwheel_atoms
+
+
+def test_list_shows_beam_relax(capsys):
+    assert main(["list"]) == 0
+    assert "beam-relax" in capsys.readouterr().out
+
+
+def test_run_beam_relax_quick(tmp_path, capsys):
+    out = tmp_path / "beam"
+    assert main(["run", "beam-relax", "--quick", "--out", str(out)]) == 0
+    res = json.loads((out / "results.json").read_text())
+    assert res["converged"] and res["scene"] == "beam-relax" and res["backend"] == "numba"
+    assert res["energy_end_mJ"] < res["energy_start_mJ"]
+    frames = read_trajectory(out / "beam.extxyz")
+    assert len(frames) == 2 and "body" in frames[-1].arrays and "dipole" in frames[-1].arrays
+
+
+def test_run_beam_relax_with_lbfgs_budget_failure(tmp_path):
+    out = tmp_path / "beam"
+    assert main(["run", "beam-relax", "--quick", "--solver", "lbfgs", "--steps", "3", "--out", str(out)]) == 1
+    res = json.loads((out / "results.json").read_text())
+    assert not res["converged"] and res["failures"]
+
+
+def test_plot_rebuilds_pngs(tmp_path, capsys):
+    _, atoms = pinwheel_atoms()
+    FieldRamp(atoms, B_mT=np.linspace(0, 60, 4), angle_deg=90.0, fmax=1e-8).run(tmp_path, plot=False)
+    assert not (tmp_path / "magnet_angles.png").exists()
+    assert main(["plot", str(tmp_path)]) == 0
+    assert (tmp_path / "magnet_angles.png").exists() and (tmp_path / "energy.png").exists()
