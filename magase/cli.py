@@ -53,7 +53,8 @@ def _beam_relax(args):
     write(traj, atoms, format="extxyz")
     e0 = atoms.get_potential_energy()
     solver = args.solver or "auto"
-    r = relax(atoms, solver, fmax=args.fmax, steps=args.steps, logfile=str(out / "relax.log"))
+    frame = (lambda: write(traj, atoms, format="extxyz", append=True), 5)
+    r = relax(atoms, solver, fmax=args.fmax, steps=args.steps, logfile=str(out / "relax.log"), observer=frame)
     write(traj, atoms, format="extxyz", append=True)
     fix = rigid_fix(atoms)
     c, _ = fix.poses(atoms)

@@ -108,10 +108,12 @@ def _make(solver, filt, maxstep, logfile):
     raise ParameterError(f"unknown solver {solver!r}; expected one of {SOLVERS}")
 
 
-def _minimize(atoms, solver, fmax, steps, maxstep, logfile, escapes=3):
+def _minimize(atoms, solver, fmax, steps, maxstep, logfile, escapes=3, observer=None):
     t0 = time.perf_counter()
     filt = RigidBodyFilter(atoms)
     opt = _make(solver, filt, maxstep, logfile)
+    if observer is not None:
+        opt.attach(observer[0], interval=observer[1])
     opt.run(fmax=fmax, steps=steps)
     # a converged Newton run may sit on a saddle (symmetric buckling): push along the
     # unstable mode and minimize again, so only minima are reported
@@ -136,9 +138,11 @@ def _minimize(atoms, solver, fmax, steps, maxstep, logfile, escapes=3):
                       f"{solver}: fmax {fm:.3g} N > {fmax:.3g} N after {opt.nsteps} steps; {_advice(solver, steps)}")
 
 
-def relax(atoms, solver="auto", fmax=1e-5, steps=2000, maxstep=None, md=None, logfile=None):
+def relax(atoms, solver="auto", fmax=1e-5, steps=2000, maxstep=None, md=None, logfile=None, observer=None):
     """Relax ``atoms`` (with calculator and constraints) to generalized fmax < ``fmax`` N.
 
+    observer : (function, interval): called every ``interval`` optimizer steps (e.g. to
+    write trajectory frames); minimizers only.
     solver : one of SOLVERS (module docstring). steps : step budget (MD: md.steps).
     maxstep : mm, largest move of a coordinate row per step (solver default if None).
     md : MDSettings for solver="md". Returns a :class:`Relaxation`; never raises on
@@ -160,11 +164,11 @@ def relax(atoms, solver="auto", fmax=1e-5, steps=2000, maxstep=None, md=None, lo
                           "" if ok else f"md: fmax {out['fmax_N']:.3g} N > {fmax:.3g} N after {out['steps']} "
                           f"steps; {_advice('md', md.steps)}")
     if solver != "auto":
-        return _minimize(atoms, solver, fmax, steps, maxstep, logfile)
-    first = _minimize(atoms, "newton", fmax, steps, maxstep, logfile)
+        return _minimize(atoms, solver, fmax, steps, maxstep, logfile, observer=observer)
+    first = _minimize(atoms, "newton", fmax, steps, maxstep, logfile, observer=observer)
     if first.converged:
         return first
-    second = _minimize(atoms, "lbfgs", fmax, steps, None, logfile)
+    second = _minimize(atoms, "lbfgs", fmax, steps, None, logfile, observer=observer)
     second.attempts = [first.todict()]
     second.solver = "newton>lbfgs"
     second.steps += first.steps
