@@ -3,6 +3,8 @@ from __future__ import annotations
 
 import json
 
+import pytest
+
 import numpy as np
 
 from magase.cli import main
@@ -22,7 +24,9 @@ def test_run_beam_relax_quick(tmp_path, capsys):
     assert res["converged"] and res["scene"] == "beam-relax" and res["backend"] == "numba"
     assert res["energy_end_mJ"] < res["energy_start_mJ"]
     frames = read_trajectory(out / "beam.extxyz")
-    assert len(frames) == 2 and "body" in frames[-1].arrays and "dipole" in frames[-1].arrays
+    # the start, a frame every 5 optimizer steps, the end
+    assert len(frames) >= 3 and "body" in frames[-1].arrays and "dipole" in frames[-1].arrays
+    assert frames[-1].get_potential_energy() == pytest.approx(res["energy_end_mJ"], rel=1e-6)
 
 
 def test_run_beam_relax_with_lbfgs_budget_failure(tmp_path):
