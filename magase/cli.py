@@ -1,4 +1,4 @@
-"""Command line: ``magase list``, ``magase run SCENE``, ``magase plot DIR``.
+"""Command line: ``magase list``, ``magase run SCENE``, ``magase plot DIR``, ``magase plot-model``.
 
     magase run beam-relax --out out/beam      # S1 beam, bent by hand, relaxes; writes beam.extxyz
     ase gui out/beam/beam.extxyz
@@ -110,6 +110,13 @@ def main(argv=None):
     run.add_argument("--steps", type=int, default=3000, help="beam-relax: step budget")
     plot = sub.add_parser("plot", help="draw the PNG plots of an output folder")
     plot.add_argument("dir")
+    sub.add_parser("plot-model", add_help=False,
+                   help="picture of a model: magase plot-model NAME|model.npz|frame.extxyz OUT.png")
+    if argv is None:
+        argv = sys.argv[1:]
+    if argv and argv[0] == "plot-model":  # its own parser: magase.plot.main
+        from .plot import main as plot_main
+        return plot_main(argv[1:])
     args = ap.parse_args(argv)
     if args.cmd == "list":
         for k in names:

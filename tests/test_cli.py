@@ -42,3 +42,9 @@ def test_plot_rebuilds_pngs(tmp_path, capsys):
     assert not (tmp_path / "magnet_angles.png").exists()
     assert main(["plot", str(tmp_path)]) == 0
     assert (tmp_path / "magnet_angles.png").exists() and (tmp_path / "energy.png").exists()
+
+
+def test_plot_model_from_the_command_line(tmp_path):
+    png = tmp_path / "beam.png"
+    assert main(["plot-model", "beam-w2dip", str(png), "--lc", "8"]) == 0
+    assert png.stat().st_size > 1000 and png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
