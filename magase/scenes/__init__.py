@@ -33,6 +33,7 @@ SCENES: dict[str, Scene] = {s.name: s for s in (
     Scene("beam-stability", "S1 beam with two magnets: folding tests (indent under a wall, release, relax) "
           "from straight and from folded at 1, 10, 100, 1000 MPa; the 100 MPa fold opened by 2 mm",
           beam.stability, {"moduli": beam.MODULI, "thickness": 10.0, "gap_open_mm": 2.0, "increments": 32,
+                           "open_threshold": True,
                            **_MD}),
     Scene("beam-unfold", "S1 Fig. 3: constrained unfolding at 100 MPa (bodies on x only), energy by term "
           "against the gap, the local energy maximum",

@@ -95,13 +95,18 @@ def _release(atoms, solver, md):
     return _relax(atoms, solver, md)
 
 
-def stability(out, quick, solver, backend, moduli, thickness, gap_open_mm, increments, md_timestep,
-              md_damping, md_steps):
+def stability(out, quick, solver, backend, moduli, thickness, gap_open_mm, increments, open_threshold,
+              md_timestep, md_damping, md_steps):
     md = md_settings(md_timestep, md_damping, md_steps) if solver == "md" else None
     base = beam_model(MODULI[0], thickness, quick)
+    touch = base.info["case_mm"] + 1.5  # centre distance at which the case nodes' disks touch
     hp = base.to_atoms()
     hp.calc = make_calc(base, beam_terms(base, contact=None))
-    hairpin = shapes.hairpin(hp, [base.info["case_mm"] + 1.6])  # nodes just short of touching
+    grid = np.round(np.arange(0.0, 18.0 + 1e-9, 0.25), 4)  # face gaps beyond contact, mm
+    held = {}
+    shapes.hairpin(hp, [touch + 0.1] + list(touch + grid[grid >= 2.0]) + [touch + gap_open_mm],
+                   on_state=lambda at, D: held.__setitem__(round(D - touch, 4), at.positions.copy()))
+    hairpin = held[0.1]  # the fold, nodes just short of touching; the beam's shape is E-independent
     rows = {}
     for E in moduli:
         model = scaled(base, E)
@@ -135,13 +140,12 @@ def stability(out, quick, solver, backend, moduli, thickness, gap_open_mm, incre
         r = _release(a, solver, md)
         row["folded"], row["folded_detail"] = classify(a)
         frames.append(frame(a))
-        # (d) the folded state opened by gap_open_mm (bodies held while the beam relaxes), released
-        fix = shapes.rigid_fix(a)
-        for k in range(2):
-            fix.set_dof(k, "fixed")
-        shapes.set_separation(a, shapes.centre_distance(a) + gap_open_mm)
-        _relax(a, solver, md)
-        r = _release(a, solver, md)
+        # (d) the fold opened by gap_open_mm beyond contact (cases side by side, held while the
+        #     beam relaxes), released
+        a = model.to_atoms()
+        a.calc = make_calc(model, beam_terms(model), backend)
+        a.set_positions(held[round(gap_open_mm, 4)], apply_constraint=False)
+        r = _relax(a, solver, md)
         row["opened"], row["opened_detail"] = classify(a)
         frames.append(frame(a))
         row["bistable"] = row["straight"] == "straight" and row["folded"] == "folded"
@@ -153,11 +157,29 @@ def stability(out, quick, solver, backend, moduli, thickness, gap_open_mm, incre
                      model, suptitle=f"S1 beam, E = {E:g} MPa, h = {thickness:g} mm")
         rows[f"{E:g}"] = row
         write_json(out / "partial.json", rows)
-    return {"paper": PAPER["outcomes"], "parameters": {"moduli_MPa": list(moduli), "thickness_mm": thickness,
+    threshold = None
+    if open_threshold and 100.0 in moduli:
+        threshold = _open_threshold(scaled(base, 100.0), held, backend, out / "open-threshold")
+    return {"paper": PAPER["outcomes"], "open_threshold_100MPa": threshold, "parameters": {"moduli_MPa": list(moduli), "thickness_mm": thickness,
             "gap_open_mm": gap_open_mm, "indenter_increments": increments, "contact": "nodes, 100 N/mm",
             "atoms": base.n_atoms}, "outcomes": rows,
             "summary": {k: v["outcome"] for k, v in rows.items()} |
                        {f"{k}_opened_{gap_open_mm:g}mm": v["opened"] for k, v in rows.items()}}
+
+
+def _open_threshold(model, held, backend, out):
+    """Smallest face gap (mm, beyond contact) from which the released 100 MPa fold straightens."""
+    def straightens(g, folder):
+        a = model.to_atoms()
+        a.calc = make_calc(model, beam_terms(model), backend)
+        a.set_positions(held[round(g, 4)], apply_constraint=False)
+        r = _relax(a, "exact", None)
+        state, info = classify(a)
+        return state == "straight", {"state": state, "converged": r.converged}
+
+    res = bisect(straightens, 2.0, 18.0, 0.25, out=out, parameter="gap_mm")
+    return {"bracket_mm": list(res["critical"]), "note": "cases side by side (-/+90 deg) at contact + gap, "
+            "beam relaxed with them held, then everything released (exact Newton)"}
 
 
 def _contact_hairpin(model, backend="numba"):
