@@ -177,7 +177,7 @@ def _open_threshold(model, held, backend, out):
         state, info = classify(a)
         return state == "straight", {"state": state, "converged": r.converged}
 
-    res = bisect(straightens, 2.0, 18.0, 0.25, out=out, parameter="gap_mm")
+    res = bisect(straightens, 2.0, 18.0, 0.26, out=out, parameter="gap_mm")
     return {"bracket_mm": list(res["critical"]), "note": "cases side by side (-/+90 deg) at contact + gap, "
             "beam relaxed with them held, then everything released (exact Newton)"}
 
