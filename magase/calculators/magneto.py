@@ -131,12 +131,15 @@ class MagnetoMechanical(Calculator):
             atoms = self.atoms
             if atoms is None:
                 raise ValueError("no atoms given and none calculated before")
-        elif self.check_state(atoms):
-            self.results = {}
+            changes = []
+        else:
+            changes = self.check_state(atoms)
+            if changes:
+                self.results = {}
         if name not in self.results:
             if not allow_calculation:
                 return None
-            self.calculate(atoms, [name], all_changes)
+            self.calculate(atoms, [name], changes or all_changes)
         result = self.results[name]
         return result.copy() if isinstance(result, np.ndarray) else result
 
@@ -180,9 +183,14 @@ class MagnetoMechanical(Calculator):
         copy_xy(np.ascontiguousarray(pos3), pos)
         snap = getattr(self, "_snap", None)
         dip = atoms.arrays.get("dipole")
-        # the O(N) search for misplaced dipoles only when the moments changed
-        check = (snap is None or dip is None or snap[2] is None or not same_array(dip, snap[2])
-                 or not same_array(atoms.arrays.get("dipole_angle"), snap[3]))
+        # the O(N) search for misplaced dipoles only when the moments changed (check_state
+        # has compared them when it handed over its list of changes)
+        if snap is None or dip is None or snap[2] is None:
+            check = True
+        elif system_changes is all_changes or "numbers" in system_changes:
+            check = not (same_array(dip, snap[2]) and same_array(atoms.arrays.get("dipole_angle"), snap[3]))
+        else:
+            check = "dipole" in system_changes or "dipole_angle" in system_changes
         mu, ang, magnets = self.current_dipoles(atoms, check=check, pos2d=pos)
         vel = None
         if any(t.needs_velocities for t in self.terms) and atoms.has("momenta"):

@@ -32,7 +32,17 @@ PUBLISHED_INPUT = "/work/shared/reference/lammps-data/square-achiral-compact-3x3
 
 
 class ExactFieldRamp(ExactMixin, FieldRamp):
-    pass
+    max_step = 5.0  # mm: a free lattice may turn as a whole, a soft mode Newton takes in few steps
+
+
+def rigid_fit(p0, p1):
+    """Rotation (deg) of the best rigid fit of p1 (N, 2) onto p0, and p1 turned back onto p0."""
+    c0, c1 = p0.mean(0), p1.mean(0)
+    a, b = p0 - c0, p1 - c1
+    th = np.arctan2((a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0]).sum(), (a * b).sum())
+    c, s = np.cos(-th), np.sin(-th)
+    back = (b @ np.array([[c, s], [-s, c]])) + c0
+    return float(np.degrees(th)), back
 
 
 def _ramp(model, B, angle, out, solver, backend, md, dipoles=False):
@@ -74,12 +84,17 @@ def actuation(out, quick, solver, backend, lattices, B_max_mT, increments, compa
         model = build(lc=lc)
         B = np.linspace(0.0, B_max_mT, increments + 1)[1:]
         a, start, res = _ramp(model, B, angle, out / name, solver, backend, md)
-        png = side_by_side(out / f"{name}.png", [start, frame(a)], ["initial", f"{B_max_mT:g} mT at {angle:g} deg"],
-                           model, suptitle=name)
-        rot = np.abs(analysis.body_rotations(a))
+        turn, back = rigid_fit(start.positions[:, :2], a.positions[:, :2])
+        aligned = frame(a)
+        aligned.positions[:, :2] = back
+        png = side_by_side(out / f"{name}.png", [start, frame(a), aligned],
+                           ["initial", f"{B_max_mT:g} mT at {angle:g} deg",
+                            f"same, whole-lattice turn ({turn:.1f} deg) removed"], model, suptitle=name)
+        rot = np.abs(analysis.body_rotations(a) - turn)
         shapes_out[name] = {"field_angle_deg": angle, "atoms": model.n_atoms, "bonds": int(len(model.bonds)),
                             "magnets": int(len(model.magnets)), "png": png, "wall_time_s": res.wall_s,
-                            "rotation_mean_deg": float(rot.mean()), "rotation_max_deg": float(rot.max()),
+                            "lattice_turn_deg": turn, "net_moment_Am2": model.dipole.sum(0)[:2].tolist(),
+                            "rotation_rel_mean_deg": float(rot.mean()), "rotation_rel_max_deg": float(rot.max()),
                             "failures": res.failures}
     compact = _compact(out, lc, solver, backend, md, compact_fields, compact_source, check_dipoles)
     return {"paper": {"compact_rotation_deg": PAPER_ROTATION},
