@@ -64,7 +64,9 @@ def beam_terms(model, contact="nodes", indent=False, stiffness=100.0):
     elif contact == "faces":
         rad = np.zeros(model.n_atoms)
         rad[model.magnets] = model.info["case_mm"] / 2
-        terms.append(Contact(stiffness, groups={"magnets": model.magnets}, radius=rad))
+        stop = Contact(stiffness, groups={"magnets": model.magnets}, radius=rad, name="stop")
+        stop.lammps = False  # LAMMPS keeps magnet sites out of contact: this stop stays in numba
+        terms.append(stop)
     elif contact is not None:
         raise ValueError(f"contact: expected 'nodes', 'faces' or None, got {contact!r}")
     if indent:
@@ -102,9 +104,9 @@ def stability(out, quick, solver, backend, moduli, thickness, gap_open_mm, incre
     touch = base.info["case_mm"] + 1.5  # centre distance at which the case nodes' disks touch
     hp = base.to_atoms()
     hp.calc = make_calc(base, beam_terms(base, contact=None))
-    grid = np.round(np.arange(0.0, 18.0 + 1e-9, 0.25), 4)  # face gaps beyond contact, mm
+    grid = np.round(np.arange(2.0, 18.0 + 1e-9, 0.25), 4) if open_threshold else []  # gaps beyond contact
     held = {}
-    shapes.hairpin(hp, [touch + 0.1] + list(touch + grid[grid >= 2.0]) + [touch + gap_open_mm],
+    shapes.hairpin(hp, [touch + 0.1] + [touch + g for g in grid] + [touch + gap_open_mm],
                    on_state=lambda at, D: held.__setitem__(round(D - touch, 4), at.positions.copy()))
     hairpin = held[0.1]  # the fold, nodes just short of touching; the beam's shape is E-independent
     rows = {}
@@ -124,12 +126,12 @@ def stability(out, quick, solver, backend, moduli, thickness, gap_open_mm, incre
         a = model.to_atoms()
         terms = beam_terms(model, indent=True)
         a.calc = make_calc(model, terms, backend)
-        heights = np.linspace(0.0, 31.5, increments + 1)[1:]
+        heights = np.linspace(0.0, 31.5, increments + 1)  # from 0: MD ramps from each value to the next
         proto = ExactIndentation(a, "indenter", heights, direction=(0.0, 1.0), release_terms=("indenter", "wall"),
                                  solver=solver, fmax=1e-6 if solver == "exact" else 1e-5, steps=3000, md=md,
                                  dynamic=solver == "md")
         proto.released_calc = make_calc(model, [t for t in terms if t.name not in ("indenter", "wall")], backend)
-        res = proto.run(sub / "indentation", progress=False, plot=False)
+        res = proto.run(sub / f"indentation-{solver}-{backend}", progress=False, plot=False)
         row["indented"], row["indented_detail"] = classify(a)
         row["indentation_failures"] = len(res.failures)
         frames.append(frame(a))
@@ -159,10 +161,10 @@ def stability(out, quick, solver, backend, moduli, thickness, gap_open_mm, incre
         write_json(out / "partial.json", rows)
     threshold = None
     if open_threshold and 100.0 in moduli:
-        threshold = _open_threshold(scaled(base, 100.0), held, backend, out / "open-threshold")
-    return {"paper": PAPER["outcomes"], "open_threshold_100MPa": threshold, "parameters": {"moduli_MPa": list(moduli), "thickness_mm": thickness,
-            "gap_open_mm": gap_open_mm, "indenter_increments": increments, "contact": "nodes, 100 N/mm",
-            "atoms": base.n_atoms}, "outcomes": rows,
+        threshold = _open_threshold(scaled(base, 100.0), held, backend, out / f"open-threshold-{backend}")
+    params = {"moduli_MPa": list(moduli), "thickness_mm": thickness, "gap_open_mm": gap_open_mm,
+              "indenter_increments": increments, "contact": "nodes, 100 N/mm", "atoms": base.n_atoms}
+    return {"paper": PAPER["outcomes"], "open_threshold_100MPa": threshold, "parameters": params, "outcomes": rows,
             "summary": {k: v["outcome"] for k, v in rows.items()} |
                        {f"{k}_opened_{gap_open_mm:g}mm": v["opened"] for k, v in rows.items()}}
 
@@ -198,8 +200,8 @@ def unfold(out, quick, solver, backend, E, thickness, gap_max_mm, gap_step_mm, m
     a.set_positions(pos, apply_constraint=False)
     gaps = np.round(np.arange(0.0, gap_max_mm + 1e-9, gap_step_mm), 6)
     scan = ExactGapScan(a, ("left", "right"), gaps, solver=solver, fmax=1e-6 if solver == "exact" else 1e-5,
-                        steps=3000, md=md)
-    res = scan.run(out / "scan", progress=False)
+                        steps=3000, md=md, dynamic=solver == "md")  # MD: the gap moves during each increment
+    res = scan.run(out / f"scan-{solver}-{backend}", progress=False)
     g = res.column("gap_mm")
     e = res.column("energy_mJ")
     i = int(np.argmax(np.where((g > 0.5) & (g < gap_max_mm - 0.5), e, -np.inf)))
@@ -264,7 +266,9 @@ def critical_modulus(out, quick, solver, backend, thickness, lo_MPa, hi_MPa, tol
         d = shapes.centre_distance(a)
         return d > start + open_mm, {"centre_distance_mm": d, "converged": r.converged, "steps": r.steps}
 
-    res = bisect(opens, lo_MPa, hi_MPa, tol_MPa, out=out / "bisect", parameter="E_MPa")
+    # one folder per variant: finished trials are read back (resume), never across variants
+    tag = f"bisect-{solver}-{backend}-{contact}-h{thickness:g}-open{open_mm:g}{'-quick' if quick else ''}"
+    res = bisect(opens, lo_MPa, hi_MPa, tol_MPa, out=out / tag, parameter="E_MPa")
     return {"paper": {"critical_modulus_MPa": PAPER["critical_modulus_MPa"]},
             "parameters": {"thickness_mm": thickness, "contact": contact, "contact_centre_distance_mm": start,
                            "bracket_start_MPa": [lo_MPa, hi_MPa], "tol_MPa": tol_MPa, "open_threshold_mm": open_mm,

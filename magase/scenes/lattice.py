@@ -83,7 +83,7 @@ def actuation(out, quick, solver, backend, lattices, B_max_mT, increments, compa
         build, angle = LATTICES[name]
         model = build(lc=lc)
         B = np.linspace(0.0, B_max_mT, increments + 1)[1:]
-        a, start, res = _ramp(model, B, angle, out / name, solver, backend, md)
+        a, start, res = _ramp(model, B, angle, out / f"{name}-{solver}-{backend}", solver, backend, md)
         turn, back = rigid_fit(start.positions[:, :2], a.positions[:, :2])
         aligned = frame(a)
         aligned.positions[:, :2] = back
@@ -110,7 +110,7 @@ def _compact(out, lc, solver, backend, md, fields, source, check_dipoles):
     else:
         model = compact_square_lattice(lc=lc)
     B = [float(b) for b in fields]
-    a, start, res = _ramp(model, B, 90.0, out / "compact", solver, backend, md)
+    a, start, res = _ramp(model, B, 90.0, out / f"compact-{source}-{solver}-{backend}", solver, backend, md)
     cls = _classes(start)
     rows = [{"B_mT": b, **_rotations(r, a, cls)} for b, r in zip(B, res.rows)]
     side_by_side(out / "compact.png", [start, frame(a)], ["initial", f"{B[-1]:g} mT at 90 deg"], model,
@@ -118,7 +118,8 @@ def _compact(out, lc, solver, backend, md, fields, source, check_dipoles):
     result = {"source": source, "atoms": model.n_atoms, "field_angle_deg": 90.0, "rotations": rows,
               "wall_time_s": res.wall_s, "failures": res.failures}
     if check_dipoles:
-        ad, _, resd = _ramp(model, B, 90.0, out / "compact-dipoles", solver, backend, md, dipoles=True)
+        ad, _, resd = _ramp(model, B, 90.0, out / f"compact-{source}-dipoles-{solver}-{backend}", solver, backend, md,
+                            dipoles=True)
         with_dd = []
         for b, rr, r in zip(B, resd.rows, rows):
             rd = _rotations(rr, ad, cls)

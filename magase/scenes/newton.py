@@ -225,10 +225,10 @@ class Newton:
             b = self.fix.bodies
             c, th = b.poses(pos)
             fx = st.forces
-            G = np.zeros((self.K, 3, 3))
+            G = np.zeros(self.K)  # curvature of x_i = c + R(theta) r_i: sum_i f_i . (x_i - c) on theta theta
             for k in range(self.K):
                 idx = b.order[b.body_of == k]
-                G[k, 2, 2] = (fx[idx] * (pos[idx] - c[k])).sum() / self.L[k] ** 2
+                G[k] = (fx[idx] * (pos[idx] - c[k])).sum() / self.L[k] ** 2
             Hm = np.zeros((3 * self.K, 3 * self.K))
             if self.mterms and self.mag.size:
                 mu = np.array(self.atoms.arrays["dipole"], float)
@@ -246,7 +246,7 @@ class Newton:
                         Hm[:, 3 * k + a] = (-(fp - fm) / (2 * h)).reshape(-1)  # d2U/dq dq_a
                 Hm = 0.5 * (Hm + Hm.T)
             for k in range(self.K):
-                Hm[3 * k + 2, 3 * k + 2] += G[k, 2, 2]
+                Hm[3 * k + 2, 3 * k + 2] += G[k]
             V = np.zeros((3 * self.K, len(dirs)))
             for m, (k, v) in enumerate(dirs):
                 V[3 * k:3 * k + 3, m] = v

@@ -5,8 +5,8 @@
 * ``backend="numba"``: :class:`MagnetoMechanical` over the terms;
 * ``backend="lammps"``: a :class:`LammpsCalculator` for the terms LAMMPS has
   (springs, dipoles, uniform fields, conservative contact) plus, summed in,
-  the numba calculator for walls and indenters, which the in-process LAMMPS
-  backend does not take (``fix wall/harmonic``, ``fix indent`` in a deck).
+  the numba calculator for walls, indenters and terms marked ``lammps = False``
+  (contact on magnet sites), which the in-process LAMMPS backend does not take.
 
 :func:`relax` with ``solver="exact"`` runs :class:`.newton.Newton` (full
 Hessian, saddle escape); any other name goes to :func:`magase.protocols.relax`
@@ -72,8 +72,9 @@ def make_calc(model, terms, backend="numba"):
     if backend != "lammps":
         raise ValueError(f"backend: expected 'numba' or 'lammps', got {backend!r}")
     from ..calculators.lammps import LammpsCalculator
-    lmp = LammpsCalculator(model, terms=[t for t in terms if isinstance(t, LAMMPS_TERMS)])
-    rest = [t for t in terms if not isinstance(t, LAMMPS_TERMS)]
+    in_lmp = [isinstance(t, LAMMPS_TERMS) and getattr(t, "lammps", True) for t in terms]
+    lmp = LammpsCalculator(model, terms=[t for t, k in zip(terms, in_lmp) if k])
+    rest = [t for t, k in zip(terms, in_lmp) if not k]
     calc = SumCalc([lmp, MagnetoMechanical(model, terms=rest)]) if rest else lmp
     # numba twins of the LAMMPS terms, for the Hessian (same parameters, bound to the model)
     calc.hessian_terms = [copy.copy(t) for t in terms]
