@@ -2,7 +2,7 @@
 
     magase run beam-relax --out out/beam      # S1 beam, bent by hand, relaxes; writes beam.extxyz
     ase gui out/beam/beam.extxyz
-    magase run SCENE [--solver newton|lbfgs|bfgs|fire|fire2|md|auto] [--backend numba|lammps]
+    magase run SCENE [--solver auto|exact|newton|lbfgs|bfgs|fire|fire2|md] [--backend numba|lammps]
                      [--out DIR] [--quick]
     magase plot DIR                           # PNGs from DIR/observables.csv and results.json
 

@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 
 from magase.scenes import SCENES
-from magase.scenes.newton import Newton, atom_hessian
+from magase.protocols.exact import Newton, atom_hessian, hessian_terms
 
 
 def test_registry():
@@ -30,7 +30,7 @@ def test_exact_newton_hessian_matches_forces(tmp_path):
     """The solver's Hessian is the derivative of the calculator's forces (beam with contact + dipoles)."""
     from magase.deform import bend
     from magase.scenes import beam
-    from magase.scenes.solve import hessian_terms, make_calc
+    from magase.scenes.solve import make_calc
 
     model = beam.beam_model(100.0, quick=True)
     atoms = model.to_atoms()

@@ -61,7 +61,8 @@ def test_small_budget_fails_with_advice():
     assert not r.converged and r.fmax_N > 1e-9 and "raise steps" in r.message
     _, atoms = pinwheel_atoms((0.0, 80.0, 0.0))
     r = relax(atoms, "auto", fmax=1e-12, steps=1)
-    assert not r.converged and r.solver == "newton>lbfgs" and len(r.attempts) == 1
+    assert not r.converged and r.solver == "exact>lbfgs" and len(r.attempts) == 1
+    assert "raise steps" in r.attempts[0]["message"]
 
 
 def test_bad_solver_and_dense_bfgs_refused():

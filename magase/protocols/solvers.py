@@ -2,6 +2,10 @@
 
 Solvers (``solver=``):
 
+* ``"exact"`` -- :class:`~magase.protocols.exact.Newton`: Newton steps with the
+  exact sparse Hessian (closed form for springs, contact, walls, indenter;
+  finite differences in the body coordinates for magnets), Levenberg shift
+  from the factorization's inertia, saddle escape: stops only at minima;
 * ``"newton"`` -- :class:`~magase.protocols.newton.SparseNewton`, spring-Hessian
   preconditioned L-BFGS (the default: fastest in ``benchmarks/bench_solvers.py``);
 * ``"lbfgs"``, ``"bfgs"``, ``"fire"``, ``"fire2"`` -- ASE's optimizers with
@@ -9,8 +13,8 @@ Solvers (``solver=``):
   BFGS keeps a dense Hessian and is refused above ``BFGS_MAX_DOF``;
 * ``"md"`` -- damped MD (ASE Langevin, T = 0) until the force tolerance,
   with ``md=MDSettings(...)``;
-* ``"auto"`` -- ``"newton"``, then ``"lbfgs"`` from where it stopped if it
-  failed (both attempts are recorded).
+* ``"auto"`` -- ``"exact"`` (``"newton"`` where a term has no Hessian), then
+  ``"lbfgs"`` from where it stopped if it failed (both attempts are recorded).
 
 Every minimization runs through :class:`magase.optimize.RigidBodyFilter`, so
 ``fmax`` (N) means the same for atoms and rigid bodies (a body's torque
@@ -30,9 +34,10 @@ from ..errors import ParameterError
 from ..optimize import RigidBodyFilter
 from .hessian import generalized_hessian, max_stiffness, spring_terms, unstable_direction
 from .md import run_md
+from .exact import Newton, hessian_terms
 from .newton import SparseNewton
 
-SOLVERS = ("auto", "newton", "lbfgs", "bfgs", "fire", "fire2", "md")
+SOLVERS = ("auto", "exact", "newton", "lbfgs", "bfgs", "fire", "fire2", "md")
 BFGS_MAX_DOF = 3000
 
 
@@ -77,7 +82,8 @@ def _scales(filt):
 
 
 def _advice(solver, steps):
-    return {"newton": f"raise steps (was {steps}), or try solver='lbfgs'; a wall or contact much "
+    return {"exact": f"raise steps (was {steps}) or try solver='newton' or 'lbfgs'",
+            "newton": f"raise steps (was {steps}), or try solver='lbfgs'; a wall or contact much "
                       "stiffer than the springs slows it",
             "lbfgs": f"raise steps (was {steps}) or try solver='newton'",
             "bfgs": f"raise steps (was {steps}) or try solver='newton'",
@@ -138,11 +144,36 @@ def _minimize(atoms, solver, fmax, steps, maxstep, logfile, escapes=3, observer=
                       f"{solver}: fmax {fm:.3g} N > {fmax:.3g} N after {opt.nsteps} steps; {_advice(solver, steps)}")
 
 
-def relax(atoms, solver="auto", fmax=1e-5, steps=2000, maxstep=None, md=None, logfile=None, observer=None):
+def _exact(atoms, fmax, steps, maxstep, observer=None, callback=None):
+    t0 = time.perf_counter()
+    from ..constraints import FixPlanar, FixRigid
+    other = [c for c in atoms.constraints if not isinstance(c, (FixPlanar, FixRigid))]
+    if other:  # its coordinates know bodies, not grips or other holds
+        raise TypeError(f"solver 'exact' handles FixRigid bodies only, not {type(other[0]).__name__}; "
+                        "use solver='newton' (or hold the part as a rigid body with a dof)")
+    aterms, mterms = hessian_terms(atoms.calc)
+    nw = Newton(atoms, aterms, mterms, fmax=fmax, max_step=maxstep or 0.5)
+
+    def each(n):
+        if observer is not None and n.nsteps % observer[1] == 0:
+            observer[0]()
+        return bool(callback(n)) if callback is not None else False
+
+    ok = nw.run(steps, callback=each)
+    fm = generalized_fmax(atoms)
+    ok = bool(ok) and fm < fmax
+    return Relaxation(ok, "exact", int(nw.nsteps), fm, float(atoms.get_potential_energy()),
+                      time.perf_counter() - t0, "" if ok else
+                      f"exact: fmax {fm:.3g} N > {fmax:.3g} N after {nw.nsteps} steps; {_advice('exact', steps)}")
+
+
+def relax(atoms, solver="auto", fmax=1e-5, steps=2000, maxstep=None, md=None, logfile=None, observer=None,
+          callback=None):
     """Relax ``atoms`` (with calculator and constraints) to generalized fmax < ``fmax`` N.
 
     observer : (function, interval): called every ``interval`` optimizer steps (e.g. to
     write trajectory frames); minimizers only.
+    callback : solver "exact" only: ``callback(newton)`` each iteration; True stops it.
     solver : one of SOLVERS (module docstring). steps : step budget (MD: md.steps).
     maxstep : mm, largest move of a coordinate row per step (solver default if None).
     md : MDSettings for solver="md". Returns a :class:`Relaxation`; never raises on
@@ -163,14 +194,22 @@ def relax(atoms, solver="auto", fmax=1e-5, steps=2000, maxstep=None, md=None, lo
         return Relaxation(ok, "md", out["steps"], out["fmax_N"], out["energy_mJ"], out["wall_s"],
                           "" if ok else f"md: fmax {out['fmax_N']:.3g} N > {fmax:.3g} N after {out['steps']} "
                           f"steps; {_advice('md', md.steps)}")
+    if solver == "exact":
+        try:
+            return _exact(atoms, fmax, steps, maxstep, observer, callback)
+        except TypeError as exc:  # a term or constraint it cannot take: the user's choice, say why
+            raise ParameterError(str(exc)) from exc
     if solver != "auto":
         return _minimize(atoms, solver, fmax, steps, maxstep, logfile, observer=observer)
-    first = _minimize(atoms, "newton", fmax, steps, maxstep, logfile, observer=observer)
+    try:
+        first = _exact(atoms, fmax, steps, maxstep, observer)
+    except TypeError:  # a term without a Hessian here: the spring-preconditioned L-BFGS
+        first = _minimize(atoms, "newton", fmax, steps, maxstep, logfile, observer=observer)
     if first.converged:
         return first
     second = _minimize(atoms, "lbfgs", fmax, steps, None, logfile, observer=observer)
     second.attempts = [first.todict()]
-    second.solver = "newton>lbfgs"
+    second.solver = f"{first.solver}>lbfgs"
     second.steps += first.steps
     second.wall_s += first.wall_s
     if not second.converged:

@@ -27,20 +27,12 @@ from ..protocols import GapScan, Indentation, bisect
 from ..structures import beam_with_magnets
 from . import shapes
 from .common import frame, md_settings, save_frames, side_by_side, write_json
-from .solve import ExactMixin, make_calc, relax
+from .solve import make_calc, relax
 
 MODULI = (1.0, 10.0, 100.0, 1000.0)
 PAPER = {"outcomes": {"1": "collapses (folded from straight)", "10": "bistable", "100": "bistable",
                       "1000": "always straight", "100_gap2mm": "straightens"},
          "energy_max_gap_mm": 7.6, "critical_modulus_MPa": (363.0, 364.0)}
-
-
-class ExactIndentation(ExactMixin, Indentation):
-    pass
-
-
-class ExactGapScan(ExactMixin, GapScan):
-    pass
 
 
 def beam_model(E, thickness=10.0, quick=False):
@@ -127,9 +119,9 @@ def stability(out, quick, solver, backend, moduli, thickness, gap_open_mm, incre
         terms = beam_terms(model, indent=True)
         a.calc = make_calc(model, terms, backend)
         heights = np.linspace(0.0, 31.5, increments + 1)  # from 0: MD ramps from each value to the next
-        proto = ExactIndentation(a, "indenter", heights, direction=(0.0, 1.0), release_terms=("indenter", "wall"),
-                                 solver=solver, fmax=1e-6 if solver == "exact" else 1e-5, steps=3000, md=md,
-                                 dynamic=solver == "md")
+        proto = Indentation(a, "indenter", heights, direction=(0.0, 1.0), release_terms=("indenter", "wall"),
+                            solver=solver, fmax=1e-6 if solver == "exact" else 1e-5, steps=3000, md=md,
+                            dynamic=solver == "md", maxstep=0.5 if solver == "exact" else None)
         proto.released_calc = make_calc(model, [t for t in terms if t.name not in ("indenter", "wall")], backend)
         res = proto.run(sub / f"indentation-{solver}-{backend}", progress=False, plot=False)
         row["indented"], row["indented_detail"] = classify(a)
@@ -199,8 +191,8 @@ def unfold(out, quick, solver, backend, E, thickness, gap_max_mm, gap_step_mm, m
     a.calc = make_calc(model, beam_terms(model, contact="faces"), backend)
     a.set_positions(pos, apply_constraint=False)
     gaps = np.round(np.arange(0.0, gap_max_mm + 1e-9, gap_step_mm), 6)
-    scan = ExactGapScan(a, ("left", "right"), gaps, solver=solver, fmax=1e-6 if solver == "exact" else 1e-5,
-                        steps=3000, md=md, dynamic=solver == "md")  # MD: the gap moves during each increment
+    scan = GapScan(a, ("left", "right"), gaps, solver=solver, fmax=1e-6 if solver == "exact" else 1e-5,
+                   steps=3000, md=md, dynamic=solver == "md")  # MD: the gap moves during each increment
     res = scan.run(out / f"scan-{solver}-{backend}", progress=False)
     g = res.column("gap_mm")
     e = res.column("energy_mJ")

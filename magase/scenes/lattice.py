@@ -21,7 +21,7 @@ from ..calculators import Dipoles, ExternalField, Springs, UniformField
 from ..protocols import FieldRamp
 from ..structures import compact_square_lattice, square_lattice, triangular_lattice
 from .common import frame, md_settings, side_by_side
-from .solve import ExactMixin, make_calc
+from .solve import make_calc
 
 LATTICES = {"square-achiral": (lambda **k: square_lattice(**k), 270.0),
             "square-chiral": (lambda **k: square_lattice(chiral=True, **k), 100.0),
@@ -31,8 +31,8 @@ PAPER_ROTATION = {0: 0.0, 20: 6.9, 40: 13.5, 80: 25.2}
 PUBLISHED_INPUT = "/work/shared/reference/lammps-data/square-achiral-compact-3x3.lam"
 
 
-class ExactFieldRamp(ExactMixin, FieldRamp):
-    max_step = 5.0  # mm: a free lattice may turn as a whole, a soft mode Newton takes in few steps
+# mm: a free lattice may turn as a whole, a soft mode Newton takes in few steps
+RAMP_MAXSTEP = 5.0
 
 
 def rigid_fit(p0, p1):
@@ -51,8 +51,9 @@ def _ramp(model, B, angle, out, solver, backend, md, dipoles=False):
     terms = [Springs(), field] + ([Dipoles()] if dipoles else [])
     a.calc = make_calc(model, terms, backend)
     start = frame(a)
-    ramp = ExactFieldRamp(a, B, angle_deg=angle, solver=solver, fmax=1e-6 if solver == "exact" else 1e-5,
-                          steps=500, md=md, dynamic=solver == "md")
+    ramp = FieldRamp(a, B, angle_deg=angle, solver=solver, fmax=1e-6 if solver == "exact" else 1e-5,
+                     steps=500, md=md, dynamic=solver == "md",
+                     maxstep=RAMP_MAXSTEP if solver == "exact" else None)
     res = ramp.run(out, progress=False, plot=False)
     return a, start, res
 

@@ -4,32 +4,26 @@
 
 * ``backend="numba"``: :class:`MagnetoMechanical` over the terms;
 * ``backend="lammps"``: a :class:`LammpsCalculator` for the terms LAMMPS has
-  (springs, dipoles, uniform fields, conservative contact) plus, summed in,
-  the numba calculator for walls, indenters and terms marked ``lammps = False``
-  (contact on magnet sites), which the in-process LAMMPS backend does not take.
+  (springs, dipoles, fields, conservative contact, harmonic walls, the
+  indenter) plus, summed in, the numba calculator for terms marked
+  ``lammps = False`` (contact on magnet sites, which LAMMPS keeps out).
 
-:func:`relax` with ``solver="exact"`` runs :class:`.newton.Newton` (full
-Hessian, saddle escape); any other name goes to :func:`magase.protocols.relax`
-("newton" = their spring-preconditioned L-BFGS, "lbfgs", "fire", "md", ...).
-:class:`ExactMixin` gives a :class:`magase.protocols.Protocol` the exact
-solver while keeping its increment loop, outputs and resume.
+:func:`relax` is :func:`magase.protocols.relax` with the scenes' defaults
+(solver "exact": the full-Hessian Newton of :mod:`magase.protocols.exact`).
 """
 from __future__ import annotations
 
 import copy
-import time
 
 from ase.calculators.calculator import Calculator, all_changes
 
 from ..calculators import (Contact, CylindricalIndenter, Dipoles, ExternalField, HarmonicWall,
                            MagnetoMechanical, Springs)
-from ..protocols import Relaxation, generalized_fmax
-from ..protocols import relax as protocol_relax
-from .newton import Newton
 
-ATOM_TERMS = (Springs, Contact, HarmonicWall, CylindricalIndenter)
-MAGNET_TERMS = (Dipoles, ExternalField)
-LAMMPS_TERMS = (Springs, Contact, Dipoles, ExternalField)
+__all__ = ["SumCalc", "make_calc", "relax"]
+from ..protocols import relax as protocol_relax
+
+LAMMPS_TERMS = (Springs, Contact, Dipoles, ExternalField, HarmonicWall, CylindricalIndenter)
 
 
 class SumCalc(Calculator):
@@ -83,42 +77,7 @@ def make_calc(model, terms, backend="numba"):
     return calc
 
 
-def hessian_terms(calc):
-    """(atom terms, magnet terms): numba terms equal to the calculator's, for :class:`Newton`."""
-    terms = getattr(calc, "hessian_terms", None)
-    if terms is None:
-        terms = [getattr(t, "term", t) for t in calc.terms]
-    else:  # keep the twins' parameters in step with the live terms (moved walls, ramped fields)
-        live = {getattr(t, "term", t).name: getattr(t, "term", t) for t in calc.terms}
-        for t in terms:
-            src = live.get(t.name)
-            for attr in ("position", "center", "field"):
-                if src is not None and hasattr(src, attr):
-                    setattr(t, attr, getattr(src, attr))
-    return ([t for t in terms if isinstance(t, ATOM_TERMS)],
-            [t for t in terms if isinstance(t, MAGNET_TERMS)])
-
-
 def relax(atoms, solver="exact", fmax=1e-6, steps=500, max_step=0.5, callback=None, md=None):
-    """Relax ``atoms``; returns a :class:`magase.protocols.Relaxation`."""
-    if solver not in (None, "exact"):
-        return protocol_relax(atoms, solver, fmax=fmax, steps=steps, md=md)
-    t0 = time.perf_counter()
-    aterms, mterms = hessian_terms(atoms.calc)
-    nw = Newton(atoms, aterms, mterms, fmax=fmax, max_step=max_step)
-    ok = nw.run(steps, callback=callback)
-    fm = generalized_fmax(atoms)
-    return Relaxation(bool(ok), "exact", nw.nsteps, fm, float(atoms.get_potential_energy()),
-                      time.perf_counter() - t0, "" if ok else f"exact: fmax {fm:.3g} N after {nw.nsteps} steps")
-
-
-class ExactMixin:
-    """Protocol mixin: ``solver="exact"`` relaxes each increment with :func:`relax`."""
-
-    max_step = 0.5
-
-    def _relax(self, i):
-        if self.solver != "exact":
-            return super()._relax(i)
-        self.apply(i)
-        return relax(self.atoms, "exact", self.fmax, self.steps, self.max_step)
+    """:func:`magase.protocols.relax` with the scenes' defaults; returns a Relaxation."""
+    return protocol_relax(atoms, solver or "exact", fmax=fmax, steps=steps, maxstep=max_step, md=md,
+                          callback=callback)

@@ -1,4 +1,4 @@
-"""Sparse Newton minimization in generalized coordinates (free atoms + x, y, theta per body).
+"""solver="exact": sparse Newton minimization in generalized coordinates (free atoms + x, y, theta per body).
 
 The scenes' beams are slender (w/L = 0.02, a few nodes across): their
 bending modes are ~1e6 times softer than their stretching modes, and
@@ -30,7 +30,7 @@ import numpy as np
 import scipy.sparse as sp
 from scipy.sparse.linalg import eigsh, splu
 
-from ..calculators import Contact, CylindricalIndenter, HarmonicWall, Springs
+from ..calculators import Contact, CylindricalIndenter, Dipoles, ExternalField, HarmonicWall, Springs
 from ..calculators.base import State
 from ..constraints import FixRigid
 
@@ -309,6 +309,8 @@ class Newton:
             e0 = self.energy()
             if callback is not None and callback(self):
                 return False
+            if g.size == 0:  # nothing may move (every body fixed, no free atom)
+                return True
             H = self.hessian(pos, T, dirs)
             scale = float(np.abs(H.diagonal()).mean()) or 1.0
             converged = self._fnorm(g, dirs) < self.fmax
@@ -352,7 +354,11 @@ class Newton:
     def _escape(self, H, lam, g, pos, dirs, e0):
         """Leave a saddle along the most negative curvature direction; True if the energy fell."""
         try:
-            _, v = eigsh(H, k=1, sigma=-lam, which="LM")
+            if H.shape[0] < 20:  # ARPACK needs k < N; a few coordinates: dense
+                w, vv = np.linalg.eigh(H.toarray())
+                v = vv[:, :1]
+            else:
+                _, v = eigsh(H, k=1, sigma=-lam, which="LM")
         except Exception:
             return False
         v = v[:, 0]
@@ -367,3 +373,32 @@ class Newton:
                     return True
         self.atoms.set_positions(self._move(pos, 0 * v, dirs), apply_constraint=False)
         return False
+
+
+ATOM_TERMS = (Springs, Contact, HarmonicWall, CylindricalIndenter)
+MAGNET_TERMS = (Dipoles, ExternalField)
+
+
+def hessian_terms(calc):
+    """(atom terms, magnet terms) of ``calc`` for :class:`Newton`: its own numba terms, or the
+    numba twins (``calc.hessian_terms``) of a LAMMPS calculator, kept in step with the live ones.
+
+    Raises TypeError when a term has no Hessian here (e.g. a soft wall, dissipative contact).
+    """
+    terms = getattr(calc, "hessian_terms", None)
+    if terms is None:
+        terms = [getattr(t, "term", t) for t in calc.terms]
+    else:  # keep the twins' parameters in step with the live terms (moved walls, ramped fields)
+        live = {getattr(t, "term", t).name: getattr(t, "term", t) for t in calc.terms}
+        for t in terms:
+            src = live.get(t.name)
+            for attr in ("position", "center", "field"):
+                if src is not None and hasattr(src, attr):
+                    setattr(t, attr, getattr(src, attr))
+    other = [t for t in terms if not isinstance(t, ATOM_TERMS + MAGNET_TERMS)]
+    if other:
+        raise TypeError(f"solver 'exact' has no Hessian for {other[0]!r}; use solver='newton' or 'lbfgs'")
+    if any(getattr(t, "dissipative", False) for t in terms):
+        raise TypeError("solver 'exact' minimizes conservative terms only (contact damping/friction is on)")
+    return ([t for t in terms if isinstance(t, ATOM_TERMS)],
+            [t for t in terms if isinstance(t, MAGNET_TERMS)])
