@@ -19,6 +19,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from ..calculators.springs import Springs
+from .exact import _blocks as pair_blocks
 
 
 def spring_hessian(pos, bonds, k, r0, n, exact=False):
@@ -36,15 +37,8 @@ def spring_hessian(pos, bonds, k, r0, n, exact=False):
     blk = (c - g)[:, None, None] * u[:, :, None] * u[:, None, :]
     blk[:, 0, 0] += g
     blk[:, 1, 1] += g
-    rows, cols, vals = [], [], []
-    for p, q, s in ((i, i, 1.0), (j, j, 1.0), (i, j, -1.0), (j, i, -1.0)):
-        for a in range(2):
-            for b in range(2):
-                rows.append(2 * p + a)
-                cols.append(2 * q + b)
-                vals.append(s * blk[:, a, b])
-    return sp.csr_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))),
-                         shape=(2 * n, 2 * n))
+    rows, cols, vals = pair_blocks(i, j, blk)
+    return sp.csr_matrix((vals, (rows, cols)), shape=(2 * n, 2 * n))
 
 
 def jacobian(filt):
