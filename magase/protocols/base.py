@@ -17,7 +17,8 @@ An interrupted run started again with the same ``out`` resumes after the
 last checkpoint and gives the same final result (quasi-static: bit for bit).
 A relaxation that misses its tolerance is recorded in the row
 (``converged`` = 0) and in ``results.json["failures"]`` with advice, never
-reported as converged.
+reported as converged. A dynamic (MD) increment whose state is still moving at its
+end is recorded the same way: it is not an equilibrium.
 """
 from __future__ import annotations
 
@@ -160,8 +161,11 @@ class Protocol:
                      safety=md.safety)
         self.apply(i)
         fm = generalized_fmax(a)
-        return Relaxation(fm < self.fmax, "md-dynamic", out["steps"], fm, float(a.get_potential_energy()),
-                          out["wall_s"], "")
+        ok = fm < self.fmax
+        return Relaxation(ok, "md-dynamic", out["steps"], fm, float(a.get_potential_energy()), out["wall_s"],
+                          "" if ok else f"md-dynamic: fmax {fm:.3g} N > {self.fmax:.3g} N at the end of the "
+                          f"increment's {out['steps']} MD steps: not at equilibrium (raise md.steps or the "
+                          "friction, or use a quasi-static solver)")
 
     def _row(self, i, rel):
         a = self.atoms
@@ -261,7 +265,7 @@ class Protocol:
             rel = self._relax(i)
             row = self._row(i, rel)
             rows.append(row)
-            if not rel.converged and not self.dynamic:
+            if not rel.converged:  # dynamic increments too: a state still moving is not an equilibrium
                 failures.append({"increment": i, self.parameter: row[self.parameter], "message": rel.message})
             wall = wall0 + time.perf_counter() - t0
             if out is not None:
