@@ -16,7 +16,7 @@ def shared_file(*parts):
     """Path to a file of the paper authors' reference data, or skip with the reason."""
     p = SHARED.joinpath(*parts)
     if not p.exists():
-        pytest.skip(f"reference data {p} is absent (it lives in ../shared beside the clone)")
+        pytest.skip(reason=f"reference data {p} is absent (it lives in ../shared beside the clone)")
     return p
 
 

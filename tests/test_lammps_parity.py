@@ -233,7 +233,7 @@ def _thermo(text):
 def _run_standalone(deck, np_):
     mpirun, lmp = _tool("mpirun"), _tool("lmp")
     if mpirun is None or lmp is None:
-        pytest.skip(f"standalone run needs mpirun and lmp from the lammps/mpich wheels (found {mpirun}, {lmp})")
+        pytest.skip(reason=f"standalone run needs mpirun and lmp from the lammps/mpich wheels (found {mpirun}, {lmp})")
     env = {k: v for k, v in os.environ.items() if not k.startswith(("OMPI_", "PMI_", "MPI"))}
     out = subprocess.run([mpirun, "-np", str(np_), lmp, "-in", deck.name, "-log", "log.lammps"], cwd=deck.parent,
                          capture_output=True, text=True, timeout=300, env=env)

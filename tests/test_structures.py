@@ -33,7 +33,7 @@ PUBLISHED = {
 def _published(name):
     path = MESHES / f"{name}.msh"
     if not path.exists():
-        pytest.skip(f"published mesh {path} is not available")
+        pytest.skip(reason=f"published mesh {path} is not available")
     return Mesh.from_file(path, length_unit=PUBLISHED[name][0])
 
 
@@ -101,7 +101,7 @@ def _lammps_bonds(path):
 def test_bonds_match_published_data(name, data, built):
     path = DATA / data
     if not path.exists():
-        pytest.skip(f"published data file {path} is not available")
+        pytest.skip(reason=f"published data file {path} is not available")
     k_ref, r0_ref = _lammps_bonds(path)
     model, _ = built(name)
     assert np.median(model.bond_k) == pytest.approx(np.median(k_ref), rel=0.05)
