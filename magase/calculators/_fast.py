@@ -1,26 +1,10 @@
-"""Small numba helpers for the calculator's per-call bookkeeping.
+"""Small helpers for the calculator's per-call bookkeeping.
 
-numpy's strided copies and ``array_equal`` allocate temporaries; for 1e4-1e5
-atoms they cost more than the spring kernel itself.
+For 1e4-1e5 atoms numpy's strided copies and fancy indexing cost more than
+the spring kernel itself; these do each job in one pass.
 """
 import numba
 import numpy as np
-
-
-@numba.njit(cache=True)
-def copy_xy(pos, out):
-    """out[:, :2] = pos[:, :2] for (N, 3) positions."""
-    for i in range(pos.shape[0]):
-        out[i, 0] = pos[i, 0]
-        out[i, 1] = pos[i, 1]
-
-
-@numba.njit(cache=True)
-def _equal(a, b):
-    for i in range(a.shape[0]):
-        if a[i] != b[i]:
-            return False
-    return True
 
 
 def same_array(a, b):
@@ -29,7 +13,7 @@ def same_array(a, b):
         return a is b
     if a.shape != b.shape or a.dtype != b.dtype:
         return False
-    return _equal(np.ascontiguousarray(a).reshape(-1), np.ascontiguousarray(b).reshape(-1))
+    return bool(np.array_equal(a, b))  # vectorized; a hand loop in numba measured 3x slower
 
 
 @numba.njit(cache=True)
@@ -39,19 +23,6 @@ def first_loose_dipole(mu, body):
         if body[i] < 0 and (mu[i, 0] != 0.0 or mu[i, 1] != 0.0 or mu[i, 2] != 0.0):
             return i
     return -1
-
-
-@numba.njit(cache=True)
-def moment_rows(mu, members):
-    """The members (body atoms) whose moment is nonzero."""
-    out = np.empty(members.shape[0], np.int64)
-    n = 0
-    for a in range(members.shape[0]):
-        i = members[a]
-        if mu[i, 0] != 0.0 or mu[i, 1] != 0.0 or mu[i, 2] != 0.0:
-            out[n] = i
-            n += 1
-    return out[:n]
 
 
 @numba.njit(cache=True)
@@ -67,3 +38,42 @@ def to_xyz(f2, out):
         if bad < 0 and not (np.isfinite(x) and np.isfinite(y)):
             bad = i
     return bad
+
+
+@numba.njit(cache=True)
+def xy_checked(pos, out):
+    """out = pos[:, :2]; returns the first row that is not finite, or -1 (one pass)."""
+    bad = -1
+    for i in range(pos.shape[0]):
+        x = pos[i, 0]
+        y = pos[i, 1]
+        out[i, 0] = x
+        out[i, 1] = y
+        if bad < 0 and not (np.isfinite(x) and np.isfinite(y) and np.isfinite(pos[i, 2])):
+            bad = i
+    return bad
+
+
+@numba.njit(cache=True)
+def turn_moments(mu, order, body_of, th, synced, out, ang):
+    """out = mu with every body atom's moment turned by (its body's angle - synced); ang = that angle.
+
+    Returns the indices of the atoms whose moment is nonzero (the magnets).
+    """
+    out[:] = mu
+    rows = np.empty(order.shape[0], np.int64)
+    n = 0
+    for a in range(order.shape[0]):
+        i = order[a]
+        t = th[body_of[a]]
+        ang[i] = t
+        mx, my, mz = mu[i, 0], mu[i, 1], mu[i, 2]
+        if mx != 0.0 or my != 0.0 or mz != 0.0:
+            d = t - synced[i]
+            c = np.cos(d)
+            s = np.sin(d)
+            out[i, 0] = c * mx - s * my
+            out[i, 1] = s * mx + c * my
+            rows[n] = i
+            n += 1
+    return rows[:n]

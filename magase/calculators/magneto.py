@@ -26,7 +26,7 @@ from ase.calculators.calculator import Calculator, PropertyNotImplementedError, 
 
 from ..errors import NonFiniteError, ParameterError
 from ..rigid import RigidBodies
-from ._fast import copy_xy, first_loose_dipole, moment_rows, same_array, to_xyz
+from ._fast import first_loose_dipole, same_array, to_xyz, turn_moments, xy_checked
 from .base import State, Term
 from .dipoles import Dipoles
 from .fields import ExternalField
@@ -34,14 +34,6 @@ from .springs import Springs
 
 #: names accepted in ``terms=``
 TERM_NAMES = {"springs": Springs, "dipoles": Dipoles}
-
-
-def _rotate(vec, ang):
-    c, s = np.cos(ang), np.sin(ang)
-    out = vec.copy()
-    out[:, 0] = c * vec[:, 0] - s * vec[:, 1]
-    out[:, 1] = s * vec[:, 0] + c * vec[:, 1]
-    return out
 
 
 class MagnetoMechanical(Calculator):
@@ -151,7 +143,6 @@ class MagnetoMechanical(Calculator):
         """Moments (N, 3) in A m^2 of ``atoms``, turned with their bodies; body angle per atom (N,);
         indices of the magnets."""
         _, th = self.bodies.poses(atoms.positions if pos2d is None else pos2d)
-        ang = self.bodies.atom_angles(th)
         mu = atoms.arrays.get("dipole")
         if mu is None:  # atoms made elsewhere: moments of the model at rest (angle 0)
             mu, synced = self.model.dipole, np.zeros(len(atoms))
@@ -159,28 +150,27 @@ class MagnetoMechanical(Calculator):
             synced = atoms.arrays.get("dipole_angle")
             if synced is None:
                 synced = np.zeros(len(atoms))
-        mu = np.array(mu, dtype=float)
-        rows = moment_rows(mu, self.bodies.order)
+        mu = np.ascontiguousarray(mu, dtype=float)
         if check:
             loose = first_loose_dipole(mu, self.bodies.body)
             if loose >= 0:
                 raise ParameterError(f"atom {loose} carries a dipole {mu[loose].tolist()} A m^2 "
                                      "but belongs to no rigid body; a magnet must be a rigid body")
-        if len(rows):
-            mu[rows] = _rotate(mu[rows], ang[rows] - synced[rows])
-        return mu, ang, rows
+        out, ang = np.empty_like(mu), np.zeros(len(mu))
+        rows = turn_moments(mu, self.bodies.order, self.bodies.body_of, th,
+                            np.ascontiguousarray(synced, dtype=float), out, ang)
+        return out, ang, rows
 
     def calculate(self, atoms=None, properties=("energy",), system_changes=all_changes):
         atoms = self.atoms if atoms is None else atoms
         n = len(atoms)
         if n != self.model.n_atoms:
             raise ParameterError(f"atoms has {n} atoms but the model {self.model.n_atoms}")
-        pos3 = atoms.positions
-        if not np.isfinite(pos3).all():
-            bad = int(np.flatnonzero(~np.isfinite(pos3).all(1))[0])
-            raise NonFiniteError(f"atom {bad} has non-finite position {pos3[bad].tolist()}")
+        pos3 = np.ascontiguousarray(atoms.positions)
         pos = np.empty((n, 2))
-        copy_xy(np.ascontiguousarray(pos3), pos)
+        bad = xy_checked(pos3, pos)
+        if bad >= 0:
+            raise NonFiniteError(f"atom {bad} has non-finite position {pos3[bad].tolist()}")
         snap = getattr(self, "_snap", None)
         dip = atoms.arrays.get("dipole")
         # the O(N) search for misplaced dipoles only when the moments changed (check_state
