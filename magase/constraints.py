@@ -208,12 +208,6 @@ class FixRigid(FixConstraint):
         mu = atoms.arrays.get("dipole")
         if mu is None or not np.any(dth):
             return
-        ang = self.bodies.atom_angles(dth)
-        if "dipole_angle" in atoms.arrays:
-            atoms.arrays["dipole_angle"] += ang
-        sel = (ang != 0.0) & np.any(mu[:, :2] != 0.0, axis=1)
-        if sel.any():
-            c, s = np.cos(ang[sel]), np.sin(ang[sel])
-            x, y = mu[sel, 0].copy(), mu[sel, 1].copy()
-            mu[sel, 0] = c * x - s * y
-            mu[sel, 1] = s * x + c * y
+        if "dipole_angle" not in atoms.arrays:
+            atoms.new_array("dipole_angle", np.zeros(len(atoms)))
+        self.bodies.turn_moments(mu, atoms.arrays["dipole_angle"], dth)

@@ -166,6 +166,24 @@ def _torque_forces(forces, torque_on_body, pos, order, starts, w):
             forces[i, 1] += tau * w[a] * (pos[i, 0] - cx) / I
 
 
+@numba.njit(cache=True)
+def _turn_moments(mu, angle, order, body_of, dth):
+    """Turn every body atom's nonzero in-plane moment by its body's dth; angle[i] += dth."""
+    for a in range(order.shape[0]):
+        d = dth[body_of[a]]
+        if d == 0.0:
+            continue
+        i = order[a]
+        angle[i] += d
+        x = mu[i, 0]
+        y = mu[i, 1]
+        if x != 0.0 or y != 0.0:
+            c = np.cos(d)
+            s = np.sin(d)
+            mu[i, 0] = c * x - s * y
+            mu[i, 1] = s * x + c * y
+
+
 class RigidBodies:
     """Reference shapes of K planar rigid bodies.
 
@@ -216,6 +234,10 @@ class RigidBodies:
     def add_torque_forces(self, forces2d, torque_on_body, positions2d):
         _torque_forces(forces2d, np.ascontiguousarray(torque_on_body, float), positions2d,
                        self.order, self.starts, self.w)
+
+    def turn_moments(self, mu, angle, dth):
+        """In place: moments (N, 3) turned by their body's dth (K,), ``angle`` (N,) advanced."""
+        _turn_moments(mu, angle, self.order, self.body_of, np.ascontiguousarray(dth, float))
 
     def body_torques(self, atom_torques):
         """Sum per-atom dipole torques (N,) into per-body torques (K,)."""

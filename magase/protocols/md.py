@@ -1,4 +1,4 @@
-"""Damped molecular dynamics (ASE Langevin at T = 0) with a stability guard and blow-up detection.
+"""Damped molecular dynamics at T = 0 (ViscousVerlet) with a stability guard and blow-up detection.
 
 Velocity Verlet (and Langevin, which is Verlet with friction) is stable for
 dt < 2 / omega_max. We bound omega_max^2 from above with Gershgorin's
@@ -18,8 +18,8 @@ from __future__ import annotations
 import time
 
 import numpy as np
-from ase.md.langevin import Langevin
 
+from ..damped import ViscousVerlet
 from ..errors import MagaseError, NonFiniteError, ParameterError
 from ..optimize import RigidBodyFilter
 from .hessian import spring_terms
@@ -102,7 +102,8 @@ def _shortest_bond(calc):
 
 def run_md(atoms, timestep, steps, friction, fmax=None, check_every=10, load=None, safety=0.9,
            jump=0.2, observer=None):
-    """Damped MD (Langevin, T = 0, ``fixcm=False``) for ``steps`` steps of ``timestep`` ms.
+    """Damped MD at T = 0 (:class:`magase.damped.ViscousVerlet`: velocity Verlet with viscous
+    damping, no random numbers) for ``steps`` steps of ``timestep`` ms.
 
     friction : 1/ms (the paper's damping time tau gives friction = 1/tau).
     fmax : N; stop early once the largest generalized force (RigidBodyFilter) is below it.
@@ -113,7 +114,7 @@ def run_md(atoms, timestep, steps, friction, fmax=None, check_every=10, load=Non
     t0 = time.perf_counter()
     limit = check_timestep(atoms, timestep, safety)
     steps = int(steps)
-    dyn = Langevin(atoms, timestep, temperature_K=0.0, friction=float(friction), fixcm=False, logfile=None)
+    dyn = ViscousVerlet(atoms, timestep, friction=float(friction), logfile=None)
     filt = RigidBodyFilter(atoms)
     lmin = _shortest_bond(atoms.calc)
     state = {"pos": atoms.positions.copy(), "etot": None, "done": 0, "fmax": np.inf}

@@ -11,7 +11,7 @@ Solvers (``solver=``):
 * ``"lbfgs"``, ``"bfgs"``, ``"fire"``, ``"fire2"`` -- ASE's optimizers with
   step sizes scaled to the model (mm, N/mm), not ASE's Angstrom/eV defaults;
   BFGS keeps a dense Hessian and is refused above ``BFGS_MAX_DOF``;
-* ``"md"`` -- damped MD (ASE Langevin, T = 0) until the force tolerance,
+* ``"md"`` -- damped MD (:class:`magase.damped.ViscousVerlet`, T = 0) until the force tolerance,
   with ``md=MDSettings(...)``;
 * ``"auto"`` -- ``"exact"`` (``"newton"`` where a term has no Hessian), then
   ``"lbfgs"`` from where it stopped if it failed (both attempts are recorded).

@@ -8,7 +8,7 @@ PNGs) into ``out_dir`` and returns the results dict.
 solver: None / ``"exact"`` -- quasi-static, every increment relaxed by the
 sparse exact-Newton solver of :mod:`.newton` (the fastest here); any solver
 of :mod:`magase.protocols` (``"newton"``, ``"lbfgs"``, ``"fire"``, ...);
-``"md"`` -- damped MD (ASE Langevin at T = 0) with the paper's timestep and
+``"md"`` -- damped MD (viscous velocity Verlet at T = 0) with the paper's timestep and
 damping (``md_timestep``, ``md_damping`` in ms; ``md_steps`` per increment).
 backend: ``"numba"`` or ``"lammps"`` (walls and indenters stay in numba).
 quick: coarser meshes, for CI; the outcomes they resolve are in tests/test_scenes.py.
