@@ -121,7 +121,7 @@ def main(argv=None):
     t_calc = best(step, repeat=5)
     t_cons = best(step_constrained, repeat=5)
     print(f"  {m.n_atoms} atoms, {len(m.bonds)} bonds, {len(m.magnets)} magnets (springs + field):"
-          f" {t_calc * 1e3:.3f} ms per set_positions + get_forces; with FixRigid/FixedPlane applied:"
+          f" {t_calc * 1e3:.3f} ms per set_positions + get_forces; with FixRigid/FixPlanar applied:"
           f" {t_cons * 1e3:.3f} ms")
     atoms.calc = MagnetoMechanical(m, terms=("springs", "dipoles"), field=UniformField.polar(80, 270))
     print(f"  + dipoles: {best(step, repeat=5) * 1e3:.3f} ms")

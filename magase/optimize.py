@@ -7,7 +7,7 @@ ASE's cell filters, hands the optimizer one row per free atom and one row per
 rigid body: (cx, cy, L theta) with generalized force (Fx, Fy, tau / L), where
 L is the body's radius of gyration, so every row is in mm and N and ``fmax``
 means the same thing for atoms and bodies. Restricted bodies (FixRigid dof)
-have the forbidden components zeroed; other constraints (FixedPlane, grips)
+have the forbidden components zeroed; other constraints (FixPlanar, grips)
 still act on the free atoms.
 
     opt = FIRE(RigidBodyFilter(atoms), ...)

@@ -217,3 +217,20 @@ def test_dynamic_field_ramp_settles_at_the_balance():
     res = FieldRamp(atoms, B_mT=[25.0, 50.0, 50.0], angle_deg=90.0, solver="md", md=md, dynamic=True,
                     fmax=1e-6).run()
     assert res.rows[-1]["rot_magnet_deg"] == pytest.approx(pinwheel_angle(50.0), abs=1e-3)
+
+
+def test_bisect_does_not_reuse_another_evaluations_trials(tmp_path):
+    """Trials are read back for the same evaluation only: a different key starts afresh."""
+    calls = []
+
+    def above(v, folder, threshold=30.0):
+        calls.append(v)
+        return v > threshold
+
+    first = bisect(above, 0.0, 100.0, tol=1.0, out=tmp_path, parameter="B_mT", key={"solver": "a"})
+    n = len(calls)
+    again = bisect(above, 0.0, 100.0, tol=1.0, out=tmp_path, parameter="B_mT", key={"solver": "a"})
+    assert len(calls) == n and again["critical"] == first["critical"]  # resumed: nothing recomputed
+    other = bisect(lambda v, f: above(v, f, 60.0), 0.0, 100.0, tol=1.0, out=tmp_path, parameter="B_mT",
+                   key={"solver": "b"})
+    assert len(calls) > n and 59.0 <= other["critical"][0] < other["critical"][1] <= 61.0

@@ -138,8 +138,10 @@ class Protocol:
 
     # ------------------------------------------------------------ the loop
     def _fingerprint(self):
+        # everything the rows depend on: a checkpoint made otherwise is not resumed from
         key = json.dumps(_jsonable([self.name, [repr(v) for v in self.values], len(self.atoms), self.solver,
-                                    self.fmax, self.steps, self.dynamic, self.parameters()]), sort_keys=True)
+                                    self.fmax, self.steps, self.maxstep, self.dynamic, self.parameters(),
+                                    backend_name(self.atoms.calc)]), sort_keys=True)
         return hashlib.sha1(key.encode()).hexdigest()
 
     def _relax(self, i):

@@ -34,8 +34,13 @@ def _call(evaluate, value, folder):
     return bool(cls), dict(obs)
 
 
-def bisect(evaluate, lo, hi, tol, out=None, parameter="value", max_trials=40, progress=False):
+def bisect(evaluate, lo, hi, tol, out=None, parameter="value", max_trials=40, progress=False, key=None):
     """Bisect ``evaluate`` between ``lo`` and ``hi`` (classes must differ) until hi - lo < tol.
+
+    Finished trials in ``out`` are read back (resume) only when they were made by the same
+    evaluation: the same ``parameter``, the same function (its qualified name) and the same
+    ``key`` (any JSON-able description of what else the class depends on: solver, backend,
+    mesh...). Anything else starts afresh rather than reuse another variant's answers.
 
     Returns a dict: critical (lo, hi), estimate (midpoint), class_lo, class_hi, trials (rows),
     parameter, wall_time_s; also written to ``out/results.json``.
@@ -47,11 +52,12 @@ def bisect(evaluate, lo, hi, tol, out=None, parameter="value", max_trials=40, pr
     out = None if out is None else Path(out)
     t0 = time.perf_counter()
     cache = {}
+    ident = _jsonable({"function": getattr(evaluate, "__qualname__", repr(evaluate)), "key": key})
     if out is not None:
         out.mkdir(parents=True, exist_ok=True)
         if (out / "results.json").exists():
             old = json.loads((out / "results.json").read_text())
-            if old.get("parameter") == parameter:
+            if old.get("parameter") == parameter and old.get("evaluation") == ident:
                 cache = {float(r[parameter]): r for r in old.get("trials", [])}
     trials = []
 
@@ -73,7 +79,8 @@ def bisect(evaluate, lo, hi, tol, out=None, parameter="value", max_trials=40, pr
         if out is None:
             return
         _atomic_write(out / "bisect.csv", analysis.rows_to_csv(trials))
-        res = {"protocol": "bisect", "parameter": parameter, "status": "complete" if done else "running",
+        res = {"protocol": "bisect", "parameter": parameter, "evaluation": ident,
+               "status": "complete" if done else "running",
                "critical": [lo_, hi_], "estimate": 0.5 * (lo_ + hi_), "tol": tol, "trials": trials,
                "wall_time_s": time.perf_counter() - t0,
                "plots": [{"x": parameter, "y": ["class"], "file": "bisect.png", "ylabel": "class",

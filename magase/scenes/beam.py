@@ -171,7 +171,7 @@ def _open_threshold(model, held, backend, out):
         state, info = classify(a)
         return state == "straight", {"state": state, "converged": r.converged}
 
-    res = bisect(straightens, 2.0, 18.0, 0.26, out=out, parameter="gap_mm")
+    res = bisect(straightens, 2.0, 18.0, 0.26, out=out, parameter="gap_mm", key={"backend": backend})
     return {"bracket_mm": list(res["critical"]), "note": "cases side by side (-/+90 deg) at contact + gap, "
             "beam relaxed with them held, then everything released (exact Newton)"}
 
@@ -260,7 +260,7 @@ def critical_modulus(out, quick, solver, backend, thickness, lo_MPa, hi_MPa, tol
 
     # one folder per variant: finished trials are read back (resume), never across variants
     tag = f"bisect-{solver}-{backend}-{contact}-h{thickness:g}-open{open_mm:g}{'-quick' if quick else ''}"
-    res = bisect(opens, lo_MPa, hi_MPa, tol_MPa, out=out / tag, parameter="E_MPa")
+    res = bisect(opens, lo_MPa, hi_MPa, tol_MPa, out=out / tag, parameter="E_MPa", key=tag)
     return {"paper": {"critical_modulus_MPa": PAPER["critical_modulus_MPa"]},
             "parameters": {"thickness_mm": thickness, "contact": contact, "contact_centre_distance_mm": start,
                            "bracket_start_MPa": [lo_MPa, hi_MPa], "tol_MPa": tol_MPa, "open_threshold_mm": open_mm,
