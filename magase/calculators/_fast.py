@@ -56,11 +56,12 @@ def xy_checked(pos, out):
 
 @numba.njit(cache=True)
 def turn_moments(mu, order, body_of, th, synced, out, ang):
-    """out = mu with every body atom's moment turned by (its body's angle - synced); ang = that angle.
+    """Every body atom's moment turned by (its body's angle - synced) into ``out``; ang = that angle.
 
-    Returns the indices of the atoms whose moment is nonzero (the magnets).
+    ``out`` must hold a copy of ``mu`` already (np.copyto is a memcpy; a 2D slice
+    assignment here measured 7x slower). Returns the indices of the atoms whose
+    moment is nonzero (the magnets).
     """
-    out[:] = mu
     rows = np.empty(order.shape[0], np.int64)
     n = 0
     for a in range(order.shape[0]):

@@ -156,7 +156,7 @@ class MagnetoMechanical(Calculator):
             if loose >= 0:
                 raise ParameterError(f"atom {loose} carries a dipole {mu[loose].tolist()} A m^2 "
                                      "but belongs to no rigid body; a magnet must be a rigid body")
-        out, ang = np.empty_like(mu), np.zeros(len(mu))
+        out, ang = mu.copy(), np.zeros(len(mu))
         rows = turn_moments(mu, self.bodies.order, self.bodies.body_of, th,
                             np.ascontiguousarray(synced, dtype=float), out, ang)
         return out, ang, rows
