@@ -48,6 +48,16 @@ def _energy_at(atoms, pos):
     return a.get_potential_energy()
 
 
+def _fd_force(atoms, i, c, h):
+    """-dE/dx_(i, c) by central differences of the energy."""
+    p = atoms.positions.copy()
+    p[i, c] += h
+    ep = _energy_at(atoms, p)
+    p[i, c] -= 2 * h
+    em = _energy_at(atoms, p)
+    return -(ep - em) / (2 * h)
+
+
 def _rigid_gradient_fd(atoms, k, eps=1e-5):
     """-dE/d(cx, cy, theta) of body k by central differences of rigid moves."""
     fix = next(c for c in atoms.constraints if isinstance(c, FixRigid))
@@ -74,12 +84,7 @@ def test_elastic_atom_forces_match_energy_gradient(block_mesh, case):
     scale = np.abs(f).max() + 1e-300
     for i in idx:
         for c in range(2):
-            p = atoms.positions.copy()
-            p[i, c] += h
-            ep = _energy_at(atoms, p)
-            p[i, c] -= 2 * h
-            em = _energy_at(atoms, p)
-            fd = -(ep - em) / (2 * h)
+            fd = _fd_force(atoms, i, c, h)
             assert abs(fd - f[i, c]) <= 1e-6 * scale + 1e-7 * abs(f[i, c]), (case, i, c, fd, f[i, c])
 
 
@@ -129,12 +134,7 @@ def test_individual_body_atom_forces_are_the_gradient_through_the_body_angle(blo
     scale = np.abs(f).max()
     for i in idx:
         for c in range(2):
-            p = atoms.positions.copy()
-            p[i, c] += h
-            ep = _energy_at(atoms, p)
-            p[i, c] -= 2 * h
-            em = _energy_at(atoms, p)
-            assert -(ep - em) / (2 * h) == pytest.approx(f[i, c], abs=1e-6 * scale)
+            assert _fd_force(atoms, i, c, h) == pytest.approx(f[i, c], abs=1e-6 * scale)
 
 
 @pytest.mark.parametrize("case", ["springs", "dipoles", "dipoles_cut"])

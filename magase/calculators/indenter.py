@@ -20,8 +20,7 @@ import numba
 import numpy as np
 
 from ..errors import ParameterError
-from .base import Term
-from .walls import check_positive, check_size, point2, select_atoms
+from .walls import PlacedTerm, check_positive, check_size, point2
 
 
 @numba.njit(cache=True)
@@ -52,7 +51,7 @@ def cylinder_indent(pos, idx, center, R, K, forces):
     return e, np.array([rx, ry]), count
 
 
-class CylindricalIndenter(Term):
+class CylindricalIndenter(PlacedTerm):
     """Cylindrical indenter (see the module docstring).
 
     center : (2,) mm, axis position at t = 0.
@@ -90,23 +89,14 @@ class CylindricalIndenter(Term):
         else:
             self.center = self.center0 + self.velocity * t
 
-    def bind(self, model):
-        self.idx = select_atoms(model, self.atoms, f"{self.name}: atoms")
-        self.n_atoms = len(model.positions)
+    place_attr = "center"
 
     def compute(self, state):
         check_size(state.positions, self.n_atoms, self.name)
-        e, reaction, count = cylinder_indent(state.positions, self.idx, np.asarray(self.center, float),
+        e, reaction, count = cylinder_indent(state.positions, self.idx, self._place(),
                                              self.radius, self.stiffness, state.forces)
-        self._results = {f"{self.name}_reaction": reaction, f"{self.name}_center": np.array(self.center, float),
-                         f"{self.name}_count": int(count)}
+        self._record(reaction, count)
         return float(e)
-
-    def results(self):
-        return dict(self._results)
-
-    def state_key(self):
-        return tuple(np.asarray(self.center, float).tolist())
 
     def __repr__(self):
         return (f"CylindricalIndenter(center={np.asarray(self.center).tolist()}, radius={self.radius}, "

@@ -157,7 +157,36 @@ def soft_wall(pos, idx, point, normal, A, cut, forces):
     return e, np.array([rx, ry]), count
 
 
-class FlatWall(Term):
+class PlacedTerm(Term):
+    """A term acting on a selection of atoms from a place that may move (walls, indenters).
+
+    Subclasses name the attribute holding the place (``place_attr``: "position",
+    "center"); the term reports ``<name>_reaction`` (N), ``<name>_<place_attr>`` (mm)
+    and ``<name>_count``, and its cache key is the place.
+    """
+
+    place_attr = "position"
+
+    def bind(self, model):
+        self.idx = select_atoms(model, self.atoms, f"{self.name}: atoms")
+        self.n_atoms = len(model.positions)
+
+    def _place(self):
+        return np.asarray(getattr(self, self.place_attr), float)
+
+    def _record(self, reaction, count):
+        self._results = {f"{self.name}_reaction": reaction,
+                         f"{self.name}_{self.place_attr}": self._place().copy(),
+                         f"{self.name}_count": int(count)}
+
+    def results(self):
+        return dict(self._results)
+
+    def state_key(self):
+        return tuple(self._place().tolist())
+
+
+class FlatWall(PlacedTerm):
     """Common part of the flat walls: geometry, motion, selection, results."""
 
     _kernel = None
@@ -177,23 +206,12 @@ class FlatWall(Term):
         """Place the wall where it is at time t (ms): position0 + velocity t."""
         self.position = self.position0 + self.velocity * float(t)
 
-    def bind(self, model):
-        self.idx = select_atoms(model, self.atoms, f"{self.name}: atoms")
-        self.n_atoms = len(model.positions)
-
     def compute(self, state):
         check_size(state.positions, self.n_atoms, self.name)
-        e, reaction, count = type(self)._kernel(state.positions, self.idx, np.asarray(self.position, float),
+        e, reaction, count = type(self)._kernel(state.positions, self.idx, self._place(),
                                                 self.normal, self.strength, self.cutoff, state.forces)
-        self._results = {f"{self.name}_reaction": reaction, f"{self.name}_position": np.array(self.position, float),
-                         f"{self.name}_count": int(count)}
+        self._record(reaction, count)
         return float(e)
-
-    def results(self):
-        return dict(self._results)
-
-    def state_key(self):
-        return tuple(np.asarray(self.position, float).tolist())
 
     def __repr__(self):
         return (f"{type(self).__name__}(position={self.position.tolist()}, normal={self.normal.tolist()}, "
