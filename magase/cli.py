@@ -89,7 +89,7 @@ def _run_scene(scene, args):
 
 
 def main(argv=None):
-    from .protocols.solvers import SOLVERS
+    from .solvers import SOLVERS
     from .protocols.solvers_backend import BACKENDS
 
     scenes = _registry()

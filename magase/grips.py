@@ -106,6 +106,12 @@ class Grip:
         # a common motion: share the total along d in proportion to mass
         return (masses / masses.sum() * (vec @ d).sum())[:, None] * d
 
+    def coordinate_rules(self, atoms):
+        """How the solvers' generalized coordinates treat the gripped atoms (declared capability):
+        held in place ("fixed"), each on its own line ("line"), or together along one line ("shared")."""
+        kind = "fixed" if self.direction is None else ("shared" if self.rigid else "line")
+        return [(kind, self.index, self.direction, f"grip {self.name!r}")]
+
     # ------------------------------------------------------------ ASE constraint API
     def adjust_positions(self, atoms, new):
         target = self._target(atoms)

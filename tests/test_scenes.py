@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 
 from magase.scenes import SCENES
-from magase.protocols.exact import Newton, atom_hessian, hessian_terms
+from magase.solvers import Coordinates, HessianAssembler
 
 
 def test_registry():
@@ -36,19 +36,17 @@ def test_exact_newton_hessian_matches_forces(tmp_path):
     atoms = model.to_atoms()
     atoms.set_positions(bend(model, 120.0), apply_constraint=False)
     atoms.calc = make_calc(model, beam.beam_terms(model, indent=True))
-    nw = Newton(atoms, *hessian_terms(atoms.calc))
-    pos = np.ascontiguousarray(atoms.positions[:, :2])
-    T, dirs = nw._tangent(pos)
-    H = nw.hessian(pos, T, dirs)
+    co = Coordinates(atoms)
+    pos = co.positions()
+    H = HessianAssembler(co, atoms.calc).reduced(pos)
     v = np.random.default_rng(1).normal(size=H.shape[0])
     h = 1e-5
     g = []
     for s in (h, -h):
-        atoms.set_positions(nw._move(pos, s * v, dirs), apply_constraint=False)
-        g.append(nw.gradient(np.ascontiguousarray(atoms.positions[:, :2]), dirs))
+        co.set(co.move(pos, s * v))
+        g.append(-co.forces())
     fd = (g[0] - g[1]) / (2 * h)
     assert np.abs(fd - H @ v).max() < 1e-4 * np.abs(H @ v).max()
-    assert atom_hessian(nw.aterms, pos, len(atoms)).shape == (2 * len(atoms), 2 * len(atoms))
 
 
 def test_beam_stability_quick(tmp_path):

@@ -34,14 +34,13 @@ def test_solvers_agree_on_a_sheared_strip():
 
 def test_newton_leaves_the_saddle_of_a_compressed_strip():
     """A clamped strip compressed past buckling: the straight state has zero force but is a saddle."""
-    from magase.protocols.hessian import unstable_direction
     out = {}
     for solver in ("newton", "lbfgs"):
         _, atoms, left, right = clamped_strip(nx=25)
         right.displacement = np.array([-3.0, 0.0])
         r = relax(atoms, solver, fmax=1e-8, steps=5000)
-        assert r.converged
-        out[solver] = (r.energy_mJ, unstable_direction(RigidBodyFilter(atoms)) is None, np.ptp(atoms.positions[:, 1]))
+        assert r.converged, r.message
+        out[solver] = (r.energy_mJ, r.stability.verdict == "minimum", np.ptp(atoms.positions[:, 1]))
     assert out["newton"][1] and out["newton"][2] > 3.0  # buckled, a true minimum
     assert out["newton"][0] < out["lbfgs"][0] or out["lbfgs"][1]
 

@@ -17,6 +17,20 @@ evaluation and hands it to each term in turn:
   change (a wall that moved, a field that was ramped), so results are never
   stale; compared with ``==`` / ``np.array_equal``.
 
+Optional capabilities, declared by the term (the solvers ask for them and
+never test a term's class):
+
+* ``hessian_kind``: ``"atoms"`` -- ``term.hessian(state)`` returns the closed-form
+  second derivatives as COO triplets in the 2N planar coordinates
+  (:mod:`magase.calculators.blocks`); ``"magnets"`` -- the term acts on magnet
+  sites only (through their positions and moments), so the solvers
+  differentiate its generalized force numerically in the few body
+  coordinates; ``None`` -- no Hessian (the exact Newton solver refuses the
+  term by name and ``relax(solver="auto")`` reports its fallback);
+* ``term.stiffness(state)``: (N,) upper bound of the stiffness (N/mm) the term
+  adds to each atom, for the MD time-step guard (springs are counted from
+  their Hessian).
+
 Positions are planar: ``state.positions`` is (N, 2) in mm, C-contiguous
 float64. ``state.dipoles`` is (N, 3) in A m^2, the *current* moments (already
 rotated with their bodies). ``state.velocities`` is (N, 2) in mm/ms, or None
@@ -60,6 +74,21 @@ class Term:
 
     def state_key(self):
         return ()
+
+    #: "atoms", "magnets" or None (module docstring)
+    hessian_kind = None
+
+    #: True for a term whose (Gauss-Newton) Hessian preconditions L-BFGS (the springs)
+    preconditions = False
+
+    def hessian(self, state: State, gauss_newton=False):
+        """COO triplets (rows, cols, vals) of the Hessian (N/mm) in the 2N planar coordinates;
+        ``gauss_newton``: only its positive semidefinite part, where the term has one."""
+        raise NotImplementedError(f"{self.name}: no closed-form Hessian (hessian_kind = {self.hessian_kind!r})")
+
+    def stiffness(self, state: State):
+        """(N,) N/mm, upper bound of the stiffness this term adds to each atom (MD time step)."""
+        return np.zeros(len(state.positions))
 
     def __repr__(self):
         return f"{type(self).__name__}()"

@@ -39,6 +39,7 @@ import numpy as np
 
 from ..errors import NonFiniteError, ParameterError
 from .base import Term
+from .blocks import EMPTY, pair_triplets, radial_blocks
 from .neighbors import VerletList
 from .walls import check_positive, check_size, select_atoms
 
@@ -315,6 +316,33 @@ class Contact(Term):
 
     def results(self):
         return dict(self._results)
+
+    @property
+    def hessian_kind(self):
+        # damping and friction depend on the path, not only on positions: no energy to differentiate
+        return None if self.dissipative else "atoms"
+
+    def hessian(self, state, gauss_newton=False):
+        if self.dissipative:
+            return super().hessian(state)
+        self.nlist.update(state.positions)
+        pairs = self.nlist.pairs
+        ij = self.idx[pairs]
+        reach = self.rad[pairs].sum(1)
+        k = self.kmat[self.setid[pairs[:, 0]], self.setid[pairs[:, 1]]]
+        d = state.positions[ij[:, 0]] - state.positions[ij[:, 1]]
+        r = np.hypot(d[:, 0], d[:, 1])
+        on = (r < reach) & (r > 0) & (k > 0)
+        if not on.any():
+            return EMPTY
+        delta = reach[on] - r[on]  # U = k delta^2 / 2
+        return pair_triplets(ij[on, 0], ij[on, 1], radial_blocks(d[on], r[on], -k[on] * delta, k[on]))
+
+    def stiffness(self, state):
+        # a boundary node touches at most a few others at once; 4 is generous in 2D
+        out = np.zeros(len(state.positions))
+        out[self.idx] = 4.0 * float(self.kmat.max()) if self.kmat.size else 0.0
+        return out
 
     def state_key(self):
         return (self.dissipative,)

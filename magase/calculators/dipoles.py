@@ -84,5 +84,21 @@ class Dipoles(Term):
     def state_key(self):
         return (self.cutoff,)
 
+    hessian_kind = "magnets"
+
+    def stiffness(self, state):
+        """Per magnet: sum over the others of 12 mu0/4pi |m_i| |m_j| / r^5 x 2 (the curvature of a
+        dipole pair's energy along r is at most 12 mu0/4pi m^2 / r^5; doubled for the torque coupling)."""
+        out = np.zeros(len(state.positions))
+        idx = np.asarray(state.magnets)
+        if idx.size < 2:
+            return out
+        p = state.positions[idx]
+        m = np.linalg.norm(state.dipoles[idx], axis=1)
+        r = np.hypot(*(p[:, None, :] - p[None, :, :]).transpose(2, 0, 1))
+        np.fill_diagonal(r, np.inf)
+        out[idx] = (24.0 * MU0_4PI * m[:, None] * m[None, :] / np.maximum(r, 1e-12) ** 5).sum(1)
+        return out
+
     def __repr__(self):
         return f"Dipoles(cutoff={self.cutoff})"

@@ -185,5 +185,7 @@ class ExternalField(Term):
     def state_key(self):
         return (self.field.key(), self.z)
 
+    hessian_kind = "magnets"
+
     def __repr__(self):
         return f"ExternalField({type(self.field).__name__})"

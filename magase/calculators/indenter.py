@@ -20,6 +20,7 @@ import numba
 import numpy as np
 
 from ..errors import ParameterError
+from .blocks import atom_triplets, radial_blocks
 from .walls import PlacedTerm, check_positive, check_size, point2
 
 
@@ -97,6 +98,21 @@ class CylindricalIndenter(PlacedTerm):
                                              self.radius, self.stiffness, state.forces)
         self._record(reaction, count)
         return float(e)
+
+    hessian_kind = "atoms"
+
+    def hessian(self, state, gauss_newton=False):
+        d = state.positions[self.idx] - self._place()
+        r = np.hypot(d[:, 0], d[:, 1])
+        on = (r < self.radius) & (r > 0)
+        pen = self.radius - r[on]  # U = K pen^3 / 3: dU/dr = -K pen^2, d2U/dr2 = 2 K pen
+        K = radial_blocks(d[on], r[on], -self.stiffness * pen**2, 2 * self.stiffness * pen)
+        return atom_triplets(self.idx[on], K)
+
+    def stiffness(self, state):
+        out = np.zeros(len(state.positions))
+        out[self.idx] = 2.0 * self.stiffness * self.radius  # d2U/dr2 at full penetration
+        return out
 
     def __repr__(self):
         return (f"CylindricalIndenter(center={np.asarray(self.center).tolist()}, radius={self.radius}, "

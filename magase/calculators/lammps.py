@@ -410,6 +410,11 @@ class LammpsCalculator(MagnetoMechanical):
         t = super().term(name)
         return t.term if isinstance(t, _LammpsTerm) else t
 
+    def term_list(self):
+        """The numba terms LAMMPS stands in for (live: a moved wall or ramped field is the same
+        object), so the solvers' Hessians follow the LAMMPS run's parameters."""
+        return [t.term if isinstance(t, _LammpsTerm) else t for t in self.terms]
+
     def set_time(self, t_ms):
         """Time (ms): moves every wrapped term on a prescribed path (walls, indenters) to it."""
         self.time = float(t_ms)

@@ -85,6 +85,10 @@ class MagnetoMechanical(Calculator):
                 return t
         raise KeyError(f"no term {name!r}; terms: {[t.name for t in self.terms]}")
 
+    def term_list(self):
+        """The energy terms (numba Term objects), for solvers that ask them for Hessians."""
+        return list(self.terms)
+
     def _term_keys(self):
         return [t.state_key() for t in self.terms] + [self.time]
 

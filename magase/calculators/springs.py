@@ -4,6 +4,7 @@ from __future__ import annotations
 import numba
 import numpy as np
 
+from .blocks import pair_triplets, radial_blocks
 from .base import State, Term
 
 
@@ -61,6 +62,19 @@ class Springs(Term):
 
     def compute(self, state: State) -> float:
         return spring_energy_forces(state.positions, self.bi, self.bj, self.k, self.r0, state.forces)
+
+    hessian_kind = "atoms"
+    preconditions = True
+
+    def hessian(self, state: State, gauss_newton=False):
+        """Bond blocks 2k [u u^T + (1 - r0/r)(I - u u^T)]; ``gauss_newton`` clamps the second
+        (geometric) part of compressed bonds at 0, which keeps the matrix positive semidefinite."""
+        d = state.positions[self.bonds[:, 0]] - state.positions[self.bonds[:, 1]]
+        r = np.maximum(np.hypot(d[:, 0], d[:, 1]), 1e-300)
+        dU = 2 * self.k * (r - self.r0)
+        if gauss_newton:
+            dU = np.clip(dU, 0.0, None)
+        return pair_triplets(self.bonds[:, 0], self.bonds[:, 1], radial_blocks(d, r, dU, 2 * self.k))
 
     def state_key(self):
         # rest lengths and stiffness may be replaced (shape locking); identity is enough

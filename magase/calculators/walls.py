@@ -31,6 +31,7 @@ import numpy as np
 
 from ..errors import MissingGroupError, ParameterError
 from .base import Term
+from .blocks import atom_triplets
 
 
 def check_positive(value, what, unit, zero=False):
@@ -213,6 +214,24 @@ class FlatWall(PlacedTerm):
         self._record(reaction, count)
         return float(e)
 
+    hessian_kind = "atoms"
+
+    def _d2U(self, s):
+        """d2U/ds2 (N/mm) at signed distances s from the wall."""
+        raise NotImplementedError
+
+    def hessian(self, state, gauss_newton=False):
+        s = (state.positions[self.idx] - self._place()) @ self.normal
+        on = s < self.cutoff
+        k = self._d2U(s[on])
+        K = k[:, None, None] * np.outer(self.normal, self.normal)[None]
+        return atom_triplets(self.idx[on], K)
+
+    def stiffness(self, state):
+        out = np.zeros(len(state.positions))
+        out[self.idx] = self._k_max()
+        return out
+
     def __repr__(self):
         return (f"{type(self).__name__}(position={self.position.tolist()}, normal={self.normal.tolist()}, "
                 f"name={self.name!r})")
@@ -232,6 +251,12 @@ class HarmonicWall(FlatWall):
         super().__init__(position, normal, check_positive(stiffness, f"{name}: stiffness", "N/mm"),
                          check_positive(cutoff, f"{name}: cutoff", "mm", zero=True), atoms, velocity, name)
 
+    def _d2U(self, s):
+        return np.full(s.shape, 2.0 * self.strength)
+
+    def _k_max(self):
+        return 2.0 * self.strength
+
 
 class SoftWall(FlatWall):
     """Soft repulsive wall, U = A (1 + cos(pi s / cutoff)) for 0 < s < cutoff.
@@ -245,3 +270,10 @@ class SoftWall(FlatWall):
     def __init__(self, position, normal, energy, cutoff, atoms=None, velocity=(0.0, 0.0), name="wall"):
         super().__init__(position, normal, check_positive(energy, f"{name}: energy", "mJ"),
                          check_positive(cutoff, f"{name}: cutoff", "mm"), atoms, velocity, name)
+
+    def _d2U(self, s):
+        w = np.pi / self.cutoff  # U = A (1 + cos w s) on 0 < s < cutoff, constant 2 A behind the wall
+        return np.where(s > 0, -self.strength * w * w * np.cos(w * s), 0.0)
+
+    def _k_max(self):
+        return self.strength * (np.pi / self.cutoff) ** 2

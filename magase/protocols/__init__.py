@@ -42,11 +42,10 @@ from .base import Protocol, ProtocolResult, read_trajectory
 from .bisect import bisect
 from .loading import DisplacementLoading, Indentation, loading_path
 from .locking import lock_shape
-from .md import BlowUpError, UnstableTimestepError, check_timestep, run_md, stable_timestep
-from .newton import SparseNewton
 from .ramps import CurrentRamp, FieldRamp
 from .scan import GapScan
-from .solvers import SOLVERS, MDSettings, Relaxation, generalized_fmax, relax
+from ..solvers import (SOLVERS, BlowUpError, MDSettings, Relaxation, SparseNewton, UnstableTimestepError,
+                       check_timestep, generalized_fmax, relax, run_md, stable_timestep)
 from .solvers_backend import BACKENDS, make_calculator
 
 __all__ = ["Protocol", "ProtocolResult", "read_trajectory", "FieldRamp", "CurrentRamp", "DisplacementLoading", "Indentation",

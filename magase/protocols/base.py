@@ -4,7 +4,7 @@ A protocol is a list of load values. For increment i, :meth:`Protocol.run`
 
 1. applies the load of increment i (``apply(i)``, absolute: the state of the
    loads follows from i alone, which is what makes resuming exact);
-2. relaxes (:func:`~magase.protocols.solvers.relax`, quasi-static) or runs
+2. relaxes (:func:`~magase.solvers.relax`, quasi-static) or runs
    damped MD with the load ramped from the previous value (``dynamic=True``);
 3. records observables: the load value, the energy and energy by term, the
    relaxation's fmax / steps / solver / wall time, and the protocol's own
@@ -33,8 +33,7 @@ from pathlib import Path
 import numpy as np
 
 from .. import analysis
-from .solvers import MDSettings, Relaxation, generalized_fmax, relax
-from .md import run_md
+from ..solvers import MDSettings, Relaxation, generalized_fmax, relax, run_md
 
 TRAJ, CSV, RESULTS, CHECKPOINT = "trajectory.extxyz", "observables.csv", "results.json", "checkpoint.npz"
 

@@ -18,6 +18,7 @@ import numpy as np
 from ..calculators.walls import unit_vector
 from ..errors import ParameterError
 from ..grips import Grip
+from ..solvers.hessian import calculator_terms
 from .base import Protocol
 
 
@@ -30,12 +31,11 @@ def loading_path(u_max, n, back=False, start=0.0):
 
 
 def _term(calc, name):
-    for t in getattr(calc, "terms", []):
-        t = getattr(t, "term", t)
+    terms = calculator_terms(calc)
+    for t in terms:
         if t.name == name:
             return t
-    raise ParameterError(f"no term {name!r} in the calculator; terms: "
-                         f"{[getattr(t, 'term', t).name for t in calc.terms]}")
+    raise ParameterError(f"no term {name!r} in the calculator; terms: {[t.name for t in terms]}")
 
 
 class DisplacementLoading(Protocol):
@@ -139,7 +139,7 @@ class Indentation(DisplacementLoading):
         drop = set(release_terms or (name,))
         self.n_indent = len(heights)
         super().__init__(atoms, indenter, heights, direction=direction, **kw)
-        kept = [getattr(t, "term", t) for t in self.full_calc.terms if getattr(t, "term", t).name not in drop]
+        kept = [t for t in calculator_terms(self.full_calc) if t.name not in drop]
         self.released_calc = MagnetoMechanical(self.full_calc.model, terms=kept)
         self.release_terms = sorted(drop)
         self.values = list(self.values) + ["release"] * int(release_increments)

@@ -15,6 +15,7 @@ import numpy as np
 from .. import analysis
 from ..calculators.fields import DipoleSource, ExternalField, FieldSum, UniformField
 from ..errors import ParameterError
+from ..solvers.hessian import calculator_terms
 from .base import Protocol
 
 MAX_COLUMNS = 16  # per-magnet columns up to this many magnets; beyond, summaries only
@@ -22,8 +23,7 @@ MAX_COLUMNS = 16  # per-magnet columns up to this many magnets; beyond, summarie
 
 def field_term(calc):
     """The calculator's ExternalField term (raises ParameterError naming the fix)."""
-    for t in getattr(calc, "terms", []):
-        t = getattr(t, "term", t)
+    for t in calculator_terms(calc):
         if isinstance(t, ExternalField):
             return t
     raise ParameterError("the calculator has no external field term; build it with "

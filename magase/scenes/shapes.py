@@ -27,7 +27,8 @@ def body_poses(atoms):
 
 
 def rigid_fix(atoms):
-    return next(c for c in atoms.constraints if type(c).__name__ == "FixRigid")
+    from ..constraints import FixRigid
+    return next(c for c in atoms.constraints if isinstance(c, FixRigid))
 
 
 def centre_distance(atoms):

@@ -9,11 +9,9 @@
   ``lammps = False`` (contact on magnet sites, which LAMMPS keeps out).
 
 :func:`relax` is :func:`magase.protocols.relax` with the scenes' defaults
-(solver "exact": the full-Hessian Newton of :mod:`magase.protocols.exact`).
+(solver "exact": the full-Hessian Newton of :mod:`magase.solvers.exact`).
 """
 from __future__ import annotations
-
-import copy
 
 from ase.calculators.calculator import Calculator, all_changes
 
@@ -44,6 +42,18 @@ class SumCalc(Calculator):
     def terms(self):
         return [t for c in self.calcs for t in c.terms]
 
+    def term_list(self):
+        return [t for c in self.calcs for t in c.term_list()]
+
+    def term(self, name):
+        for c in self.calcs:
+            if name in [t.name for t in c.term_list()]:
+                return c.term(name)
+        raise KeyError(f"no term {name!r}; terms: {[t.name for t in self.term_list()]}")
+
+    def current_dipoles(self, atoms, check=True, pos2d=None):
+        return self.calcs[0].current_dipoles(atoms, check=check, pos2d=pos2d)
+
     def check_state(self, atoms, tol=1e-15):
         return ["positions"] if any(c.check_state(atoms) for c in self.calcs) else []
 
@@ -69,12 +79,7 @@ def make_calc(model, terms, backend="numba"):
     in_lmp = [isinstance(t, LAMMPS_TERMS) and getattr(t, "lammps", True) for t in terms]
     lmp = LammpsCalculator(model, terms=[t for t, k in zip(terms, in_lmp) if k])
     rest = [t for t, k in zip(terms, in_lmp) if not k]
-    calc = SumCalc([lmp, MagnetoMechanical(model, terms=rest)]) if rest else lmp
-    # numba twins of the LAMMPS terms, for the Hessian (same parameters, bound to the model)
-    calc.hessian_terms = [copy.copy(t) for t in terms]
-    for t in calc.hessian_terms:
-        t.bind(model)
-    return calc
+    return SumCalc([lmp, MagnetoMechanical(model, terms=rest)]) if rest else lmp
 
 
 def relax(atoms, solver="exact", fmax=1e-6, steps=500, max_step=0.5, callback=None, md=None):

@@ -7,7 +7,7 @@ theorem on the mass-weighted stiffness matrix: for atom i,
     omega_i^2 <= sum_bonds 2k (1/m_i + 1/sqrt(m_i m_j))  (+ contact / wall stiffness / m_i)
 
 (U = k (r - r0)^2 has stiffness 2k), evaluated in the generalized
-coordinates of RigidBodyFilter so a rigid body counts with its mass and
+coordinates (:mod:`magase.solvers.coordinates`) so a rigid body counts with its mass and
 moment of inertia. :func:`stable_timestep` returns 2 / max omega_i;
 :func:`run_md` refuses a timestep above ``safety`` times it, and stops with
 :class:`BlowUpError` when an atom moves more than a fraction of the shortest
@@ -21,8 +21,8 @@ import numpy as np
 
 from ..damped import ViscousVerlet
 from ..errors import MagaseError, NonFiniteError, ParameterError
-from ..optimize import RigidBodyFilter
-from .hessian import spring_terms
+from .coordinates import Coordinates
+from .hessian import calculator_terms, preconditioner
 
 
 class UnstableTimestepError(ParameterError):
@@ -33,50 +33,41 @@ class BlowUpError(MagaseError, FloatingPointError):
     """MD diverged (displacement or energy jump, non-finite values)."""
 
 
-def _term_stiffness(calc, n):
-    """Per-atom stiffness (N/mm) of contact and harmonic walls, an upper bound."""
+def term_stiffness(calc, atoms):
+    """Per-atom stiffness bound (N/mm) that the terms other than the springs declare
+    (``term.stiffness``: contact, walls, indenter, magnet pairs)."""
+    from ..calculators.base import State
+    n = len(atoms)
+    pos = np.ascontiguousarray(atoms.positions[:, :2])
+    mu = atoms.arrays.get("dipole", np.zeros((n, 3)))
+    st = State(positions=pos, dipoles=mu, velocities=None, forces=np.zeros((n, 2)), torques=np.zeros(n),
+               magnets=np.flatnonzero(np.abs(mu).sum(1) > 0))
     extra = np.zeros(n)
-    for t in getattr(calc, "terms", []):
-        t = getattr(t, "term", t)
-        kind = type(t).__name__
-        if kind == "Contact":
-            k = t._k_all if t._k_all is not None else max(t._pairs.values())
-            idx = getattr(t, "idx", None)
-            # a boundary node touches at most a few others at once; 4 is generous in 2D
-            extra[idx if idx is not None else slice(None)] += 4.0 * k
-        elif kind == "HarmonicWall":
-            extra[t.idx] += 2.0 * t.strength
+    for t in calculator_terms(calc):
+        if not getattr(t, "preconditions", False):
+            extra += t.stiffness(st)
     return extra
 
 
 def stable_timestep(atoms, calc=None):
     """Upper stability limit (ms) of explicit MD on ``atoms``: 2 / omega_max (see module docstring).
 
-    Gershgorin on the mass-weighted spring Hessian in RigidBodyFilter's coordinates
-    (free atoms; a body's x, y and L theta, all with the body's mass, L its radius of
-    gyration), which is how a rigid body actually moves; held coordinates drop out.
+    Gershgorin on the mass-weighted spring Hessian in the generalized coordinates (free
+    atoms; grips' lines; a body's x, y and L theta, all with the body's mass, L its radius
+    of gyration), which is how a rigid body actually moves; held coordinates drop out.
     """
-    from .hessian import generalized_hessian
     calc = atoms.calc if calc is None else calc
-    filt = RigidBodyFilter(atoms)
-    n = len(atoms)
-    m = atoms.get_masses().astype(float)
-    H, held = generalized_hessian(filt)
-    mass = np.repeat(m[filt.free], 3)
-    extra = _term_stiffness(calc, n)
-    kdiag = np.repeat(extra[filt.free], 3)
-    if filt.K:
-        b = filt.fix.bodies
-        M = np.bincount(b.body_of, weights=m[b.order], minlength=filt.K)
-        mass = np.r_[mass, np.repeat(M, 3)]
-        kb = np.bincount(b.body_of, weights=extra[b.order], minlength=filt.K)
-        kdiag = np.r_[kdiag, np.repeat(kb, 3)]
-    live = ~held
-    H = H[live][:, live].tocoo()
-    mass, kdiag = mass[live], kdiag[live]
-    if H.shape[0] == 0:
+    co = Coordinates(atoms)
+    if co.m == 0:
         return np.inf
-    w2 = np.bincount(H.row, weights=np.abs(H.data) / np.sqrt(mass[H.row] * mass[H.col]), minlength=H.shape[0])
+    H = preconditioner(co, calc).tocoo()
+    T = co.tangent(co.positions())
+    m = np.repeat(atoms.get_masses().astype(float), 2)
+    extra = np.repeat(term_stiffness(calc, atoms), 2)
+    T2 = T.multiply(T)
+    mass = np.asarray(T2.T @ m).ravel()
+    kdiag = np.asarray(T2.T @ extra).ravel()
+    w2 = np.bincount(H.row, weights=np.abs(H.data) / np.sqrt(mass[H.row] * mass[H.col]), minlength=co.m)
     w2 = w2 + kdiag / mass
     wmax = float(np.sqrt(w2.max()))
     return np.inf if wmax == 0 else 2.0 / wmax
@@ -95,7 +86,7 @@ def check_timestep(atoms, timestep, safety=0.9):
 
 
 def _shortest_bond(calc):
-    r0 = [t.r0[t.r0 > 0] for t in spring_terms(calc)]
+    r0 = [t.r0[t.r0 > 0] for t in calculator_terms(calc) if getattr(t, "preconditions", False)]
     r0 = np.concatenate(r0) if r0 else np.zeros(0)
     return float(r0.min()) if r0.size else 1.0
 
@@ -115,7 +106,7 @@ def run_md(atoms, timestep, steps, friction, fmax=None, check_every=10, load=Non
     limit = check_timestep(atoms, timestep, safety)
     steps = int(steps)
     dyn = ViscousVerlet(atoms, timestep, friction=float(friction), logfile=None)
-    filt = RigidBodyFilter(atoms)
+    co = Coordinates(atoms)
     lmin = _shortest_bond(atoms.calc)
     state = {"pos": atoms.positions.copy(), "etot": None, "done": 0, "fmax": np.inf}
 
@@ -149,14 +140,12 @@ def run_md(atoms, timestep, steps, friction, fmax=None, check_every=10, load=Non
         if observer is not None:
             observer()
         if fmax is not None:
-            f = filt.get_forces()
-            state["fmax"] = float(np.sqrt((f**2).sum(1)).max())
+            state["fmax"] = co.fmax(co.forces())
             if state["fmax"] < fmax and load is None:
                 converged = True
                 break
     if fmax is not None and not converged:
-        f = filt.get_forces()
-        state["fmax"] = float(np.sqrt((f**2).sum(1)).max())
+        state["fmax"] = co.fmax(co.forces())
         converged = state["fmax"] < fmax
     return {"converged": bool(converged), "steps": done, "fmax_N": state["fmax"],
             "energy_mJ": float(atoms.get_potential_energy()), "wall_s": time.perf_counter() - t0,

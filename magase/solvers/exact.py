@@ -1,0 +1,198 @@
+"""solver="exact": Newton's method with the exact sparse Hessian, in the generalized coordinates.
+
+The scenes' beams are slender (w/L = 0.02, a few nodes across): bending is
+~1e6 times softer than stretching, and first-order optimizers crawl. Newton
+with the exact Hessian (:mod:`magase.solvers.hessian`) converges in tens of
+steps instead. Each step solves (H + lambda I) p = -g with a sparse LU in
+symmetric mode, whose pivots give the inertia of H + lambda I (Sylvester):
+lambda grows until it is positive definite (Levenberg-Marquardt), then a
+backtracking line search on the energy.
+
+It ends with one of these statuses, and only the first is a success:
+
+* ``"minimum"``: generalized fmax below tolerance and H positive definite
+  (factorized with a shift below ``1e-9`` of its mean diagonal);
+* ``"saddle"``: the gradient vanished where H has a negative eigenvalue and
+  stepping along that mode (both signs, growing amplitudes) did not lower the
+  energy, or ``escapes`` escapes were used up;
+* ``"stall"``: ``stall_limit`` line searches in a row found no decrease:
+  forces and energy disagree, or fmax is below the round-off of the forces;
+* ``"diverged"``: an atom moved farther than ``diverge_mm`` from the start or
+  the energy became non-finite: magnets collapsing without contact, a load
+  past what the structure can carry;
+* ``"budget"``: the step budget ran out while still descending.
+"""
+from __future__ import annotations
+
+import time
+
+import numpy as np
+import scipy.sparse as sp
+from scipy.sparse.linalg import splu
+
+from ..errors import NonFiniteError
+from .coordinates import Coordinates
+from .hessian import HessianAssembler
+from .stability import lowest_modes
+
+
+class ExactNewton:
+    """Minimize ``atoms`` (calculator and constraints) by exact sparse Newton steps.
+
+    fmax : N, on every row of the generalized force (atom, grip, body).
+    max_step : mm, largest move of a row (an atom, or a body's x, y, L theta) per step.
+    escape : step off saddles (True) or report them at once.
+    diverge_mm : displacement from the start that counts as divergence (default: 10 x the
+        structure's size).
+    """
+
+    def __init__(self, atoms, fmax=1e-6, max_step=0.5, escape=True, escapes=6, stall_limit=4,
+                 diverge_mm=None, coords=None):
+        self.atoms = atoms
+        self.coords = Coordinates(atoms) if coords is None else coords
+        self.hess = HessianAssembler(self.coords, atoms.calc)
+        self.fmax, self.max_step, self.escape, self.escapes = float(fmax), float(max_step), escape, int(escapes)
+        self.stall_limit = int(stall_limit)
+        pos = atoms.positions[:, :2]
+        span = float(np.ptp(pos, axis=0).max()) if len(pos) else 1.0
+        self.diverge_mm = 10.0 * max(span, 1e-9) if diverge_mm is None else float(diverge_mm)
+        self.nsteps = self.nevals = 0
+        self.status, self.message = "budget", ""
+        self.H = self.lu = None
+        self.lam = 0.0
+        self.energy_now = self.fmax_now = np.nan
+
+    # ------------------------------------------------------------ pieces
+    def gradient(self, pos):
+        """Reduced gradient (m,) = minus the generalized force of the atoms' own calculator."""
+        self.nevals += 1
+        return -self.coords.generalized_force(self.atoms.get_forces(apply_constraint=False), pos)
+
+    def energy(self, pos3=None):
+        if pos3 is not None:
+            self.coords.set(pos3)
+        self.nevals += 1
+        return self.atoms.get_potential_energy()
+
+    @staticmethod
+    def factor(H, lam):
+        """(LU of H + lam I or None if singular, number of negative pivots)."""
+        A = (H + lam * sp.identity(H.shape[0], format="csc")).tocsc()
+        try:
+            lu = splu(A, permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0, options={"SymmetricMode": True})
+        except RuntimeError:  # exactly singular
+            return None, -1
+        return lu, int((lu.U.diagonal() <= 0).sum())
+
+    def _stop(self, status, message=""):
+        self.status, self.message = status, message
+        return status == "minimum"
+
+    # ------------------------------------------------------------ the iteration
+    def run(self, steps=500, callback=None):
+        """Iterate; True only at a verified minimum (``status`` says what happened).
+
+        callback(self) each iteration; returning True stops the run (status "stopped").
+        """
+        co = self.coords
+        start = self.atoms.positions[:, :2].copy()
+        lam_rel, fails, escapes = 0.0, 0, 0
+        for _ in range(steps + 1):
+            pos = co.positions()
+            try:
+                g = self.gradient(pos)
+                e0 = self.energy()
+            except NonFiniteError as err:
+                return self._stop("diverged", f"non-finite result: {err}")
+            self.energy_now, self.fmax_now = float(e0), co.fmax(g)
+            if callback is not None and callback(self):
+                return self._stop("stopped", "stopped by the caller")
+            if g.size == 0:  # nothing may move
+                return self._stop("minimum")
+            moved = float(np.sqrt(((pos - start) ** 2).sum(1)).max())
+            if moved > self.diverge_mm:
+                return self._stop("diverged", f"an atom moved {moved:.3g} mm from its start (limit "
+                                  f"{self.diverge_mm:.3g} mm) while the energy fell to {e0:.6g} mJ")
+            if self.nsteps >= steps:
+                return self._stop("budget", f"fmax {self.fmax_now:.3g} N after {self.nsteps} steps")
+            H = self.hess.reduced(pos)
+            scale = float(np.abs(H.diagonal()).mean()) or 1.0
+            converged = self.fmax_now < self.fmax
+            lam = (1e-10 if converged else max(lam_rel, 1e-10)) * scale
+            while True:
+                lu, neg = self.factor(H, lam)
+                if lu is not None and neg == 0:
+                    break
+                lam = max(lam * 10.0, 1e-8 * scale)
+            self.H, self.lu, self.lam = H, lu, lam
+            if converged:
+                if lam <= 1e-9 * scale:
+                    return self._stop("minimum")
+                if not self.escape or escapes >= self.escapes:
+                    return self._stop("saddle", self._saddle_message(H, scale, escapes))
+                escapes += 1
+                if not self._escape(H, g, pos, e0):
+                    return self._stop("saddle", self._saddle_message(H, scale, escapes) +
+                                      "; stepping along its mode (both signs) did not lower the energy")
+                continue
+            p = -lu.solve(g)
+            big = co.fmax(p)
+            if big > self.max_step:
+                p *= self.max_step / big
+            slope = g @ p
+            alpha, ok = 1.0, False
+            for _ in range(40):
+                try:
+                    e1 = self.energy(co.move(pos, alpha * p))
+                except NonFiniteError:
+                    e1 = np.inf
+                if e1 <= e0 + 1e-4 * alpha * slope or (abs(e1 - e0) <= 1e-13 * max(abs(e0), 1.0) and alpha < 1e-3):
+                    ok = True
+                    break
+                alpha *= 0.5
+            self.nsteps += 1
+            if not ok:
+                co.set(co.move(pos, 0 * p))
+                lam_rel = max(lam / scale * 10, 1e-6)
+                fails += 1
+                if fails >= self.stall_limit:
+                    return self._stop("stall", f"{fails} line searches in a row found no lower energy at "
+                                      f"fmax {self.fmax_now:.3g} N: the forces are not the gradient of the "
+                                      "energy, or fmax is below their round-off")
+            else:
+                fails = 0
+                if alpha == 1.0:
+                    lam_rel = lam / scale / 10 if lam / scale > 1e-9 else 0.0
+        return self._stop("budget", f"fmax {self.fmax_now:.3g} N after {self.nsteps} steps")
+
+    def _saddle_message(self, H, scale, escapes):
+        vals, _ = lowest_modes(H, k=1, lu=None)
+        lo = f"{vals[0]:.3g} N/mm" if len(vals) else "negative (by the factorization's inertia)"
+        return f"gradient below fmax at a saddle: lowest eigenvalue {lo} after {escapes} escape(s)"
+
+    def _escape(self, H, g, pos, e0):
+        """Leave a saddle along the most negative curvature direction; True if the energy fell."""
+        co = self.coords
+        vals, vecs = lowest_modes(H, k=1, lu=None)
+        if not len(vals) or vals[0] >= 0:
+            return False
+        v = vecs[:, 0]
+        if g @ v > 0:
+            v = -v
+        v = v / co.fmax(v)
+        for amp in (0.01, 0.03, 0.1, 0.3, 1.0, 3.0):
+            for s in (1.0, -1.0):
+                e1 = self.energy(co.move(pos, s * amp * self.max_step * v))
+                if e1 < e0 - 1e-12 * max(abs(e0), 1.0):
+                    self.nsteps += 1
+                    return True
+        co.set(co.move(pos, 0 * v))
+        return False
+
+
+def solve_exact(atoms, fmax, steps, max_step, callback=None, coords=None):
+    """Run :class:`ExactNewton`; returns (the solver, wall seconds)."""
+    t0 = time.perf_counter()
+    nw = ExactNewton(atoms, fmax=fmax, max_step=max_step, coords=coords)
+    nw.run(steps, callback=callback)
+    return nw, time.perf_counter() - t0

@@ -1,0 +1,169 @@
+"""The Hessian in the generalized coordinates, from what each term declares it can give.
+
+H_q = T^T H_x T + (rotation curvature) + J_b^T H_b J_b:
+
+* H_x (2N x 2N): the closed-form Hessians of the terms with
+  ``hessian_kind == "atoms"`` (springs, conservative contact, walls, the
+  indenter), summed from their COO triplets;
+* rotation curvature: x_i = c + R(theta) r_i bends with theta, which adds
+  sum_i f_i . (x_i - c) / L^2 on each rotation coordinate (f the atom terms' forces);
+* H_b (3K x 3K): terms with ``hessian_kind == "magnets"`` (dipoles, fields) act
+  on magnet sites only; central differences of their generalized force in the
+  bodies' (cx, cy, L theta) give it with 6 evaluations of those terms per magnet
+  body. Moments at the displaced poses come from the calculator
+  (``current_dipoles``), the one place that turns moments with bodies.
+
+A term without a Hessian (``hessian_kind is None``) is reported by name by
+:func:`missing_hessians`; nothing here discovers capabilities by catching errors.
+"""
+from __future__ import annotations
+
+import numpy as np
+import scipy.sparse as sp
+
+from ..calculators.base import State
+
+FD_STEP = 1e-5  # mm (translations) and L dtheta (rotations)
+
+
+def calculator_terms(calc):
+    """The energy terms of ``calc`` as numba Term objects (a LAMMPS calculator's own twins)."""
+    if hasattr(calc, "term_list"):
+        return list(calc.term_list())
+    return list(getattr(calc, "terms", []))
+
+
+def missing_hessians(calc):
+    """Names of the calculator's terms that declare no Hessian."""
+    return [t.name for t in calculator_terms(calc) if getattr(t, "hessian_kind", None) is None]
+
+
+def _state(pos, mu, magnets):
+    n = len(pos)
+    return State(positions=np.ascontiguousarray(pos), dipoles=mu, velocities=None, forces=np.zeros((n, 2)),
+                 torques=np.zeros(n), magnets=magnets)
+
+
+def atom_hessian(terms, state, gauss_newton=False):
+    """(2N, 2N) CSR sum of the atom-level terms' Hessians at ``state`` (``gauss_newton``: each term's
+    positive semidefinite part, where it has one)."""
+    n = len(state.positions)
+    parts = [t.hessian(state, gauss_newton=True) if gauss_newton else t.hessian(state) for t in terms]
+    if not parts:
+        return sp.csr_matrix((2 * n, 2 * n))
+    r, c, v = (np.concatenate(x) for x in zip(*parts))
+    return sp.coo_matrix((v, (r, c)), shape=(2 * n, 2 * n)).tocsr()
+
+
+class HessianAssembler:
+    """Reduced Hessians of ``calc`` in the coordinates ``coords`` (module docstring)."""
+
+    def __init__(self, coords, calc):
+        self.coords, self.calc = coords, calc
+        terms = calculator_terms(calc)
+        missing = [t.name for t in terms if getattr(t, "hessian_kind", None) is None]
+        if missing:
+            raise ValueError(f"no Hessian for term(s) {missing}")
+        self.aterms = [t for t in terms if t.hessian_kind == "atoms"]
+        self.mterms = [t for t in terms if t.hessian_kind == "magnets"]
+        self.n_magnet_evals = 0
+
+    def _moments(self, pos):
+        atoms = self.coords.atoms
+        mu, _, _ = self.calc.current_dipoles(atoms, check=False, pos2d=pos)
+        return mu
+
+    def _magnet_force(self, pos):
+        """Generalized force (K, 3) of the magnet terms on the bodies at positions ``pos``."""
+        co = self.coords
+        b = co.fix.bodies
+        st = _state(pos, self._moments(pos), co.magnets)
+        for t in self.mterms:
+            t.compute(st)
+        self.n_magnet_evals += 1
+        c, _ = b.poses(pos)
+        k = b.body[co.magnets]
+        r = pos[co.magnets] - c[k]
+        f = st.forces[co.magnets]
+        out = np.zeros((co.K, 3))
+        np.add.at(out, k, np.c_[f, (r[:, 0] * f[:, 1] - r[:, 1] * f[:, 0] + st.torques[co.magnets]) / co.L[k]])
+        return out
+
+    def magnet_hessian(self, pos):
+        """(3K, 3K) Hessian of the magnet terms in the bodies' (cx, cy, L theta), central differences."""
+        co = self.coords
+        Hb = np.zeros((3 * co.K, 3 * co.K))
+        if not self.mterms or not co.magnets.size or not co.K:
+            return Hb
+        b = co.fix.bodies
+        c, th = b.poses(pos)
+        for k in np.unique(b.body[co.magnets]):
+            for a in range(3):
+                dc, dth = np.zeros((co.K, 2)), np.zeros(co.K)
+                if a < 2:
+                    dc[k, a] = FD_STEP
+                else:
+                    dth[k] = FD_STEP / co.L[k]
+                fs = []
+                for s in (1.0, -1.0):
+                    p = pos.copy()
+                    b.place(p, c + s * dc, th + s * dth)
+                    fs.append(self._magnet_force(p))
+                Hb[:, 3 * k + a] = (-(fs[0] - fs[1]) / (2 * FD_STEP)).reshape(-1)
+        return 0.5 * (Hb + Hb.T)
+
+    def atom_part(self, pos):
+        """(H_x (2N, 2N), forces (N, 2) of the atom terms) at ``pos``."""
+        st = _state(pos, np.zeros((len(pos), 3)), self.coords.magnets)
+        for t in self.aterms:  # forces for the rotation curvature (and fresh pair tables)
+            t.compute(st)
+        return atom_hessian(self.aterms, st), st.forces
+
+    def reduced(self, pos=None, magnets=True):
+        """Reduced Hessian (m, m) CSC at ``pos`` (default: current), N/mm."""
+        co = self.coords
+        pos = co.positions() if pos is None else pos
+        T = co.tangent(pos)
+        Hx, f = self.atom_part(pos)
+        H = (T.T @ Hx @ T).tocsc()
+        rot = np.flatnonzero(co.body_v[:, 2] != 0) if co.body_k.size else np.zeros(0, np.int64)
+        if rot.size:
+            b = co.fix.bodies
+            c, _ = b.poses(pos)
+            rel = pos[b.order] - c[b.body_of]
+            G = np.bincount(b.body_of, weights=(f[b.order] * rel).sum(1), minlength=co.K) / co.L**2
+            j = co.n_linear + rot
+            H = H + sp.csc_matrix((G[co.body_k[rot]] * co.body_v[rot, 2] ** 2, (j, j)), shape=H.shape)
+        if magnets and self.mterms and co.K:
+            J = co.body_jacobian()
+            Hb = self.magnet_hessian(pos)
+            H = H + (J.T @ sp.csr_matrix(Hb) @ J).tocsc()
+        return (0.5 * (H + H.T)).tocsc()
+
+
+def preconditioner(coords, calc, forces=None):
+    """Positive semidefinite spring Hessian (Gauss-Newton) in the reduced coordinates, CSC, for
+    L-BFGS preconditioning: compressed bonds' negative geometric stiffness clamped to 0, rotation
+    curvature kept only where positive; other atom terms (contact, walls) included when they declare one."""
+    pos = coords.positions()
+    # the terms that declare themselves a preconditioner (the springs): their stiffness is known
+    # up front and dominates; contact and walls come and go, L-BFGS learns them
+    terms = [t for t in calculator_terms(calc) if getattr(t, "preconditions", False)]
+    st = _state(pos, np.zeros((len(pos), 3)), coords.magnets)
+    Hx = atom_hessian(terms, st, gauss_newton=True)
+    T = coords.tangent(pos)
+    H = (T.T @ Hx @ T).tocsc()
+    rot = np.flatnonzero(coords.body_v[:, 2] != 0) if coords.body_k.size else np.zeros(0, np.int64)
+    if rot.size and forces is not None:
+        b = coords.fix.bodies
+        c, _ = b.poses(pos)
+        rel = pos[b.order] - c[b.body_of]
+        G = np.bincount(b.body_of, weights=(forces[b.order, :2] * rel).sum(1), minlength=coords.K) / coords.L**2
+        j = coords.n_linear + rot
+        H = H + sp.csc_matrix((np.clip(G[coords.body_k[rot]], 0, None), (j, j)), shape=H.shape)
+    return H
+
+
+def max_stiffness(H):
+    """Gershgorin bound (N/mm) on the largest eigenvalue of a symmetric matrix."""
+    return float(abs(H).sum(axis=1).max()) if H.shape[0] else 0.0
