@@ -185,7 +185,9 @@ def plot_model(model_or_atoms, path=None, *, model=None, ax=None, title=None, ar
         ax.scatter(*pos[bnd].T, s=0.6, c="k", lw=0, zorder=3)
     if len(mags):
         mmax = np.linalg.norm(dip[mags], axis=1).max()
-        scale = (arrow_scale or size / 15) / mmax
+        ext = [np.ptp(pos[body == k], axis=0).max() for k in range(nb) if (body == k).any()]
+        default = min(size / 15, 1.1 * float(np.median(ext))) if ext else size / 15
+        scale = (arrow_scale or default) / mmax
         inpl = np.hypot(dip[mags, 0], dip[mags, 1]) > 1e-3 * np.abs(dip[mags, 2])
         if inpl.any():
             i = mags[inpl]
@@ -220,7 +222,11 @@ def _number_magnets(ax, pos, dip, body, size):
             pts = pos[body == body[i]]
             c = pts.mean(0)
             corner = pts[np.argmax(pts[:, 1] - pts[:, 0])]  # top-left-most node of the body
-            xy = c + 0.6 * (corner - c)
+            if np.ptp(pts, axis=0).max() < size / 12:  # a lattice's small magnet: number up-left, outside it
+                r = np.linalg.norm(pts - c, axis=1).max()
+                xy = c + 1.15 * r * np.array([-0.7071, 0.7071])
+            else:
+                xy = c + 0.6 * (corner - c)
         else:
             xy = pos[i] + size / 60
         ax.text(*xy, str(n), fontsize=fs, ha="center", va="center", zorder=6, fontweight="bold",

@@ -148,7 +148,8 @@ def stability(out, quick, solver, backend, moduli, thickness, gap_open_mm, incre
         save_frames(sub / "final_states.extxyz", frames)
         side_by_side(sub / "final_states.png", frames, ["straight, relaxed", "indented, released",
                                                          "folded, released", f"folded + {gap_open_mm} mm, released"],
-                     model, suptitle=f"S1 beam, E = {E:g} MPa, h = {thickness:g} mm")
+                     model, suptitle=f"S1 beam, E = {E:g} MPa, h = {thickness:g} mm: {row['outcome']}",
+                     outcomes=[row["straight"], row["indented"], row["folded"], row["opened"]])
         rows[f"{E:g}"] = row
         write_json(out / "partial.json", rows)
     threshold = None
@@ -215,18 +216,20 @@ def _fig3(path, g, el, mag, tot, gmax, E, h):
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
     fig, (ax, bx) = plt.subplots(1, 2, figsize=(9, 3.6))
-    for y, lab in ((tot, "total"), (el, "elastic"), (mag, "magnetic")):
-        ax.plot(g, y, ".-", label=lab)
-    ax.set_xlabel("gap (mm)")
+    for y, lab, c in ((tot, "total", "k"), (el, "elastic", "tab:blue"), (mag, "magnetic (dipole-dipole)", "tab:orange")):
+        ax.plot(g, y, ".-", label=lab, c=c, ms=3)
+    ax.axvline(gmax, ls="--", c="0.5", lw=0.8)
+    ax.set_xlabel("gap between the cases (mm)")
     ax.set_ylabel("energy (mJ)")
-    ax.legend()
-    ax.set_title(f"(b) E = {E:g} MPa, h = {h:g} mm")
+    ax.legend(loc="lower right", fontsize=8)
+    ax.set_title(f"(b) E = {E:g} MPa, h = {h:g} mm", fontsize=10)
     near = np.abs(g - gmax) < 4
-    bx.plot(g[near], tot[near], ".-")
-    bx.axvline(gmax, ls="--", c="k", label=f"max at {gmax:.2f} mm (paper 7.6)")
-    bx.set_xlabel("gap (mm)")
-    bx.set_title("(c) close-up")
-    bx.legend()
+    bx.plot(g[near], tot[near], ".-", c="k", ms=3)
+    bx.axvline(gmax, ls="--", c="0.5", lw=0.8, label=f"maximum at {gmax:.2f} mm\n(paper: 7.6 mm)")
+    bx.set_xlabel("gap between the cases (mm)")
+    bx.set_ylabel("total energy (mJ)")
+    bx.set_title("(c) close-up of the barrier", fontsize=10)
+    bx.legend(loc="lower center", fontsize=8)
     fig.tight_layout()
     fig.savefig(path, dpi=120)
     plt.close(fig)

@@ -44,23 +44,38 @@ def md_settings(timestep, damping, steps):
     return MDSettings(timestep=float(timestep), friction=1.0 / float(damping), steps=int(steps), check_every=200)
 
 
-def side_by_side(path, frames, titles, model, suptitle=None):
-    """PNG of several configurations of ``model`` next to each other (same axes limits)."""
+def side_by_side(path, frames, titles, model, suptitle=None, outcomes=None):
+    """PNG of several configurations of ``model`` next to each other (same axes limits).
+
+    outcomes: one short text per panel (the scene's classification of that state, e.g.
+    "folded"), written under the panel's title in bold. Magnets are numbered as in the
+    line plots; the figure's height follows the configurations' extent.
+    """
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     from ..plot import plot_model
 
-    fig, axes = plt.subplots(1, len(frames), figsize=(4.5 * len(frames), 4.5))
-    axes = np.atleast_1d(axes)
     lo = np.min([f.positions[:, :2].min(0) for f in frames], axis=0) - 2.0
     hi = np.max([f.positions[:, :2].max(0) for f in frames], axis=0) + 2.0
-    for ax, f, t in zip(axes, frames, titles):
-        plot_model(f, model=model, ax=ax, title=t, boundary=False)
+    aspect = float(np.clip((hi[1] - lo[1]) / (hi[0] - lo[0]), 0.3, 2.0))
+    w = 4.2
+    fig, axes = plt.subplots(1, len(frames), figsize=(w * len(frames), w * aspect + 1.0), squeeze=False)
+    axes = axes[0]
+    for k, (ax, f, t) in enumerate(zip(axes, frames, titles)):
+        plot_model(f, model=model, ax=ax, boundary=False)
         ax.set_xlim(lo[0], hi[0])
         ax.set_ylim(lo[1], hi[1])
         ax.set_aspect("equal")
+        if outcomes is not None and outcomes[k]:
+            ax.set_title(t, fontsize=10, pad=16)
+            ax.text(0.5, 1.02, str(outcomes[k]), transform=ax.transAxes, ha="center", va="bottom",
+                    fontsize=11, fontweight="bold", color="darkred")
+        else:
+            ax.set_title(t, fontsize=10)
+        if k:
+            ax.set_ylabel("")
     if suptitle:
         fig.suptitle(suptitle)
     fig.tight_layout()
