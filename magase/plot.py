@@ -69,7 +69,8 @@ def triangulate(pos, body, factor=2.0):
     """Triangles (M, 3) of a frame that carries no triangle list: Delaunay of the nodes, trimmed.
 
     A triangle is kept if it touches an elastic atom (body < 0), does not join
-    two different rigid bodies, and its longest edge is at most ``factor`` x
+    two different rigid bodies nor lie inside one (centroid within the body's
+    convex hull), and its longest edge is at most ``factor`` x
     the local node spacing: the larger of the median nearest-neighbour
     distance of all nodes and the largest nearest-neighbour distance among the
     triangle's elastic nodes (graded meshes). Holes, notches and gaps between
@@ -94,6 +95,15 @@ def triangulate(pos, body, factor=2.0):
     edges = np.linalg.norm(p - np.roll(p, 1, axis=1), axis=2).max(1)
     local = np.where(elastic, nn[tri], 0.0).max(1)
     keep &= edges <= factor * np.maximum(np.median(nn), local)
+    # triangles inside a rigid body's outline are the body's own (drawn as its hull), not elastic
+    from matplotlib.path import Path as MplPath
+    cen = p.mean(1)
+    for k in np.unique(body[body >= 0]):
+        hull = _convex_hull(pos[body == k])
+        if len(hull) >= 4:
+            on_k = (b == k).any(1)
+            inside = MplPath(hull).contains_points(cen, radius=-1e-9 * np.ptp(pos, axis=0).max())
+            keep &= ~(on_k & inside)
     return tri[keep]
 
 
