@@ -69,9 +69,10 @@ def side_by_side(path, frames, titles, model, suptitle=None, outcomes=None):
         ax.set_ylim(lo[1], hi[1])
         ax.set_aspect("equal")
         if outcomes is not None and outcomes[k]:
-            ax.set_title(t, fontsize=10, pad=16)
-            ax.text(0.5, 1.02, str(outcomes[k]), transform=ax.transAxes, ha="center", va="bottom",
-                    fontsize=11, fontweight="bold", color="darkred")
+            ax.set_title(t, fontsize=10, pad=19)
+            ax.annotate(str(outcomes[k]), xy=(0.5, 1.0), xycoords="axes fraction", xytext=(0, 4),
+                        textcoords="offset points", ha="center", va="bottom", fontsize=11,
+                        fontweight="bold", color="darkred")
         else:
             ax.set_title(t, fontsize=10)
         if k:
