@@ -25,7 +25,7 @@ from magase.calculators import MagnetoMechanical, UniformField
 from magase.calculators.contact import Contact
 from magase.calculators.indenter import CylindricalIndenter
 from magase.calculators.walls import HarmonicWall
-from magase.calculators.lammps import LammpsCalculator, lammps_available
+from magase.calculators.lammps import LammpsCalculator, lammps_status
 from magase.io import read_lammps_data
 
 REF = Path(__file__).resolve().parents[2] / "shared" / "reference" / "lammps-data"
@@ -75,7 +75,7 @@ def main(argv=None):
     ap.add_argument("--markdown", action="store_true", help="print a README table")
     ap.add_argument("--fixes", action="store_true", help="add a moving floor wall and indenter")
     args = ap.parse_args(argv)
-    ok, why = lammps_available()
+    ok, why = lammps_status()
     if not ok:
         raise SystemExit(f"LAMMPS backend unavailable: {why}")
     if not REF.is_dir():

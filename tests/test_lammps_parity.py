@@ -19,7 +19,7 @@ from magase import units
 from magase.calculators import DipoleSource, FieldSum, MagnetoMechanical, UniformField
 from magase.calculators.contact import Contact
 from magase.calculators.indenter import CylindricalIndenter
-from magase.calculators.lammps import LammpsCalculator, lammps_available, load_lammps, write_lammps_input
+from magase.calculators.lammps import LammpsCalculator, lammps_status, load_lammps, write_lammps_input
 from magase.calculators.walls import HarmonicWall, SoftWall
 from magase.errors import ParameterError
 from magase.io import read_lammps_data
@@ -28,7 +28,7 @@ from magase.protocols import SparseNewton
 
 from test_lammps_io import BEAM_IDS, PUBLISHED, REF, needs_ref, perturbed_atoms, small_model
 
-OK, WHY = lammps_available()
+OK, WHY = lammps_status()
 pytestmark = pytest.mark.skipif(not OK, reason=f"LAMMPS backend unavailable: {WHY}")
 TOL = 1e-9
 

@@ -56,7 +56,8 @@ from .lammps_deck import (big_cutoff, deck_box, position_commands, setup_command
                           wall_commands, wall_depth_cm, wall_offset_cm, write_lammps_input)
 from .magneto import MagnetoMechanical
 
-__all__ = ["LammpsCalculator", "LammpsEngine", "load_lammps", "lammps_available", "write_lammps_input"]
+__all__ = ["LammpsCalculator", "LammpsEngine", "load_lammps", "lammps_available", "lammps_status",
+           "write_lammps_input"]
 
 _MODULE = None
 
@@ -92,8 +93,8 @@ def load_lammps():
     return _MODULE
 
 
-def lammps_available():
-    """(True, version) if LAMMPS can be loaded, else (False, the reason)."""
+def lammps_status():
+    """(True, version) if LAMMPS can be loaded, else (False, the reason as a string)."""
     try:
         mod = load_lammps()
     except ImportError as exc:
@@ -103,6 +104,14 @@ def lammps_available():
         return True, lmp.version()
     finally:
         lmp.close()
+
+
+def lammps_available() -> bool:
+    """True if LAMMPS can be loaded (a plain bool, so ``if not lammps_available():`` works).
+
+    :func:`lammps_status` gives the version, or the reason it cannot be loaded.
+    """
+    return bool(lammps_status()[0])
 
 
 class LammpsEngine:

@@ -12,8 +12,10 @@ def make_calculator(model, backend="numba", **kw):
         from ..calculators import MagnetoMechanical
         return MagnetoMechanical(model, **kw)
     if backend == "lammps":
-        from ..calculators.lammps import LammpsCalculator, lammps_available
-        if not lammps_available():
-            raise ParameterError("backend 'lammps' needs the lammps and mpich wheels: pip install 'magase[lammps]'")
+        from ..calculators.lammps import LammpsCalculator, lammps_status
+        ok, why = lammps_status()
+        if not ok:
+            raise ParameterError(f"backend 'lammps' needs the lammps and mpich wheels: "
+                                 f"pip install 'magase[lammps]' ({why})")
         return LammpsCalculator(model, **kw)
     raise ParameterError(f"unknown backend {backend!r}; expected one of {BACKENDS}")
