@@ -290,7 +290,7 @@ def test_dissipation_off_for_minimization_is_conservative():
     c.bind(disks(pos, rad))
     assert c.needs_velocities
     c.dissipative = False
-    assert not c.needs_velocities and c.state_key() == (False,)
+    assert not c.needs_velocities and c.parameters()["dissipative"] is False
     f = evaluate([c], pos)[1]
     assert np.abs(f - fd_forces([c], pos)).max() < 1e-6 * np.abs(f).max()
 

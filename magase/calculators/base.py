@@ -13,9 +13,18 @@ evaluation and hands it to each term in turn:
   calculator turns dipole torques into forces on the magnet's rigid body.
 * ``term.results() -> dict``: extra per-term results after ``compute``
   (e.g. the reaction force on a wall), merged into ``calc.results``.
-* ``term.state_key()``: anything that changes when the term's own parameters
-  change (a wall that moved, a field that was ramped), so results are never
-  stale; compared with ``==`` / ``np.array_equal``.
+* ``term.parameters() -> dict``: every parameter the term's result depends
+  on (scalars, tuples, arrays, nested dicts for fields), keyed by attribute
+  name. Protocol fingerprints hash it (:func:`parameters_digest`), so a
+  checkpoint is never resumed with other parameters;
+* ``term.state_key()``: derived from ``parameters()`` (:func:`key_of`), so a
+  changed parameter -- a wall that moved, a stiffness that was edited, a field
+  that was ramped -- can never return a stale result. Compared with ``==`` on
+  every evaluation, so it is cheap: scalars and small arrays (up to
+  ``SMALL_ARRAY`` entries) by value; a large array by identity when it is
+  frozen (read-only: the terms freeze the big static arrays they copy at
+  ``bind``, so an in-place edit raises instead of going unseen, and a new
+  array is a new key), else by value (correct, but O(size) per call).
 
 Positions are planar: ``state.positions`` is (N, 2) in mm, C-contiguous
 float64. ``state.dipoles`` is (N, 3) in A m^2, the *current* moments (already
@@ -24,9 +33,108 @@ when the atoms carry no momenta (minimization).
 """
 from __future__ import annotations
 
+import hashlib
+import json
 from dataclasses import dataclass, field
 
 import numpy as np
+
+#: arrays up to this size enter a state key by value; larger ones by identity when frozen
+SMALL_ARRAY = 64
+
+
+def frozen(a, dtype=float):
+    """A read-only C-contiguous copy of ``a``: bound static data whose in-place edit must raise."""
+    out = np.array(a, dtype=dtype, order="C", copy=True)
+    out.flags.writeable = False
+    return out
+
+
+class _Identity:
+    """Key part for an object compared by identity (holds a reference: its id cannot be reused)."""
+
+    __slots__ = ("obj",)
+
+    def __init__(self, obj):
+        self.obj = obj
+
+    def __eq__(self, other):
+        return isinstance(other, _Identity) and other.obj is self.obj
+
+    __hash__ = None
+
+    def __repr__(self):
+        return f"<same {type(self.obj).__name__} {id(self.obj):#x}>"
+
+
+class _LargeArray:
+    """Key part for a large *writeable* array: identity and a copy of its values (O(size) per call)."""
+
+    __slots__ = ("obj", "values")
+
+    def __init__(self, a):
+        self.obj = a
+        self.values = a.copy()
+
+    def __eq__(self, other):
+        return (isinstance(other, _LargeArray) and other.obj is self.obj
+                and other.values.shape == self.values.shape and bool(np.array_equal(other.values, self.values)))
+
+    __hash__ = None
+
+
+_SCALARS = frozenset([type(None), bool, int, float, str, np.float64, np.float32, np.int64, np.int32, np.bool_])
+
+
+def key_of(value):
+    """Cheap comparable key of a parameter value (see the module docstring).
+
+    Exact type tests first: this runs for every term on every evaluation.
+    """
+    t = type(value)
+    if t in _SCALARS:
+        return value
+    if t is np.ndarray:
+        if value.size <= SMALL_ARRAY:
+            return (value.shape, value.dtype, value.tobytes())
+        # frozen (read-only): cannot change in place, so the same object is the same values
+        return _LargeArray(value) if value.flags.writeable else _Identity(value)
+    if t is dict:
+        return tuple([(k, key_of(v)) for k, v in value.items()])
+    if t is tuple or t is list:
+        return tuple([key_of(v) for v in value])
+    if isinstance(value, (np.number, np.bool_, str)):
+        return value
+    if isinstance(value, np.ndarray):
+        return key_of(np.asarray(value))
+    return _Identity(value)  # callables and other objects: identity (a mutated closure is not seen)
+
+
+def _canonical(value):
+    """JSON-able, process-independent form of a parameter value (for fingerprints)."""
+    if value is None or isinstance(value, (bool, str, np.bool_)):
+        return bool(value) if isinstance(value, np.bool_) else value
+    if isinstance(value, (int, np.integer)):
+        return int(value)
+    if isinstance(value, (float, np.floating)):
+        return repr(float(value))  # exact
+    if isinstance(value, np.ndarray):
+        a = np.ascontiguousarray(value)
+        return {"array": hashlib.sha1(a.tobytes()).hexdigest(), "dtype": str(a.dtype), "shape": list(a.shape)}
+    if isinstance(value, dict):
+        return {str(k): _canonical(v) for k, v in value.items()}
+    if isinstance(value, (tuple, list)):
+        return [_canonical(v) for v in value]
+    if callable(value):  # a function is known by its name; its closure and code are not hashed
+        return {"callable": f"{getattr(value, '__module__', '?')}.{getattr(value, '__qualname__', type(value).__name__)}"}
+    if hasattr(value, "parameters"):
+        return {"object": type(value).__name__, "parameters": _canonical(value.parameters())}
+    return {"object": type(value).__name__, "repr": repr(value)}
+
+
+def parameters_digest(params) -> str:
+    """sha1 of a term's ``parameters()`` (or any nest of them), stable across processes."""
+    return hashlib.sha1(json.dumps(_canonical(params), sort_keys=True).encode()).hexdigest()
 
 
 @dataclass
@@ -58,8 +166,16 @@ class Term:
     def results(self) -> dict:
         return {}
 
+    def parameters(self) -> dict:
+        """Every parameter the term's result depends on, by attribute name (see module docstring).
+
+        A term whose result depends on anything else than the state must list
+        it here: the default ``state_key`` and protocol fingerprints see only this.
+        """
+        return {}
+
     def state_key(self):
-        return ()
+        return key_of(self.parameters())
 
     def __repr__(self):
         return f"{type(self).__name__}()"

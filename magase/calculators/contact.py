@@ -38,7 +38,7 @@ import numba
 import numpy as np
 
 from ..errors import NonFiniteError, ParameterError
-from .base import Term
+from .base import Term, frozen
 from .neighbors import VerletList
 from .walls import check_positive, check_size, select_atoms
 
@@ -268,6 +268,11 @@ class Contact(Term):
         self.nlist = VerletList(idx, self.rad, self.setid, kmat > 0, body, le, skin=skin if skin > 0 else 1.0)
         self.set_names = names
         self.n_atoms = n
+        # bound data is frozen: the neighbour list was built from it (kmat > 0 says which sets
+        # touch), so an in-place edit would be silently half-applied; it raises instead
+        self.idx, self.rad, self.setid, self.kmat, self.mass = (
+            frozen(self.idx, np.int64), frozen(self.rad), frozen(self.setid, np.int64), frozen(kmat),
+            frozen(self.mass))
         self.reset_history()
 
     def reset_history(self):
@@ -316,8 +321,11 @@ class Contact(Term):
     def results(self):
         return dict(self._results)
 
-    def state_key(self):
-        return (self.dissipative,)
+    def parameters(self):
+        return {"kmat": getattr(self, "kmat", None), "gamma_n": self.gamma_n, "kt": self.kt,
+                "gamma_t": self.gamma_t, "mu": self.mu, "dissipative": self.dissipative,
+                "idx": getattr(self, "idx", None), "rad": getattr(self, "rad", None),
+                "setid": getattr(self, "setid", None), "mass": getattr(self, "mass", None)}
 
     def __repr__(self):
         k = self._k_all if self._pairs is None else self._pairs

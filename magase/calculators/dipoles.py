@@ -81,8 +81,8 @@ class Dipoles(Term):
         return dipole_energy_forces(state.positions, state.dipoles, state.magnets, rc2,
                                     state.forces, state.torques)
 
-    def state_key(self):
-        return (self.cutoff,)
+    def parameters(self):
+        return {"cutoff": self.cutoff}
 
     def __repr__(self):
         return f"Dipoles(cutoff={self.cutoff})"

@@ -44,6 +44,9 @@ class UniformField:
     def evaluate(self, points):
         return np.broadcast_to(self.B, (len(points), 3)).copy(), None
 
+    def parameters(self):
+        return {"type": "UniformField", "B": self.B}
+
     def key(self):
         return ("uniform", tuple(self.B))
 
@@ -97,6 +100,10 @@ class DipoleSource:
                                  f"at {self.position.tolist()} mm, where its field is singular")
         return dipole_field(pts, self.position, self.moment)
 
+    def parameters(self):
+        return {"type": "DipoleSource", "position": self.position, "moment_per_ampere": self.moment_per_ampere,
+                "current": self.current}
+
     def key(self):
         return ("dipole", tuple(self.position), tuple(self.moment))
 
@@ -119,6 +126,9 @@ class FieldSum:
                 G = g.copy() if G is None else G + g
         return B, G
 
+    def parameters(self):
+        return {"type": "FieldSum", "fields": [field_parameters(f) for f in self.fields]}
+
     def key(self):
         return tuple(f.key() for f in self.fields)
 
@@ -126,8 +136,11 @@ class FieldSum:
 class CallableField:
     """A user field: ``fn(points (M, 3) mm) -> (B (M, 3) mT, G (M, 3, 3) mT/mm or None)``.
 
-    ``version`` is part of the cache key: bump it (or pass a new object) when
-    ``fn`` changes behaviour, so results are recomputed.
+    ``fn`` is known by its identity (cache key) and its qualified name
+    (protocol fingerprints): a closure whose captured variables are mutated,
+    or a function whose globals change, cannot be seen. ``version`` is part
+    of both: bump it (or pass a new function) when ``fn`` changes behaviour,
+    so results are recomputed and checkpoints are not resumed from.
     """
 
     def __init__(self, fn, version=0):
@@ -149,8 +162,20 @@ class CallableField:
                                      f"expected ({len(points)}, 3, 3)")
         return B, G
 
+    def parameters(self):
+        return {"type": "CallableField", "fn": self.fn, "version": self.version}
+
     def key(self):
         return ("callable", id(self.fn), self.version)
+
+
+def field_parameters(field) -> dict:
+    """``field.parameters()``; for a user field object without it, its ``key()`` or identity."""
+    if hasattr(field, "parameters"):
+        return field.parameters()
+    if hasattr(field, "key"):
+        return {"type": type(field).__name__, "key": field.key()}
+    return {"type": type(field).__name__, "object": field}
 
 
 class ExternalField(Term):
@@ -182,8 +207,8 @@ class ExternalField(Term):
         state.torques[idx] += m[:, 0] * B[:, 1] - m[:, 1] * B[:, 0]
         return float(-(m * B).sum())
 
-    def state_key(self):
-        return (self.field.key(), self.z)
+    def parameters(self):
+        return {"z": self.z, "field": field_parameters(self.field)}
 
     def __repr__(self):
         return f"ExternalField({type(self.field).__name__})"

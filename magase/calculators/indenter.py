@@ -91,6 +91,10 @@ class CylindricalIndenter(PlacedTerm):
 
     place_attr = "center"
 
+    def parameters(self):
+        return {**super().parameters(), "radius": self.radius, "stiffness": self.stiffness,
+                "center0": self.center0, "velocity": self.velocity, "path": self.path}
+
     def compute(self, state):
         check_size(state.positions, self.n_atoms, self.name)
         e, reaction, count = cylinder_indent(state.positions, self.idx, self._place(),

@@ -382,6 +382,9 @@ class _LammpsTerm(Term):
         # the wrapped term never ran: only what LAMMPS measured is reported
         return dict(self.engine.term_results.get(self.name, {}))
 
+    def parameters(self):
+        return self.term.parameters()
+
     def state_key(self):
         return self.term.state_key()
 

@@ -4,7 +4,7 @@ from __future__ import annotations
 import numba
 import numpy as np
 
-from .base import State, Term
+from .base import State, Term, frozen
 
 
 @numba.njit(cache=True)
@@ -53,15 +53,17 @@ class Springs(Term):
     def bind(self, model):
         if len(model.positions) >= 2**31:
             raise ValueError("more than 2^31 atoms: int32 bond indices would overflow")
-        self.bonds = np.ascontiguousarray(model.bonds, dtype=np.int64)  # (B, 2), for Hessians and tools
-        self.bi = np.ascontiguousarray(model.bonds[:, 0], dtype=np.int32)
-        self.bj = np.ascontiguousarray(model.bonds[:, 1], dtype=np.int32)
-        self.k = np.ascontiguousarray(model.bond_k, dtype=float)
-        self.r0 = np.ascontiguousarray(model.bond_r0, dtype=float)
+        # frozen copies: an in-place edit raises (it would not reach the cache key); assign
+        # new arrays to change k or r0 (shape locking), which the key sees
+        self.bonds = frozen(model.bonds, np.int64)  # (B, 2), for Hessians and tools
+        self.bi = frozen(model.bonds[:, 0], np.int32)
+        self.bj = frozen(model.bonds[:, 1], np.int32)
+        self.k = frozen(model.bond_k)
+        self.r0 = frozen(model.bond_r0)
 
     def compute(self, state: State) -> float:
         return spring_energy_forces(state.positions, self.bi, self.bj, self.k, self.r0, state.forces)
 
-    def state_key(self):
-        # rest lengths and stiffness may be replaced (shape locking); identity is enough
-        return (id(self.k), id(self.r0))
+    def parameters(self):
+        return {"bonds": getattr(self, "bonds", None), "k": getattr(self, "k", None),
+                "r0": getattr(self, "r0", None)}

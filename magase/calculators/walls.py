@@ -30,7 +30,7 @@ import numba
 import numpy as np
 
 from ..errors import MissingGroupError, ParameterError
-from .base import Term
+from .base import Term, frozen
 
 
 def check_positive(value, what, unit, zero=False):
@@ -162,13 +162,14 @@ class PlacedTerm(Term):
 
     Subclasses name the attribute holding the place (``place_attr``: "position",
     "center"); the term reports ``<name>_reaction`` (N), ``<name>_<place_attr>`` (mm)
-    and ``<name>_count``, and its cache key is the place.
+    and ``<name>_count``. Its cache key is derived from ``parameters()``
+    (place, strength, selection, ...): nothing that changes the result is left out.
     """
 
     place_attr = "position"
 
     def bind(self, model):
-        self.idx = select_atoms(model, self.atoms, f"{self.name}: atoms")
+        self.idx = frozen(select_atoms(model, self.atoms, f"{self.name}: atoms"), np.int64)
         self.n_atoms = len(model.positions)
 
     def _place(self):
@@ -182,8 +183,8 @@ class PlacedTerm(Term):
     def results(self):
         return dict(self._results)
 
-    def state_key(self):
-        return tuple(self._place().tolist())
+    def parameters(self):
+        return {self.place_attr: self._place(), "idx": getattr(self, "idx", None)}
 
 
 class FlatWall(PlacedTerm):
@@ -201,6 +202,10 @@ class FlatWall(PlacedTerm):
         self.atoms = atoms
         self.position = self.position0.copy()
         self._results = {}
+
+    def parameters(self):
+        return {**super().parameters(), "normal": self.normal, "strength": self.strength, "cutoff": self.cutoff,
+                "position0": self.position0, "velocity": self.velocity}
 
     def set_time(self, t):
         """Place the wall where it is at time t (ms): position0 + velocity t."""
