@@ -24,6 +24,10 @@ class ModelError(MagaseError):
     """A model is inconsistent: bad material, bond, body or magnet."""
 
 
+class CoincidentMagnetsError(ModelError):
+    """Two magnets sit at the same point, where their interaction is singular (names both atoms)."""
+
+
 class ParameterError(MagaseError):
     """A parameter is out of its valid range (negative stiffness, zero radius, ...)."""
 
@@ -34,3 +38,7 @@ class NonFiniteError(MagaseError, FloatingPointError):
 
 class GeometryError(ParameterError):
     """A structure builder was given geometry it cannot mesh."""
+
+
+class StaleCheckpointWarning(UserWarning):
+    """A folder holds a checkpoint of another run (model, terms, backend or settings): not resumed from."""

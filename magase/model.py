@@ -29,7 +29,7 @@ from dataclasses import asdict, dataclass, field
 import numpy as np
 
 from . import units
-from .errors import MissingGroupError, ModelError
+from .errors import CoincidentMagnetsError, MissingGroupError, ModelError
 
 
 @dataclass
@@ -152,6 +152,12 @@ class Model:
         if len(loose):
             raise ModelError(f"atom {loose[0]} carries a dipole {self.dipole[loose[0]].tolist()} A m^2 but "
                              "belongs to no rigid body; a magnet must be a rigid body")
+        same = coincident_magnets(self.positions, self.magnets)
+        if same is not None:
+            i, j = same
+            x, y = self.positions[i]
+            raise CoincidentMagnetsError(f"magnets at atoms {i} and {j} coincide at ({x:g}, {y:g}) mm; "
+                                         "two point dipoles cannot share a position")
         nb = int(self.body.max()) + 1 if n and self.body.max() >= 0 else 0
         if len(self.body_names) != nb:
             raise ModelError(f"{nb} rigid bodies but {len(self.body_names)} body names")
@@ -283,6 +289,21 @@ class Model:
     def __repr__(self):
         return (f"Model({self.n_atoms} atoms, {len(self.bonds)} bonds, {len(self.body_names)} bodies "
                 f"{self.body_names}, {len(self.magnets)} magnets)")
+
+
+def coincident_magnets(positions, magnets):
+    """(i, j), i < j, of the first two magnets at exactly the same position, or None."""
+    mags = np.asarray(magnets, np.int64)
+    if len(mags) < 2:
+        return None
+    p = np.asarray(positions, float)[mags, :2]
+    order = np.lexsort((p[:, 1], p[:, 0]))
+    ps = p[order]
+    dup = np.flatnonzero((ps[1:] == ps[:-1]).all(1))
+    if not len(dup):
+        return None
+    a, b = sorted((int(mags[order[dup[0]]]), int(mags[order[dup[0] + 1]])))
+    return a, b
 
 
 def _jsonable(v):

@@ -17,14 +17,25 @@ from __future__ import annotations
 import numba
 import numpy as np
 
-from ..errors import ParameterError
+from ..errors import CoincidentMagnetsError, ParameterError
 from ..units import MU0_4PI
 from .base import State, Term
 
 
 @numba.njit(cache=True)
 def dipole_energy_forces(pos, mu, idx, rc2, forces, torques):
-    """All-pairs dipole energy (mJ) over atoms ``idx``; adds forces (N) and z-torques (N mm)."""
+    """All-pairs dipole energy (mJ) over atoms ``idx``; adds forces (N) and z-torques (N mm).
+
+    A pair at distance 0 is skipped (its energy is singular); :class:`Dipoles`
+    uses :func:`dipole_energy_forces_checked`, which reports it.
+    """
+    bad = np.full(2, -1, np.int64)
+    return dipole_energy_forces_checked(pos, mu, idx, rc2, forces, torques, bad)
+
+
+@numba.njit(cache=True)
+def dipole_energy_forces_checked(pos, mu, idx, rc2, forces, torques, bad):
+    """As :func:`dipole_energy_forces`; the first pair of coincident magnets goes into ``bad`` (2,)."""
     e = 0.0
     n = idx.shape[0]
     for a in range(n):
@@ -34,7 +45,12 @@ def dipole_energy_forces(pos, mu, idx, rc2, forces, torques):
             dx = pos[i, 0] - pos[j, 0]
             dy = pos[i, 1] - pos[j, 1]
             r2 = dx * dx + dy * dy
-            if r2 > rc2 or r2 == 0.0:
+            if r2 == 0.0:
+                if bad[0] < 0:
+                    bad[0] = i
+                    bad[1] = j
+                continue
+            if r2 > rc2:
                 continue
             r = np.sqrt(r2)
             ux = dx / r
@@ -78,8 +94,15 @@ class Dipoles(Term):
 
     def compute(self, state: State) -> float:
         rc2 = np.inf if self.cutoff is None else float(self.cutoff) ** 2
-        return dipole_energy_forces(state.positions, state.dipoles, state.magnets, rc2,
-                                    state.forces, state.torques)
+        bad = np.full(2, -1, np.int64)
+        e = dipole_energy_forces_checked(state.positions, state.dipoles, state.magnets, rc2,
+                                         state.forces, state.torques, bad)
+        if bad[0] >= 0:
+            i, j = sorted(bad.tolist())
+            x, y = state.positions[i]
+            raise CoincidentMagnetsError(f"{self.name}: magnets at atoms {i} and {j} coincide at "
+                                         f"({x:g}, {y:g}) mm, where their interaction is singular")
+        return e
 
     def parameters(self):
         return {"cutoff": self.cutoff}
