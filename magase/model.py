@@ -21,10 +21,11 @@ of its three edges
 """
 from __future__ import annotations
 
+import hashlib
 import json
 import math
 import os
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 
 import numpy as np
 
@@ -233,13 +234,97 @@ class Model:
     def with_rest_state(self, positions, E_scale=1.0):
         """A copy whose rest lengths are taken from ``positions`` (N, 2+) mm (shape locking).
 
-        E_scale multiplies every bond stiffness (e.g. 2400 / 3 to go from 3 MPa to 2.4 GPa).
+        E_scale multiplies every bond stiffness (e.g. 2400 / 3 to go from 3 MPa to 2.4 GPa),
+        and with them the elastic materials' E and ``info["E_MPa"]``, which stay in step.
         """
-        new = self.copy()
+        new = self._scaled_modulus(float(E_scale))
         p = np.asarray(positions, float)[:, :2]
         new.bond_r0 = np.linalg.norm(p[self.bonds[:, 0]] - p[self.bonds[:, 1]], axis=1)
-        new.bond_k = self.bond_k * float(E_scale)
         return new
+
+    # ------------------------------------------------------------ the modulus: one source of truth
+    def modulus(self) -> float:
+        """Young's modulus (MPa) of the elastic material(s), as the materials and ``info["E_MPa"]`` agree.
+
+        Raises ModelError naming the material or entry that disagrees, or when
+        the model carries neither (e.g. read from a LAMMPS data file: only
+        its bond constants are known).
+        """
+        Es = {k: float(_mat(m, "E")) for k, m in self.materials.items() if _mat(m, "kind") == "elastic"}
+        info = self.info.get("E_MPa")
+        if len(set(Es.values())) > 1:
+            raise ModelError(f"elastic materials have different moduli {Es} MPa; the model has no single E")
+        if Es:
+            name, E = next(iter(Es.items()))
+            if info is not None and float(info) != E:
+                raise ModelError(f"info['E_MPa'] = {info} MPa but material {name!r} has E = {E} MPa")
+            return E
+        if info is not None:
+            return float(info)
+        raise ModelError("model has no elastic material and no info['E_MPa']: its modulus is unknown")
+
+    def with_modulus(self, E):
+        """A copy with Young's modulus ``E`` (MPa): bond stiffnesses, elastic materials and info together.
+
+        Every bond scales by E / :meth:`modulus` (bonds are linear in E); the
+        elastic materials and ``info["E_MPa"]`` are set to E.
+        """
+        E = float(E)
+        if not (math.isfinite(E) and E > 0):
+            raise ModelError(f"modulus E = {E} MPa: expected a finite value > 0")
+        new = self._scaled_modulus(E / self.modulus())
+        for k, m in new.materials.items():
+            if _mat(m, "kind") == "elastic":
+                new.materials[k] = _mat_with(m, E=E)
+        if "E_MPa" in new.info or not new.materials:
+            new.info["E_MPa"] = E
+        return new
+
+    def _scaled_modulus(self, factor):
+        """A copy with every bond stiffness, elastic material E and info['E_MPa'] times ``factor``."""
+        new = self.copy()
+        new.bond_k = self.bond_k * factor
+        for k, m in self.materials.items():
+            if _mat(m, "kind") == "elastic":
+                new.materials[k] = _mat_with(m, E=float(_mat(m, "E")) * factor)
+        if self.info.get("E_MPa") is not None:
+            new.info["E_MPa"] = float(self.info["E_MPa"]) * factor
+        return new
+
+    def describe(self) -> dict:
+        """The model's physical parameters, read from it (for results files): E, thickness, moments."""
+        out = {"atoms": self.n_atoms, "bonds": int(len(self.bonds)), "magnets": int(len(self.magnets))}
+        try:
+            out["E_MPa"] = self.modulus()
+        except ModelError as exc:  # say so, never guess
+            out["E_MPa"] = None
+            out["E_note"] = str(exc)
+        hs = sorted({float(_mat(m, "thickness")) for m in self.materials.values()
+                     if _mat(m, "kind") == "elastic"})
+        if not hs and "thickness_mm" in self.info:
+            hs = [float(self.info["thickness_mm"])]
+        out["thickness_mm"] = hs[0] if len(hs) == 1 else (hs or None)
+        moments = sorted({float(v) for v in np.round(np.linalg.norm(self.dipole[self.magnets], axis=1), 15)})
+        out["moment_Am2"] = moments[0] if len(moments) == 1 else moments
+        if len(self.bond_k):
+            out["bond_k_N_per_mm"] = [float(self.bond_k.min()), float(self.bond_k.max())]
+        return out
+
+    def fingerprint(self) -> str:
+        """sha1 of everything physical in the model, for checkpoints: every array (positions,
+        bonds with their k and r0, masses, bodies, dipoles, parts, radii, ...), body names and
+        dof, part names and materials (not ``info``, which only describes)."""
+        h = hashlib.sha1()
+        for k in _ARRAYS:
+            a = np.ascontiguousarray(getattr(self, k))
+            h.update(f"{k}:{a.dtype.str}:{a.shape};".encode())
+            h.update(a.tobytes())
+        meta = {"body_names": list(self.body_names),
+                "part_names": {str(k): v for k, v in self.part_names.items()},
+                "body_dof": {k: _jsonable(v) for k, v in self.body_dof.items()},
+                "materials": {k: asdict(m) if not isinstance(m, dict) else m for k, m in self.materials.items()}}
+        h.update(json.dumps(meta, sort_keys=True, default=repr).encode())
+        return h.hexdigest()
 
     def copy(self):
         kw = {k: getattr(self, k).copy() for k in _ARRAYS}
@@ -304,6 +389,14 @@ def coincident_magnets(positions, magnets):
         return None
     a, b = sorted((int(mags[order[dup[0]]]), int(mags[order[dup[0] + 1]])))
     return a, b
+
+
+def _mat(m, key):
+    return m.get(key) if isinstance(m, dict) else getattr(m, key, None)
+
+
+def _mat_with(m, **kw):
+    return {**m, **kw} if isinstance(m, dict) else replace(m, **kw)
 
 
 def _jsonable(v):

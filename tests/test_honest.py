@@ -234,7 +234,7 @@ def test_model_fingerprint_sees_every_physical_array():
     fp = m.fingerprint()
     assert fp == pinwheel_model().fingerprint()
     for change in (lambda x: x.positions.__setitem__((0, 0), 1.5), lambda x: x.bond_k.__setitem__(0, 0.3),
-                   lambda x: x.bond_r0.__setitem__(0, 2.0), lambda x: x.masses.__setitem__(0, 2e-3),
+                   lambda x: x.bond_r0.__setitem__(0, 2.5), lambda x: x.masses.__setitem__(0, 2e-3),
                    lambda x: x.dipole.__setitem__((4, 0), 0.02), lambda x: x.bonds.__setitem__((0, 1), 6),
                    lambda x: x.radius.__setitem__(0, 0.5), lambda x: x.body_dof.__setitem__("magnet", "free")):
         x = pinwheel_model()

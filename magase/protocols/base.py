@@ -15,6 +15,12 @@ A protocol is a list of load values. For increment i, :meth:`Protocol.run`
 
 An interrupted run started again with the same ``out`` resumes after the
 last checkpoint and gives the same final result (quasi-static: bit for bit).
+A checkpoint is resumed from only if its fingerprint matches: the protocol
+and its settings, the starting state (positions, moments), the model
+(:meth:`~magase.model.Model.fingerprint`), every term's parameters
+(:meth:`~magase.calculators.base.Term.parameters`), the constraints and the
+backend; otherwise the run warns (:class:`~magase.errors.StaleCheckpointWarning`,
+"checkpoint in DIR belongs to another run: starting afresh") and starts afresh.
 A relaxation that misses its tolerance is recorded in the row
 (``converged`` = 0) and in ``results.json["failures"]`` with advice, never
 reported as converged. A dynamic (MD) increment whose state is still moving at its
@@ -27,12 +33,15 @@ import json
 import os
 import sys
 import time
+import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
 from .. import analysis
+from ..calculators.base import _canonical, parameters_digest
+from ..errors import StaleCheckpointWarning
 from .solvers import MDSettings, Relaxation, generalized_fmax, relax
 from .md import run_md
 
@@ -82,7 +91,42 @@ def _jsonable(x):
 
 
 def backend_name(calc):
-    return "lammps" if type(calc).__name__ == "LammpsCalculator" else "numba"
+    """'numba', 'lammps', or for a sum of calculators (the scenes' SumCalc) their backends joined by '+'
+    ('lammps+numba'); another ASE calculator by its class name."""
+    subs = getattr(calc, "calcs", None)
+    if subs is not None:
+        names = []
+        for c in subs:
+            n = backend_name(c)
+            if n not in names:
+                names.append(n)
+        return "+".join(names)
+    if type(calc).__name__ == "LammpsCalculator":
+        return "lammps"
+    from ..calculators.magneto import MagnetoMechanical
+    return "numba" if isinstance(calc, MagnetoMechanical) else type(calc).__name__
+
+
+def calculator_fingerprint(calc):
+    """What a calculator's results depend on besides the state: backend, model, terms' parameters."""
+    if calc is None:
+        return None
+    model = getattr(calc, "model", None)
+    return {"backend": backend_name(calc),
+            "model": model.fingerprint() if hasattr(model, "fingerprint") else None,
+            "terms": [[type(t).__name__, getattr(t, "name", ""),
+                       parameters_digest(t.parameters()) if hasattr(t, "parameters") else repr(t)]
+                      for t in getattr(calc, "terms", [])]}
+
+
+def _state_digest(atoms):
+    """Digest of the starting state: positions, momenta, moments and their angles."""
+    return parameters_digest({k: atoms.arrays[k] for k in ("positions", "momenta", "dipole", "dipole_angle")
+                              if k in atoms.arrays})
+
+
+def _constraints_digest(atoms):
+    return parameters_digest([c.todict() if hasattr(c, "todict") else type(c).__name__ for c in atoms.constraints])
 
 
 class Protocol:
@@ -138,10 +182,22 @@ class Protocol:
 
     # ------------------------------------------------------------ the loop
     def _fingerprint(self):
-        # everything the rows depend on: a checkpoint made otherwise is not resumed from
+        # everything the rows depend on: a checkpoint made otherwise is not resumed from.
+        # The starting state is taken once, at the first call (in _restore, before any load);
+        # terms, calculators and constraints as they stand: both the checkpoint (after
+        # increment i) and _restore (after apply(next - 1)) see the loads of the same increment.
+        if getattr(self, "_fp_start", None) is None:
+            self._fp_start = _state_digest(self.atoms)
+        a = self.atoms
+        calcs = [("atoms.calc", calculator_fingerprint(a.calc))]
+        for k, v in sorted(vars(self).items()):  # e.g. Indentation's full and released calculators
+            if k != "atoms" and v is not a.calc and hasattr(v, "terms") and hasattr(v, "get_potential_energy"):
+                calcs.append((k, calculator_fingerprint(v)))
         key = json.dumps(_jsonable([self.name, [repr(v) for v in self.values], len(self.atoms), self.solver,
                                     self.fmax, self.steps, self.maxstep, self.dynamic, self.parameters(),
-                                    backend_name(self.atoms.calc)]), sort_keys=True)
+                                    None if self.md is None else _canonical(vars(self.md)),
+                                    backend_name(a.calc), self._fp_start, calcs, _constraints_digest(a)]),
+                         sort_keys=True, default=repr)
         return hashlib.sha1(key.encode()).hexdigest()
 
     def _relax(self, i):
@@ -206,16 +262,31 @@ class Protocol:
         os.replace(tmp, out / CHECKPOINT)
 
     def _restore(self, out):
+        self._fingerprint()  # takes the starting state now, before any load is applied
         ck = out / CHECKPOINT
         if not ck.exists():
             return None
-        d = np.load(ck, allow_pickle=False)
-        if str(d["fingerprint"]) != self._fingerprint():
-            return None  # a different protocol in this folder: start afresh
         a = self.atoms
-        nxt = int(d["next"])
+        try:
+            d = np.load(ck, allow_pickle=False)
+            saved, nxt = str(d["fingerprint"]), int(d["next"])
+        except Exception as exc:  # unreadable or of an older format
+            warnings.warn(f"checkpoint in {out} is unreadable ({type(exc).__name__}: {exc}): starting afresh",
+                          StaleCheckpointWarning, stacklevel=3)
+            return None
+        start = (a.calc, {k: a.arrays[k].copy() for k in ("positions", "momenta", "dipole", "dipole_angle")
+                          if k in a.arrays})
         if nxt > 0:
-            self.apply(nxt - 1)
+            self.apply(nxt - 1)  # the loads the checkpoint was taken at
+        if saved != self._fingerprint():
+            # a different run in this folder: back to the starting state, and say so
+            a.calc = start[0]
+            for k, v in start[1].items():
+                a.arrays[k][...] = v
+            warnings.warn(f"checkpoint in {out} belongs to another run: starting afresh (its model, terms, "
+                          "constraints, backend, starting state or settings differ)", StaleCheckpointWarning,
+                          stacklevel=3)
+            return None
         a.set_positions(d["positions"], apply_constraint=False)
         a.set_momenta(d["momenta"], apply_constraint=False)
         for k in ("dipole", "dipole_angle"):

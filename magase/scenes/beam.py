@@ -41,11 +41,8 @@ def beam_model(E, thickness=10.0, quick=False):
 
 
 def scaled(model, E):
-    """A copy of ``model`` with modulus E (MPa): every bond stiffness scales with E."""
-    m = model.copy()
-    m.bond_k = model.bond_k * (float(E) / model.info["E_MPa"])
-    m.info["E_MPa"] = float(E)
-    return m
+    """A copy of ``model`` with modulus E (MPa): bonds, materials and info together (Model.with_modulus)."""
+    return model.with_modulus(E)
 
 
 def beam_terms(model, contact="nodes", indent=False, stiffness=100.0):
