@@ -15,6 +15,13 @@ A body's motion can be restricted with ``dof``:
 * ``"x"`` / ``"y"`` or a 2-vector: translation along that line only, no rotation;
 * a tuple ``(line, rotate)`` with line one of None (no translation), "xy",
   "x", "y" or a 2-vector, and rotate a bool.
+
+Files: :class:`FixRigid`, :class:`FixPlanar` and :class:`magase.Grip` go
+through ``todict()`` and ASE's ``dict2constraint``, so ``.traj`` files (an
+optimizer's ``trajectory=``) keep them and ``ase.io.read`` rebuilds them.
+ASE looks constraint classes up by name in ``ase.constraints``; importing
+magase registers its classes there (:func:`register_with_ase`), so a script
+reading such a file must ``import magase`` first.
 """
 from __future__ import annotations
 
@@ -50,6 +57,44 @@ def _parse_dof(dof, name):
     if not np.isfinite(n) or n == 0:
         raise ValueError(f"body {name!r}: translation direction {line!r} has no length")
     return 1, d / n, int(rot)
+
+
+def _dof_to_dict(dof):
+    """A dof spec in a form JSON keeps apart (a tuple would come back as a list)."""
+    if isinstance(dof, str):
+        return dof
+    if isinstance(dof, tuple) and len(dof) == 2 and isinstance(dof[1], (bool, np.bool_)):
+        line = dof[0]
+        return {"line": line if line is None or isinstance(line, str) else np.asarray(line, float).tolist(),
+                "rotate": bool(dof[1])}
+    return {"line": np.asarray(dof, float).tolist()}
+
+
+def _dof_from_dict(dof):
+    if isinstance(dof, dict) and "line" in dof:
+        line = dof["line"]
+        line = line if line is None or isinstance(line, str) else tuple(float(x) for x in line)
+        return (line, bool(dof["rotate"])) if "rotate" in dof else line
+    return dof
+
+
+def register_with_ase(*classes):
+    """Make ASE's ``dict2constraint`` find these constraint classes (``.traj`` reading, default copy).
+
+    ASE 3.30 accepts a name only if it is in ``ase.constraints.__all__`` and
+    takes the class from that module's namespace; both get the class. Called
+    when magase.constraints and magase.grips are imported. A name ASE itself
+    uses is left alone.
+    """
+    import ase.constraints as ac
+    for cls in classes:
+        name = cls.__name__
+        have = getattr(ac, name, None)
+        if have is not None and have is not cls and not getattr(have, "__module__", "").startswith("magase"):
+            continue  # an ASE class of that name: never shadow it
+        setattr(ac, name, cls)
+        if name not in ac.__all__:
+            ac.__all__.append(name)
 
 
 class FixPlanar(FixConstraint):
@@ -102,7 +147,8 @@ class FixRigid(FixConstraint):
     """
 
     def __init__(self, body, positions, masses, dof=None, names=None, _bodies=None):
-        self.bodies = _bodies if _bodies is not None else RigidBodies(body, positions, masses)
+        # from todict() (a file): arrays may come back as lists, and tuple dofs as dicts
+        self.bodies = _bodies if _bodies is not None else RigidBodies(np.asarray(body, np.int64), positions, masses)
         K = self.bodies.n_bodies
         self.names = list(names) if names is not None else [f"body{k}" for k in range(K)]
         self.tmask = np.full(K, 2, np.int64)
@@ -110,7 +156,7 @@ class FixRigid(FixConstraint):
         self.rmask = np.ones(K, np.int64)
         self._dof = {}
         for key, spec in (dof or {}).items():
-            self.set_dof(key, spec)
+            self.set_dof(key, _dof_from_dict(spec))
 
     # ------------------------------------------------------------ API
     def index_of(self, key) -> int:
@@ -195,9 +241,17 @@ class FixRigid(FixConstraint):
         return new
 
     def todict(self):
+        """Enough to rebuild the bodies exactly: body per atom, reference shape (each body's atoms
+        about its centroid; a pose is relative to it), fit weights (masses), names and dofs."""
+        b = self.bodies
+        pos = np.zeros((b.n_atoms, 2))
+        pos[b.order] = b.ref
+        masses = np.ones(b.n_atoms)
+        masses[b.order] = b.w
         return {"name": "FixRigid",
-                "kwargs": {"body": self.bodies.body.tolist(), "names": self.names,
-                           "dof": {self.names[k]: str(v) for k, v in self._dof.items()}}}
+                "kwargs": {"body": np.asarray(b.body, np.int64).copy(), "positions": pos, "masses": masses,
+                           "names": list(self.names),
+                           "dof": {self.names[k]: _dof_to_dict(v) for k, v in self._dof.items()}}}
 
     def __repr__(self):
         return f"FixRigid({self.bodies.n_bodies} bodies: {self.names})"
@@ -211,3 +265,6 @@ class FixRigid(FixConstraint):
         if "dipole_angle" not in atoms.arrays:
             atoms.new_array("dipole_angle", np.zeros(len(atoms)))
         self.bodies.turn_moments(mu, atoms.arrays["dipole_angle"], dth)
+
+
+register_with_ase(FixPlanar, FixRigid)

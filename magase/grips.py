@@ -32,6 +32,7 @@ from __future__ import annotations
 import numpy as np
 
 from .calculators.walls import point2, select_atoms, unit_vector
+from .constraints import register_with_ase
 from .errors import ParameterError
 
 
@@ -181,3 +182,6 @@ class Grip:
         mode = "fixed" if self.direction is None else f"line {self.direction.tolist()}"
         mode += " rigid" if self.rigid else ""
         return f"Grip({self.name!r}, {self.index.size} atoms, {mode}, displacement={self.displacement.tolist()})"
+
+
+register_with_ase(Grip)
