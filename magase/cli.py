@@ -60,7 +60,7 @@ def _beam_relax(args):
     c, _ = fix.poses(atoms)
     res = {"scene": "beam-relax", "backend": args.backend, "solver": r.solver,
            "parameters": {"E_MPa": args.E, "bend_deg": args.angle, "lc_beam_mm": lc_beam,
-                          "fmax_N": args.fmax, "thickness_mm": 10.0, "steps": args.steps},
+                          "fmax_N": args.fmax, "thickness_mm": model.describe()["thickness_mm"], "steps": args.steps},
            "atoms": len(atoms), "bonds": int(len(model.bonds)),
            "converged": r.converged, "steps": r.steps, "message": r.message,
            "energy_start_mJ": float(e0), "energy_end_mJ": float(atoms.get_potential_energy()),

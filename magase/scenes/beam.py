@@ -26,7 +26,7 @@ from ..calculators import Contact, CylindricalIndenter, Dipoles, HarmonicWall, S
 from ..protocols import GapScan, Indentation, bisect
 from ..structures import beam_with_magnets
 from . import shapes
-from .common import frame, md_settings, save_frames, side_by_side, write_json
+from .common import describe_terms, frame, md_settings, save_frames, side_by_side, write_json
 from .solve import make_calc, relax
 
 MODULI = (1.0, 10.0, 100.0, 1000.0)
@@ -151,8 +151,10 @@ def stability(out, quick, solver, backend, moduli, thickness, gap_open_mm, incre
     threshold = None
     if open_threshold and 100.0 in moduli:
         threshold = _open_threshold(scaled(base, 100.0), held, backend, out / f"open-threshold-{backend}")
-    params = {"moduli_MPa": list(moduli), "thickness_mm": thickness, "gap_open_mm": gap_open_mm,
-              "indenter_increments": increments, "contact": "nodes, 100 N/mm", "atoms": base.n_atoms}
+    params = {"moduli_MPa": list(moduli), "thickness_mm": base.describe()["thickness_mm"], "gap_open_mm": gap_open_mm,
+              "indenter_increments": increments, "atoms": base.n_atoms,
+              "contact": describe_terms([t for t in beam_terms(base) if isinstance(t, Contact)]),
+              "terms": describe_terms(beam_terms(base, indent=True))}
     return {"paper": PAPER["outcomes"], "open_threshold_100MPa": threshold, "parameters": params, "outcomes": rows,
             "summary": {k: v["outcome"] for k, v in rows.items()} |
                        {f"{k}_opened_{gap_open_mm:g}mm": v["opened"] for k, v in rows.items()}}
@@ -168,7 +170,7 @@ def _open_threshold(model, held, backend, out):
         state, info = classify(a)
         return state == "straight", {"state": state, "converged": r.converged}
 
-    res = bisect(straightens, 2.0, 18.0, 0.26, out=out, parameter="gap_mm", key={"backend": backend})
+    res = bisect(straightens, 2.0, 18.0, 0.26, out=out, parameter="gap_mm", key={"backend": backend, "model": model.fingerprint()})
     return {"bracket_mm": list(res["critical"]), "note": "cases side by side (-/+90 deg) at contact + gap, "
             "beam relaxed with them held, then everything released (exact Newton)"}
 
@@ -185,7 +187,8 @@ def unfold(out, quick, solver, backend, E, thickness, gap_max_mm, gap_step_mm, m
     model = beam_model(E, thickness, quick)
     pos = _contact_hairpin(model)
     a = model.to_atoms()
-    a.calc = make_calc(model, beam_terms(model, contact="faces"), backend)
+    terms = beam_terms(model, contact="faces")
+    a.calc = make_calc(model, terms, backend)
     a.set_positions(pos, apply_constraint=False)
     gaps = np.round(np.arange(0.0, gap_max_mm + 1e-9, gap_step_mm), 6)
     scan = GapScan(a, ("left", "right"), gaps, solver=solver, fmax=1e-6 if solver == "exact" else 1e-5,
@@ -199,8 +202,9 @@ def unfold(out, quick, solver, backend, E, thickness, gap_max_mm, gap_step_mm, m
     gmax = float(-p[1] / (2 * p[0]))
     _fig3(out / "fig3.png", g, res.column("E_springs_mJ"), res.column("E_dipoles_mJ"), e, gmax, E, thickness)
     return {"paper": {"energy_max_gap_mm": PAPER["energy_max_gap_mm"]},
-            "parameters": {"E_MPa": E, "thickness_mm": thickness, "gaps_mm": [float(gaps[0]), float(gaps[-1]),
-                           gap_step_mm], "constraint": "bodies on x only, angles -/+90 deg", "atoms": model.n_atoms},
+            "parameters": {"E_MPa": model.modulus(), "thickness_mm": model.describe()["thickness_mm"],
+                           "gaps_mm": [float(gaps[0]), float(gaps[-1]), gap_step_mm], "terms": describe_terms(terms),
+                           "constraint": "bodies on x only, angles -/+90 deg", "atoms": model.n_atoms},
             "energy_max_gap_mm": gmax, "energy_max_mJ": float(np.polyval(p, gmax)),
             "energy_at_contact_mJ": float(e[0]), "minimum_at_contact": bool(e[0] < e[1]),
             "gap_mm": g.tolist(), "E_total_mJ": e.tolist(), "E_elastic_mJ": res.column("E_springs_mJ").tolist(),
@@ -257,9 +261,12 @@ def critical_modulus(out, quick, solver, backend, thickness, lo_MPa, hi_MPa, tol
 
     # one folder per variant: finished trials are read back (resume), never across variants
     tag = f"bisect-{solver}-{backend}-{contact}-h{thickness:g}-open{open_mm:g}{'-quick' if quick else ''}"
-    res = bisect(opens, lo_MPa, hi_MPa, tol_MPa, out=out / tag, parameter="E_MPa", key=tag)
+    res = bisect(opens, lo_MPa, hi_MPa, tol_MPa, out=out / tag, parameter="E_MPa",
+                 key={"tag": tag, "model": base.fingerprint()})
     return {"paper": {"critical_modulus_MPa": PAPER["critical_modulus_MPa"]},
-            "parameters": {"thickness_mm": thickness, "contact": contact, "contact_centre_distance_mm": start,
+            "parameters": {"thickness_mm": base.describe()["thickness_mm"], "contact": contact,
+                           "terms": describe_terms(beam_terms(base, contact=contact)),
+                           "contact_centre_distance_mm": start,
                            "bracket_start_MPa": [lo_MPa, hi_MPa], "tol_MPa": tol_MPa, "open_threshold_mm": open_mm,
                            "atoms": base.n_atoms},
             "critical_modulus_MPa": list(res["critical"]), "estimate_MPa": res["estimate"],
@@ -277,6 +284,6 @@ def _linear_estimate(atoms, model, start):
                    forces=np.zeros((len(pos), 2)), torques=np.zeros(len(pos)), magnets=model.magnets)
         t.compute(st)
         out[t.name] = float(st.forces[atoms.arrays["body"] == 1, 0].sum())  # x force on the right body
-    E0 = model.info["E_MPa"]
+    E0 = model.modulus()
     return {"centre_distance_mm": start, "elastic_force_N_at_100MPa": out["springs"],
             "magnetic_force_N": out["dipoles"], "critical_modulus_MPa": -E0 * out["dipoles"] / out["springs"]}

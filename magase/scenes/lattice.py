@@ -20,7 +20,7 @@ from .. import analysis
 from ..calculators import Dipoles, ExternalField, Springs, UniformField
 from ..protocols import FieldRamp
 from ..structures import compact_square_lattice, square_lattice, triangular_lattice
-from .common import frame, md_settings, side_by_side
+from .common import common_value, describe_terms, frame, md_settings, side_by_side
 from .solve import make_calc
 
 LATTICES = {"square-achiral": (lambda **k: square_lattice(**k), 270.0),
@@ -79,7 +79,7 @@ def actuation(out, quick, solver, backend, lattices, B_max_mT, increments, compa
               check_dipoles, md_timestep, md_damping, md_steps):
     md = md_settings(md_timestep, md_damping, md_steps) if solver == "md" else None
     lc = 0.5 if quick else 0.25
-    shapes_out = {}
+    shapes_out, used = {}, {}  # used: what each run's model and terms actually were
     for name in lattices:
         build, angle = LATTICES[name]
         model = build(lc=lc)
@@ -92,15 +92,20 @@ def actuation(out, quick, solver, backend, lattices, B_max_mT, increments, compa
                            ["initial", f"{B_max_mT:g} mT at {angle:g} deg",
                             f"same, whole-lattice turn ({turn:.1f} deg) removed"], model, suptitle=name)
         rot = np.abs(analysis.body_rotations(a) - turn)
+        used[name] = {**model.describe(), "terms": describe_terms(a.calc.terms)}
         shapes_out[name] = {"field_angle_deg": angle, "atoms": model.n_atoms, "bonds": int(len(model.bonds)),
                             "magnets": int(len(model.magnets)), "png": png, "wall_time_s": res.wall_s,
                             "lattice_turn_deg": turn, "net_moment_Am2": model.dipole.sum(0)[:2].tolist(),
                             "rotation_rel_mean_deg": float(rot.mean()), "rotation_rel_max_deg": float(rot.max()),
-                            "failures": res.failures}
+                            "failures": res.failures, "model": used[name]}
     compact = _compact(out, lc, solver, backend, md, compact_fields, compact_source, check_dipoles)
+    used["compact"] = compact["model"]
+    if "dipole_check" in compact:
+        used["compact-dipole-check"] = {**compact["model"], "terms": compact["dipole_check_terms"]}
     return {"paper": {"compact_rotation_deg": PAPER_ROTATION},
-            "parameters": {"E_MPa": 3.0, "thickness_mm": 1.5, "moment_Am2": 5.67e-3, "B_max_mT": B_max_mT,
-                           "increments": increments, "mesh_mm": lc, "terms": "springs + uniform field"},
+            "parameters": {"E_MPa": common_value(used, "E_MPa"), "thickness_mm": common_value(used, "thickness_mm"),
+                           "moment_Am2": common_value(used, "moment_Am2"), "B_max_mT": B_max_mT,
+                           "increments": increments, "mesh_mm": lc, "terms": common_value(used, "terms")},
             "lattices": shapes_out, "compact": compact}
 
 
@@ -117,7 +122,8 @@ def _compact(out, lc, solver, backend, md, fields, source, check_dipoles):
     side_by_side(out / "compact.png", [start, frame(a)], ["initial", f"{B[-1]:g} mT at 90 deg"], model,
                  suptitle="square-achiral-compact-3x3")
     result = {"source": source, "atoms": model.n_atoms, "field_angle_deg": 90.0, "rotations": rows,
-              "wall_time_s": res.wall_s, "failures": res.failures}
+              "wall_time_s": res.wall_s, "failures": res.failures,
+              "model": {**model.describe(), "terms": describe_terms(a.calc.terms)}}
     if check_dipoles:
         ad, _, resd = _ramp(model, B, 90.0, out / f"compact-{source}-dipoles-{solver}-{backend}", solver, backend, md,
                             dipoles=True)
@@ -128,4 +134,5 @@ def _compact(out, lc, solver, backend, md, fields, source, check_dipoles):
                             "change_inner_deg": rd["inner_deg"] - r["inner_deg"],
                             "change_mean_deg": rd["mean_deg"] - r["mean_deg"]})
         result["dipole_check"] = with_dd
+        result["dipole_check_terms"] = describe_terms(ad.calc.terms)
     return result
