@@ -42,9 +42,11 @@ import numpy as np
 from .. import analysis
 from ..calculators.base import _canonical, parameters_digest
 from ..errors import StaleCheckpointWarning
-from ..solvers import MDSettings, Relaxation, generalized_fmax, relax, run_md
+from ..solvers import MDSettings, Relaxation, generalized_fmax, run_md
+from .branches import PathFollower
 
 TRAJ, CSV, RESULTS, CHECKPOINT = "trajectory.extxyz", "observables.csv", "results.json", "checkpoint.npz"
+EVENTS = "events.extxyz"
 
 
 @dataclass
@@ -139,6 +141,10 @@ class Protocol:
     dynamic : with solver="md", run md.steps MD steps per increment with the load
         ramped linearly from the previous value (the paper's way); no equilibrium required.
     observables : extra callables atoms -> dict of scalars, recorded every increment.
+    branch, bracket_tol, perturbation_mm, snap_ratio : how the path is followed through
+        instabilities (:class:`~magase.protocols.branches.PathFollower`): bifurcations and
+        snaps are bracketed and recorded in ``results.json["events"]`` (their modes in
+        ``events.extxyz``); ``branch="none"`` only relaxes (saddles escaped as the solver will).
     """
 
     name = "protocol"
@@ -146,7 +152,8 @@ class Protocol:
     plots: list = []
 
     def __init__(self, atoms, values, *, solver="auto", fmax=1e-5, steps=2000, maxstep=None, md=None,
-                 dynamic=False, observables=(), name=None):
+                 dynamic=False, observables=(), name=None, branch="lower", bracket_tol=None,
+                 perturbation_mm=1e-3, snap_ratio=20.0):
         self.atoms = atoms
         self.values = list(values)
         self.solver, self.fmax, self.steps, self.maxstep = solver, float(fmax), int(steps), maxstep
@@ -157,6 +164,9 @@ class Protocol:
         self.extra_observables = list(observables)
         if name is not None:
             self.name = name
+        self.path = {"branch": branch, "bracket_tol": bracket_tol, "perturbation_mm": perturbation_mm,
+                     "snap_ratio": snap_ratio}
+        self.follower = None
 
     # ------------------------------------------------------------ to override
     def set_value(self, value):
@@ -195,15 +205,17 @@ class Protocol:
         key = json.dumps(_jsonable([self.name, [repr(v) for v in self.values], len(self.atoms), self.solver,
                                     self.fmax, self.steps, self.maxstep, self.dynamic, self.parameters(),
                                     None if self.md is None else _canonical(vars(self.md)),
-                                    backend_name(a.calc), self._fp_start, calcs, _constraints_digest(a)]),
+                                    backend_name(a.calc), self._fp_start, calcs, _constraints_digest(a),
+                                    self.path]),
                          sort_keys=True, default=repr)
         return hashlib.sha1(key.encode()).hexdigest()
 
     def _relax(self, i):
         a = self.atoms
         if not self.dynamic:
-            self.apply(i)
-            return relax(a, self.solver, self.fmax, self.steps, self.maxstep, self.md)
+            if self.follower is None:
+                self.follower = PathFollower(self, **self.path)
+            return self.follower.increment(i)
         v1 = self.values[i]
         v0 = self.values[i - 1] if i > 0 else v1
         numeric = all(isinstance(v, (int, float, np.number)) for v in (v0, v1))
@@ -232,7 +244,12 @@ class Protocol:
         for k, e in a.calc.results.get("term_energies", {}).items():
             row[f"E_{k}_mJ"] = float(e)
         row.update({"fmax_N": rel.fmax_N, "converged": int(rel.converged), "steps": rel.steps,
-                    "solver": rel.solver, "relax_s": round(rel.wall_s, 4)})
+                    "solver": rel.solver, "relax_s": round(rel.wall_s, 4), "status": rel.status})
+        if getattr(rel, "stability", None) is not None and rel.stability.eigenvalues:
+            row["lambda_min_N_per_mm"] = float(rel.stability.eigenvalues[0])
+            row["stability"] = rel.stability.verdict
+        if getattr(rel, "fallback", ""):
+            row["fallback"] = rel.fallback
         row.update(self.observe())
         for fn in self.extra_observables:
             row.update(fn(a))
@@ -303,8 +320,32 @@ class Protocol:
             "md": None if self.md is None else vars(self.md),
             "backend": backend_name(a.calc), "atoms": len(a), "wall_time_s": wall,
             "key_quantities": self.summary(rows) if rows else {},
+            "events": self._events(), "fallbacks": [{"increment": r["increment"], "fallback": r["fallback"]}
+                                                      for r in rows if r.get("fallback")],
             "failures": failures, "converged": not failures,
             "files": {"trajectory": TRAJ, "observables": CSV}, "plots": self.plots})
+
+    def _events(self):
+        """Bifurcations and snaps found so far (without their modes), for results.json."""
+        evs = [] if self.follower is None else self.follower.events
+        return [{k: v for k, v in e.items() if k != "mode"} for e in evs]
+
+    def _write_events(self, out, done):
+        """events.extxyz: one frame per event not yet written, the mode as per-atom array ``mode``."""
+        from ase.io import write
+        evs = [] if self.follower is None else self.follower.events
+        for e in evs[done:]:
+            if e.get("mode") is None:
+                continue
+            a = self.atoms.copy()
+            a.set_constraint()
+            a.calc = None
+            m = np.zeros((len(a), 3))
+            m[:, :2] = e["mode"]
+            a.new_array("mode", m)
+            a.info.update({"kind": e["kind"], "critical": e["critical"], "increment": e["increment"]})
+            write(out / EVENTS, a, format="extxyz", append=True)
+        return len(evs)
 
     def run(self, out=None, resume=True, progress=None, stop_after=None, plot=True):
         """Run every increment (see module docstring); returns a :class:`ProtocolResult`.
@@ -321,7 +362,7 @@ class Protocol:
             out.mkdir(parents=True, exist_ok=True)
             got = self._restore(out) if resume else None
             if got is None:
-                for f in (TRAJ, CSV, RESULTS, CHECKPOINT):
+                for f in (TRAJ, CSV, RESULTS, CHECKPOINT, EVENTS):
                     (out / f).unlink(missing_ok=True)
             else:
                 start, rows, failures, wall0 = got
@@ -330,6 +371,7 @@ class Protocol:
         show = sys.stderr.isatty() if progress is None else progress
         bar = tqdm(total=len(self.values), initial=start, desc=self.name, disable=not show, leave=False)
         complete = True
+        written = 0
         for i in range(start, len(self.values)):
             if stop_after is not None and i - start >= stop_after:
                 complete = False
@@ -337,6 +379,8 @@ class Protocol:
             rel = self._relax(i)
             row = self._row(i, rel)
             rows.append(row)
+            if out is not None:
+                written = self._write_events(out, written)
             if not rel.converged:  # dynamic increments too: a state still moving is not an equilibrium
                 failures.append({"increment": i, self.parameter: row[self.parameter], "message": rel.message})
             wall = wall0 + time.perf_counter() - t0

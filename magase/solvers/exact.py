@@ -151,6 +151,8 @@ class ExactNewton:
                     break
                 alpha *= 0.5
             self.nsteps += 1
+            if ok and alpha < 1e-6:  # accepted only because nothing moved: no progress either
+                ok = False
             if not ok:
                 co.set(co.move(pos, 0 * p))
                 lam_rel = max(lam / scale * 10, 1e-6)

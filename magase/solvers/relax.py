@@ -153,8 +153,11 @@ def _make(solver, filt, maxstep, logfile):
         return SparseNewton(filt, logfile=logfile, maxstep=maxstep or 5.0)
     H = preconditioner(filt.coords, filt.atoms.calc)
     d = H.diagonal()
-    kmax = max(max_stiffness(H), 1e-12)
-    kmed = float(np.median(d)) if d.size else 1.0
+    kmax = max_stiffness(H)
+    kmed = float(np.median(d)) if d.size else 0.0
+    if not kmed > 0:  # no springs on the free coordinates: a stiffness scale from the forces' magnitude
+        kmed = kmax if kmax > 0 else 1.0
+    kmax = kmax if kmax > 0 else kmed
     if solver == "lbfgs":
         # ASE's LBFGS uses H0 = 1/alpha at every step: alpha ~ a typical stiffness (N/mm)
         return LBFGS(filt, logfile=logfile, maxstep=maxstep or 0.5, alpha=kmed)
@@ -191,7 +194,7 @@ def _escape(atoms, co, filt, stab):
     return False
 
 
-def _minimize(atoms, co, solver, fmax, steps, maxstep, logfile, observer, prog, modes):
+def _minimize(atoms, co, solver, fmax, steps, maxstep, logfile, observer, prog, modes, escape=True):
     t0 = time.perf_counter()
     start = atoms.positions[:, :2].copy()
     limit = 10.0 * max(float(np.ptp(start, axis=0).max()) if len(start) else 1.0, 1e-9)
@@ -222,7 +225,7 @@ def _minimize(atoms, co, solver, fmax, steps, maxstep, logfile, observer, prog, 
             status = "saddle" if stab.verdict == "saddle" else "minimum"
             if status == "saddle":
                 detail = f"lowest eigenvalue {stab.eigenvalues[0]:.3g} N/mm"
-                if escapes < 3 and done + opt.nsteps < steps and _escape(atoms, co, filt, stab):
+                if escape and escapes < 3 and done + opt.nsteps < steps and _escape(atoms, co, filt, stab):
                     escapes += 1  # a fresh optimizer: the old memory knows only the saddle's basin
                     status, detail, done = None, "", done + opt.nsteps
                     opt = fresh()
@@ -238,9 +241,9 @@ def _minimize(atoms, co, solver, fmax, steps, maxstep, logfile, observer, prog, 
                       status=status, stability=stab)
 
 
-def _exact(atoms, co, fmax, steps, maxstep, observer, callback, prog, modes):
+def _exact(atoms, co, fmax, steps, maxstep, observer, callback, prog, modes, escape=True):
     t0 = time.perf_counter()
-    nw = ExactNewton(atoms, fmax=fmax, max_step=maxstep or 0.5, coords=co)
+    nw = ExactNewton(atoms, fmax=fmax, max_step=maxstep or 0.5, coords=co, escape=escape)
 
     def each(n):
         prog(n.nsteps, n.fmax_now, n.energy_now)
@@ -250,7 +253,8 @@ def _exact(atoms, co, fmax, steps, maxstep, observer, callback, prog, modes):
 
     nw.run(steps, callback=each)
     ok = nw.status == "minimum"
-    stab = analyse(co, nw.H, k=modes, lu=nw.lu, shift=-nw.lam) if ok and nw.H is not None else None
+    stab = analyse(co, nw.H, k=modes, lu=nw.lu, shift=-nw.lam) \
+        if nw.status in ("minimum", "saddle") and nw.H is not None else None
     if ok and stab is not None and stab.verdict == "saddle":  # the inertia said otherwise: trust neither
         ok, nw.status, nw.message = False, "saddle", f"lowest eigenvalue {stab.eigenvalues[0]:.3g} N/mm"
     fm = nw.fmax_now
@@ -260,7 +264,7 @@ def _exact(atoms, co, fmax, steps, maxstep, observer, callback, prog, modes):
 
 
 def relax(atoms, solver="auto", fmax=1e-5, steps=2000, maxstep=None, md=None, logfile=None, observer=None,
-          callback=None, modes=4, progress=None):
+          callback=None, modes=4, progress=None, escape=True):
     """Relax ``atoms`` (calculator and constraints) to a checked minimum with generalized fmax < ``fmax`` N.
 
     solver : one of SOLVERS (module docstring). steps : step budget (MD: md.steps).
@@ -269,6 +273,8 @@ def relax(atoms, solver="auto", fmax=1e-5, steps=2000, maxstep=None, md=None, lo
     observer : (function, interval), called every ``interval`` steps (e.g. to write frames).
     callback : solver "exact" only: ``callback(newton)`` each iteration; True stops it.
     progress : callable(dict with solver, steps, fmax_N, energy_mJ), every step.
+    escape : step off saddles (default). False keeps a solver on the branch it started on and
+        reports a saddle (status "saddle") -- how protocols find where a branch turns unstable.
     Returns a :class:`Relaxation`; never raises on non-convergence (check ``.converged`` and
     ``.status``); raises ParameterError on bad input, BlowUpError on MD blow-up.
     """
@@ -298,16 +304,17 @@ def relax(atoms, solver="auto", fmax=1e-5, steps=2000, maxstep=None, md=None, lo
                           "" if ok else _fail_message("md", status, out["fmax_N"], fmax, out["steps"], "", md.steps),
                           status=status, stability=stab)
     if solver == "exact" or (solver == "auto" and not missing):
-        first = _exact(atoms, co, fmax, steps, maxstep, observer, callback, prog, modes)
+        first = _exact(atoms, co, fmax, steps, maxstep, observer, callback, prog, modes, escape)
     elif solver == "auto":
-        first = _minimize(atoms, co, "newton", fmax, steps, maxstep, logfile, observer, prog, modes)
+        first = _minimize(atoms, co, "newton", fmax, steps, maxstep, logfile, observer, prog, modes, escape)
         first.fallback = f"exact -> newton: term(s) {missing} declare no Hessian"
         log.warning("relax(solver='auto'): %s", first.fallback)
     else:
-        return _minimize(atoms, co, solver, fmax, steps, maxstep, logfile, observer, prog, modes)
-    if solver != "auto" or first.converged or first.status in ("diverged", "stopped"):
+        return _minimize(atoms, co, solver, fmax, steps, maxstep, logfile, observer, prog, modes, escape)
+    if solver != "auto" or first.converged or first.status in ("diverged", "stopped") or \
+            (first.status == "saddle" and not escape):
         return first
-    second = _minimize(atoms, co, "lbfgs", fmax, steps, None, logfile, observer, prog, modes)
+    second = _minimize(atoms, co, "lbfgs", fmax, steps, None, logfile, observer, prog, modes, escape)
     second.attempts = [first.todict()]
     second.fallback = (first.fallback + "; " if first.fallback else "") + \
         f"{first.solver} -> lbfgs: {first.solver} ended with status {first.status!r}"

@@ -1,0 +1,195 @@
+"""Load paths through instabilities: bifurcations and limit points bracketed, branches chosen.
+
+A quasi-static protocol relaxes after each load increment. Where the
+equilibrium path turns unstable, a Newton solver started from the last state
+either sits on the now-unstable branch (a symmetric structure: a saddle) or
+jumps to another branch (a limit point: a snap). :class:`PathFollower` runs
+each increment so that both are found, not stumbled on:
+
+1. relax from the previous state *without* saddle escape, so the solver stays
+   on the branch it was on;
+2. a saddle (lowest eigenvalue < 0) means a **bifurcation** was crossed: the
+   load is bisected between the last stable value and this one, each trial
+   relaxed from the last stable state, until the bracket is narrower than
+   ``bracket_tol``; the critical load is the bracket's middle and the mode is
+   the lowest eigenvector at the unstable end. The path then continues on the
+   branch asked for (``branch``): the saddle state is perturbed along the mode
+   by ``perturbation_mm`` (largest atom displacement), both signs are relaxed
+   (with escape), and the lower energy is kept ("lower"), or the sign "+" / "-";
+3. a **snap** is an increment whose energy release at fixed load (energy of the
+   previous state with the new load applied, minus the relaxed energy) is
+   ``snap_ratio`` times the release of a smooth increment, scaled with the
+   squared load step. Its limit point is bracketed the same way (a trial has
+   snapped when its own release is that large) and recorded with its energy
+   release.
+
+Events are returned as dicts (kind, bracket, critical value, eigenvalues,
+energy release); the mode is kept as an (N, 2) array in ``event["mode"]``.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from ..solvers import relax
+
+
+def _snapshot(atoms):
+    return {k: atoms.arrays[k].copy() for k in ("positions", "dipole", "dipole_angle") if k in atoms.arrays}
+
+
+def _restore(atoms, snap):
+    for k, v in snap.items():  # in place: the calculator's cache sees the arrays change
+        atoms.arrays[k][...] = v
+
+
+class PathFollower:
+    """Runs a protocol's quasi-static increments with stability (module docstring).
+
+    protocol : the :class:`~magase.protocols.base.Protocol` (its ``set_value``, solver settings).
+    branch : "lower" (default), "+", "-" or "none" (let the solver escape saddles as it will).
+    bracket_tol : load units; default 1e-3 of the first load step.
+    perturbation_mm : size of the push along a critical mode (largest atom displacement, mm).
+    snap_ratio : a release this many times a smooth increment's counts as a snap.
+    """
+
+    def __init__(self, protocol, branch="lower", bracket_tol=None, perturbation_mm=1e-3, snap_ratio=20.0):
+        if branch not in ("lower", "+", "-", "none"):
+            raise ValueError(f"branch: expected 'lower', '+', '-' or 'none', got {branch!r}")
+        self.p = protocol
+        self.branch, self.perturbation, self.snap_ratio = branch, float(perturbation_mm), float(snap_ratio)
+        v = [x for x in protocol.values if isinstance(x, (int, float, np.number))]
+        step = float(np.min(np.abs(np.diff(v)))) if len(v) > 1 and np.any(np.diff(v)) else 1.0
+        self.bracket_tol = float(bracket_tol) if bracket_tol is not None else 1e-3 * step
+        self.events = []
+        self.smooth = []  # release / (load step)^2 of smooth increments
+        self.prev = None  # (value, snapshot, energy) of the last stable state
+        self.prev_eigs = None
+
+    # ------------------------------------------------------------ pieces
+    def _relax(self, escape):
+        p = self.p
+        return relax(p.atoms, p.solver, p.fmax, p.steps, p.maxstep, p.md, escape=escape)
+
+    def _release(self, value, snap=None):
+        """Energy (mJ) at ``value`` of the previous state, the load applied, before relaxing."""
+        a = self.p.atoms
+        if snap is not None:
+            _restore(a, snap)
+        self.p.set_value(value)
+        a.set_positions(a.get_positions(), apply_constraint=True)
+        return float(a.get_potential_energy())
+
+    def _trial(self, value):
+        """Relax at ``value`` from the last stable state without escape: (relaxation, release)."""
+        v0, snap, _ = self.prev
+        e_start = self._release(value, snap)
+        rel = self._relax(escape=False)
+        return rel, e_start - rel.energy_mJ
+
+    def _snapped(self, release, dv):
+        if len(self.smooth) < 2 or dv == 0:
+            return False
+        typical = float(np.median(self.smooth)) * dv * dv
+        return release > self.snap_ratio * max(typical, 1e-12 * abs(self.prev[2]) + 1e-15)
+
+    def _bisect(self, lo, hi, unstable):
+        """Narrow [lo, hi] (lo stable, hi not) to bracket_tol; returns (lo, hi, relaxation at hi)."""
+        rel_hi = None
+        for _ in range(60):
+            if abs(hi - lo) <= self.bracket_tol:
+                break
+            mid = 0.5 * (lo + hi)
+            rel, release = self._trial(mid)
+            if unstable(rel, release, mid):
+                hi, rel_hi = mid, rel
+            else:
+                lo = mid
+        return lo, hi, rel_hi
+
+    # ------------------------------------------------------------ one increment
+    def increment(self, i):
+        """Relax increment i; returns its :class:`~magase.solvers.Relaxation` (events appended)."""
+        p = self.p
+        a = p.atoms
+        value = p.values[i]
+        numeric = isinstance(value, (int, float, np.number))
+        if self.branch == "none" or not numeric:
+            p.apply(i)
+            rel = self._relax(escape=True)
+            self._remember(value, rel, numeric)
+            return rel
+        e_start = self._release(value)
+        rel = self._relax(escape=False)
+        release = e_start - rel.energy_mJ
+        dv = 0.0 if self.prev is None else float(value - self.prev[0])
+        if rel.status == "saddle" and self.prev is not None:
+            rel = self._bifurcation(i, value, rel)
+        elif rel.status == "saddle":  # unstable from the start: leave it as the solver would
+            rel = self._relax(escape=True)
+        elif rel.converged and self.prev is not None and self._snapped(release, dv):
+            self._snap(i, value, rel, release)
+        elif rel.converged and dv:
+            self.smooth.append(max(release, 0.0) / (dv * dv))
+        self._remember(value, rel, numeric)
+        return rel
+
+    def _remember(self, value, rel, numeric):
+        if rel.converged and numeric:
+            self.prev = (float(value), _snapshot(self.p.atoms), float(rel.energy_mJ))
+            self.prev_eigs = rel.eigenvalues
+
+    def _bifurcation(self, i, value, rel):
+        a = self.p.atoms
+        v0 = self.prev[0]
+        lo, hi, rel_hi = self._bisect(v0, float(value), lambda r, rl, m: r.status == "saddle")
+        stab_hi = (rel_hi or rel).stability
+        stab_lo = None
+        if rel_hi is not None or lo != v0:
+            rlo, _ = self._trial(lo)
+            stab_lo = rlo.stability
+        # back on the unstable branch at this increment's load, then take the branch asked for
+        self._release(value, self.prev[1])
+        sad = self._relax(escape=False)
+        mode = sad.stability.mode if sad.stability is not None and sad.stability.mode is not None else None
+        crit_mode = stab_hi.mode if stab_hi is not None and stab_hi.mode is not None else mode
+        event = {"kind": "bifurcation", "increment": i, "bracket": [lo, hi], "critical": 0.5 * (lo + hi),
+                 "eigenvalues_stable_end_N_per_mm": None if stab_lo is None else stab_lo.eigenvalues,
+                 "eigenvalues_unstable_end_N_per_mm": None if stab_hi is None else stab_hi.eigenvalues,
+                 "mode": crit_mode, "perturbation_mm": self.perturbation, "branch": self.branch}
+        if mode is None:
+            event["branches"] = {}
+            self.events.append(event)
+            return self._relax(escape=True)
+        saddle = _snapshot(a)
+        out = {}
+        signs = {"lower": (1.0, -1.0), "+": (1.0,), "-": (-1.0,)}[self.branch]
+        for s in signs:
+            _restore(a, saddle)
+            pos = a.get_positions()
+            pos[:, :2] += s * self.perturbation * mode
+            a.set_positions(pos, apply_constraint=True)
+            r = self._relax(escape=True)
+            out["+" if s > 0 else "-"] = (r, _snapshot(a))
+        pick = min(out, key=lambda k: (not out[k][0].converged, out[k][0].energy_mJ))
+        event["branches"] = {k: {"energy_mJ": v[0].energy_mJ, "converged": v[0].converged} for k, v in out.items()}
+        event["taken"] = pick
+        _restore(a, out[pick][1])
+        a.get_potential_energy()
+        self.events.append(event)
+        return out[pick][0]
+
+    def _snap(self, i, value, rel, release):
+        a = self.p.atoms
+        after = _snapshot(a)
+        v0 = self.prev[0]
+        lo, hi, rel_hi = self._bisect(v0, float(value), lambda r, rl, m: self._snapped(rl, m - v0))
+        # energy release at the top of the bracket: old branch (relaxed at lo, load hi applied) vs new
+        self._trial(lo)
+        old = self._release(hi, None)
+        new = self._trial(hi)[0].energy_mJ if rel_hi is None else rel_hi.energy_mJ
+        self.events.append({"kind": "snap", "increment": i, "bracket": [lo, hi], "critical": 0.5 * (lo + hi),
+                            "energy_release_mJ": float(old - new), "increment_release_mJ": float(release),
+                            "eigenvalues_before_N_per_mm": self.prev_eigs})
+        _restore(a, after)
+        self.p.set_value(value)
+        a.get_potential_energy()
