@@ -24,29 +24,83 @@ lattice-actuation        S2 four lattices at 80 mT; compact 3 x 3 rotation vs fi
 """
 from __future__ import annotations
 
+import numpy as np
+
 from . import beam, lattice
 from .common import Scene
+from .options import Option
 
-_MD = {"md_timestep": 1e-4, "md_damping": 1.0, "md_steps": 20000}
+
+def _md():
+    """The damped-MD options (paper values), used only with --solver md."""
+    return (Option("md_timestep", "float", 1e-4, "ms", "MD time step", lo=0.0, lo_open=True, solver="md"),
+            Option("md_damping", "float", 1.0, "ms", "MD damping time (friction = 1 / damping)", lo=0.0,
+                   lo_open=True, solver="md"),
+            Option("md_steps", "int", 20000, "", "MD steps per increment", lo=1, solver="md"))
+
+
+def _positive(name, default, unit, help, **kw):
+    return Option(name, "float", default, unit, help, lo=0.0, lo_open=True, **kw)
+
+
+def _lc_beam(quick):
+    return _positive("lc_beam_mm", 0.2, "mm", "mesh size on the beam (cases: 1.5 mm)", quick=quick)
+
+
+def _gaps_inside(v):
+    g = np.arange(0.0, v["gap_max_mm"] + 1e-9, v["gap_step_mm"])
+    return ((g > 0.5) & (g < v["gap_max_mm"] - 0.5)).sum() >= 3
+
 
 SCENES: dict[str, Scene] = {s.name: s for s in (
     Scene("beam-stability", "S1 beam with two magnets: folding tests (indent under a wall, release, relax) "
           "from straight and from folded at 1, 10, 100, 1000 MPa; the 100 MPa fold opened by 2 mm",
-          beam.stability, {"moduli": beam.MODULI, "thickness": 10.0, "gap_open_mm": 2.0, "increments": 32,
-                           "open_threshold": True,
-                           **_MD}),
+          beam.stability, (
+              Option("moduli", "floats", beam.MODULI, "MPa", "beam moduli to test", lo=0.0, lo_open=True),
+              _positive("thickness", 10.0, "mm", "depth of beam and cases"),
+              Option("gap_open_mm", "float", 2.0, "mm", "gap by which the fold is opened before release",
+                     lo=0.0, lo_open=True, hi=18.0),
+              Option("increments", "int", 32, "", "indenter increments (0 to 31.5 mm)", lo=1, quick=8),
+              Option("open_threshold", "bool", True, "", "bisect the smallest opening gap that straightens "
+                     "the 100 MPa fold", quick=False),
+              _lc_beam(0.6), *_md())),
     Scene("beam-unfold", "S1 Fig. 3: constrained unfolding at 100 MPa (bodies on x only), energy by term "
           "against the gap, the local energy maximum",
-          beam.unfold, {"E": 100.0, "thickness": 10.0, "gap_max_mm": 20.0, "gap_step_mm": 0.25, **_MD}),
+          beam.unfold, (
+              _positive("E", 100.0, "MPa", "beam modulus"),
+              _positive("thickness", 10.0, "mm", "depth of beam and cases"),
+              _positive("gap_max_mm", 20.0, "mm", "largest gap between the cases"),
+              _positive("gap_step_mm", 0.25, "mm", "gap increment", quick=0.5),
+              _lc_beam(0.4), *_md()),
+          checks=((_gaps_inside, "gap_max_mm / gap_step_mm: need at least 3 gaps between 0.5 mm and "
+                   "gap_max_mm - 0.5 mm to locate the energy maximum"),)),
     Scene("beam-critical-modulus", "S1 critical modulus: bisection with the constrained folding test "
           "(folded at contact, bodies on x only: does it open?)",
-          beam.critical_modulus, {"thickness": 10.0, "lo_MPa": 100.0, "hi_MPa": 1124.0, "tol_MPa": 1.0,
-                                  "contact": "faces", "open_mm": 1.0, **_MD}),
+          beam.critical_modulus, (
+              _positive("thickness", 10.0, "mm", "depth of beam and cases"),
+              _positive("lo_MPa", 100.0, "MPa", "lower end of the bisection bracket"),
+              _positive("hi_MPa", 1124.0, "MPa", "upper end of the bisection bracket"),
+              _positive("tol_MPa", 1.0, "MPa", "bisection tolerance"),
+              Option("contact", "str", "faces", "", "case contact: 'faces' (face to face) or 'nodes' "
+                     "(the paper's boundary-node disks)", choices=("faces", "nodes")),
+              _positive("open_mm", 1.0, "mm", "centre-distance increase that counts as opening"),
+              _lc_beam(0.4), *_md()),
+          checks=((lambda v: v["lo_MPa"] < v["hi_MPa"], "lo_MPa must be below hi_MPa"),)),
     Scene("lattice-actuation", "S2 four lattices under 80 mT at their published angles (initial and final "
           "PNGs); compact 3x3 magnet rotation at 0-100 mT",
-          lattice.actuation, {"lattices": tuple(lattice.LATTICES), "B_max_mT": 80.0, "increments": 4,
-                              "compact_fields": (0, 20, 40, 60, 80, 100), "compact_source": "builder",
-                              "check_dipoles": False, **_MD}),
+          lattice.actuation, (
+              Option("lattices", "strs", tuple(lattice.LATTICES), "", "lattices to actuate",
+                     choices=tuple(lattice.LATTICES)),
+              Option("B_max_mT", "float", 80.0, "mT", "largest field of the ramp", lo=0.0, lo_open=True),
+              Option("increments", "int", 4, "", "field increments of the ramp", lo=1, quick=2),
+              Option("compact_fields", "floats", (0, 20, 40, 60, 80, 100), "mT",
+                     "fields of the compact 3x3 ramp", lo=0.0),
+              Option("compact_source", "str", "builder", "", "compact lattice: 'builder' (gmsh) or "
+                     "'published' (the authors' LAMMPS input)", choices=("builder", "published")),
+              Option("check_dipoles", "bool", False, "", "rerun the compact ramp with dipole-dipole forces"),
+              _positive("mesh_mm", 0.25, "mm", "mesh size of the four lattices", quick=0.75),
+              _positive("compact_mesh_mm", 0.25, "mm", "mesh size of the compact lattice", quick=0.5),
+              *_md())),
 )}
 
-__all__ = ["SCENES", "Scene"]
+__all__ = ["SCENES", "Scene", "Option"]

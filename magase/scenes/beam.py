@@ -26,6 +26,7 @@ from ..calculators import Contact, CylindricalIndenter, Dipoles, HarmonicWall, S
 from ..protocols import GapScan, Indentation, bisect
 from ..structures import beam_with_magnets
 from . import shapes
+from .._progress import bars, note
 from .common import frame, md_settings, save_frames, side_by_side, write_json
 from .solve import make_calc, relax
 
@@ -35,9 +36,10 @@ PAPER = {"outcomes": {"1": "collapses (folded from straight)", "10": "bistable",
          "energy_max_gap_mm": 7.6, "critical_modulus_MPa": (363.0, 364.0)}
 
 
-def beam_model(E, thickness=10.0, quick=False):
+def beam_model(E, thickness=10.0, quick=False, lc_beam=None):
     """The S1 beam (mm, MPa): case edges 1.5 mm and beam edges 0.2 mm as the published mesh (quick: 0.4)."""
-    return beam_with_magnets(E=float(E), thickness=float(thickness), lc=1.5, lc_beam=0.4 if quick else 0.2)
+    lc_beam = (0.4 if quick else 0.2) if lc_beam is None else float(lc_beam)
+    return beam_with_magnets(E=float(E), thickness=float(thickness), lc=1.5, lc_beam=lc_beam)
 
 
 def scaled(model, E):
@@ -90,9 +92,10 @@ def _release(atoms, solver, md):
 
 
 def stability(out, quick, solver, backend, moduli, thickness, gap_open_mm, increments, open_threshold,
-              md_timestep, md_damping, md_steps):
+              lc_beam_mm, md_timestep, md_damping, md_steps):
     md = md_settings(md_timestep, md_damping, md_steps) if solver == "md" else None
-    base = beam_model(MODULI[0], thickness, quick)
+    base = beam_model(MODULI[0], thickness, quick, lc_beam_mm)
+    note(f"meshed the beam: {base.n_atoms} atoms")
     touch = base.info["case_mm"] + 1.5  # centre distance at which the case nodes' disks touch
     hp = base.to_atoms()
     hp.calc = make_calc(base, beam_terms(base, contact=None))
@@ -101,6 +104,7 @@ def stability(out, quick, solver, backend, moduli, thickness, gap_open_mm, incre
     shapes.hairpin(hp, [touch + 0.1] + [touch + g for g in grid] + [touch + gap_open_mm],
                    on_state=lambda at, D: held.__setitem__(round(D - touch, 4), at.positions.copy()))
     hairpin = held[0.1]  # the fold, nodes just short of touching; the beam's shape is E-independent
+    note(f"folded the hairpin ({len(held)} held gaps)")
     rows = {}
     for E in moduli:
         model = scaled(base, E)
@@ -114,6 +118,7 @@ def stability(out, quick, solver, backend, moduli, thickness, gap_open_mm, incre
         row["straight"], row["straight_detail"] = classify(a)
         row["straight_converged"] = r.converged
         frames.append(frame(a))
+        note(f"E = {E:g} MPa: straight beam relaxed -> {row['straight']}")
         # (b) folding test: indent under the wall, release, relax
         a = model.to_atoms()
         terms = beam_terms(model, indent=True)
@@ -123,8 +128,9 @@ def stability(out, quick, solver, backend, moduli, thickness, gap_open_mm, incre
                             solver=solver, fmax=1e-6 if solver == "exact" else 1e-5, steps=3000, md=md,
                             dynamic=solver == "md", maxstep=0.5 if solver == "exact" else None)
         proto.released_calc = make_calc(model, [t for t in terms if t.name not in ("indenter", "wall")], backend)
-        res = proto.run(sub / f"indentation-{solver}-{backend}", progress=False, plot=False)
+        res = proto.run(sub / f"indentation-{solver}-{backend}", progress=bars(), plot=False)
         row["indented"], row["indented_detail"] = classify(a)
+        note(f"E = {E:g} MPa: indented ({increments} increments) and released -> {row['indented']}")
         row["indentation_failures"] = len(res.failures)
         frames.append(frame(a))
         # (c) the folded hairpin released
@@ -134,6 +140,7 @@ def stability(out, quick, solver, backend, moduli, thickness, gap_open_mm, incre
         r = _release(a, solver, md)
         row["folded"], row["folded_detail"] = classify(a)
         frames.append(frame(a))
+        note(f"E = {E:g} MPa: fold released -> {row['folded']}")
         # (d) the fold opened by gap_open_mm beyond contact (cases side by side, held while the
         #     beam relaxes), released
         a = model.to_atoms()
@@ -142,6 +149,7 @@ def stability(out, quick, solver, backend, moduli, thickness, gap_open_mm, incre
         r = _relax(a, solver, md)
         row["opened"], row["opened_detail"] = classify(a)
         frames.append(frame(a))
+        note(f"E = {E:g} MPa: fold opened by {gap_open_mm:g} mm, released -> {row['opened']}")
         row["bistable"] = row["straight"] == "straight" and row["folded"] == "folded"
         row["outcome"] = ("collapses" if row["straight"] == "folded" else "bistable" if row["bistable"]
                           else "always straight" if row["folded"] == "straight" else "other")
@@ -169,9 +177,12 @@ def _open_threshold(model, held, backend, out):
         a.set_positions(held[round(g, 4)], apply_constraint=False)
         r = _relax(a, "exact", None)
         state, info = classify(a)
+        note(f"open threshold: gap {g:g} mm -> {state}")
         return state == "straight", {"state": state, "converged": r.converged}
 
-    res = bisect(straightens, 2.0, 18.0, 0.26, out=out, parameter="gap_mm", key={"backend": backend})
+    res = bisect(straightens, 2.0, 18.0, 0.26, out=out, parameter="gap_mm",
+                 key={"backend": backend, "lc_beam_mm": model.info["lc_beam_mm"],
+                      "thickness_mm": model.info["thickness_mm"]})
     return {"bracket_mm": list(res["critical"]), "note": "cases side by side (-/+90 deg) at contact + gap, "
             "beam relaxed with them held, then everything released (exact Newton)"}
 
@@ -183,17 +194,21 @@ def _contact_hairpin(model, backend="numba"):
     return shapes.hairpin(a, [model.info["case_mm"]])
 
 
-def unfold(out, quick, solver, backend, E, thickness, gap_max_mm, gap_step_mm, md_timestep, md_damping, md_steps):
+def unfold(out, quick, solver, backend, E, thickness, gap_max_mm, gap_step_mm, lc_beam_mm, md_timestep, md_damping,
+           md_steps):
     md = md_settings(md_timestep, md_damping, md_steps) if solver == "md" else None
-    model = beam_model(E, thickness, quick)
+    model = beam_model(E, thickness, quick, lc_beam_mm)
+    note(f"meshed the beam: {model.n_atoms} atoms")
     pos = _contact_hairpin(model)
+    note("folded the hairpin to contact")
     a = model.to_atoms()
     a.calc = make_calc(model, beam_terms(model, contact="faces"), backend)
     a.set_positions(pos, apply_constraint=False)
     gaps = np.round(np.arange(0.0, gap_max_mm + 1e-9, gap_step_mm), 6)
     scan = GapScan(a, ("left", "right"), gaps, solver=solver, fmax=1e-6 if solver == "exact" else 1e-5,
                    steps=3000, md=md, dynamic=solver == "md")  # MD: the gap moves during each increment
-    res = scan.run(out / f"scan-{solver}-{backend}", progress=False)
+    note(f"scanning {len(gaps)} gaps, 0 to {gaps[-1]:g} mm")
+    res = scan.run(out / f"scan-{solver}-{backend}", progress=bars())
     g = res.column("gap_mm")
     e = res.column("energy_mJ")
     i = int(np.argmax(np.where((g > 0.5) & (g < gap_max_mm - 0.5), e, -np.inf)))
@@ -233,9 +248,10 @@ def _fig3(path, g, el, mag, tot, gmax, E, h):
 
 
 def critical_modulus(out, quick, solver, backend, thickness, lo_MPa, hi_MPa, tol_MPa, contact, open_mm,
-                     md_timestep, md_damping, md_steps):
+                     lc_beam_mm, md_timestep, md_damping, md_steps):
     md = md_settings(md_timestep, md_damping, md_steps) if solver == "md" else None
-    base = beam_model(100.0, thickness, quick)
+    base = beam_model(100.0, thickness, quick, lc_beam_mm)
+    note(f"meshed the beam: {base.n_atoms} atoms")
     start = base.info["case_mm"] + (1.5 if contact == "nodes" else 0.0)  # centre distance at contact
     a0 = base.to_atoms()
     a0.calc = make_calc(base, beam_terms(base, contact=None))
@@ -256,10 +272,12 @@ def critical_modulus(out, quick, solver, backend, thickness, lo_MPa, hi_MPa, tol
         else:
             r = relax(a, solver, fmax=1e-5, steps=3000, md=md)
         d = shapes.centre_distance(a)
+        note(f"trial E = {E:.6g} MPa: {'opens' if d > start + open_mm else 'stays folded'}")
         return d > start + open_mm, {"centre_distance_mm": d, "converged": r.converged, "steps": r.steps}
 
     # one folder per variant: finished trials are read back (resume), never across variants
-    tag = f"bisect-{solver}-{backend}-{contact}-h{thickness:g}-open{open_mm:g}{'-quick' if quick else ''}"
+    tag = (f"bisect-{solver}-{backend}-{contact}-h{thickness:g}-open{open_mm:g}"
+           f"{'' if lc_beam_mm == 0.2 else f'-lc{lc_beam_mm:g}'}")
     res = bisect(opens, lo_MPa, hi_MPa, tol_MPa, out=out / tag, parameter="E_MPa", key=tag)
     return {"paper": {"critical_modulus_MPa": PAPER["critical_modulus_MPa"]},
             "parameters": {"thickness_mm": thickness, "contact": contact, "contact_centre_distance_mm": start,

@@ -3,36 +3,98 @@ from __future__ import annotations
 
 import json
 import time
+from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
+from ..errors import ParameterError
 from ..protocols import MDSettings
 from ..protocols.base import _jsonable
 
 
 @dataclass
 class Scene:
-    """A named scene; ``run(out_dir, quick=False, solver=None, backend="numba", **options) -> dict``."""
+    """A named scene; ``run(out_dir, quick=False, solver=None, backend="numba", **options) -> dict``.
+
+    ``params``: the scene's :class:`Option` declarations (help, validation and results.json);
+    ``checks``: ``(function(values) -> bool, message)`` pairs relating options to each other;
+    ``options``: the defaults by name.
+    """
     name: str
     description: str
     func: object
-    options: dict
+    params: tuple
+    default_solver: str = "exact"
+    checks: tuple = ()
 
-    def run(self, out_dir, quick=False, solver=None, backend="numba", **options):
+    @property
+    def options(self):
+        return {o.name: o.default for o in self.params}
+
+    def option(self, name):
+        return next((o for o in self.params if o.name == name), None)
+
+    def values(self, quick=False, solver=None, backend="numba", **options):
+        """The checked option values (defaults, quick defaults, then ``options``); raises ParameterError."""
+        from ..protocols import BACKENDS, SOLVERS
+        solver = solver or self.default_solver
+        if solver not in SOLVERS:
+            raise ParameterError(f"{self.name}: solver: expected one of {', '.join(SOLVERS)}, got {solver!r}")
+        if backend not in BACKENDS:
+            raise ParameterError(f"{self.name}: backend: expected one of {', '.join(BACKENDS)}, got {backend!r}")
         unknown = sorted(set(options) - set(self.options))
         if unknown:
-            raise ValueError(f"{self.name}: unknown option(s) {unknown}; options: {sorted(self.options)}")
+            raise ParameterError(f"{self.name}: unknown option(s) {', '.join(unknown)}; its options: "
+                                 f"{', '.join(self.options)} (magase run {self.name} --help)")
+        vals = {o.name: o.quick if quick and o.quick is not None else o.default for o in self.params}
+        for k, v in options.items():
+            o = self.option(k)
+            if o.solver and solver != o.solver:
+                raise ParameterError(f"{self.name}: {o.label()} applies only with solver {o.solver!r} "
+                                     f"(this run uses {solver!r})")
+            vals[k] = o.check(v, self.name)
+        for ok, msg in self.checks:
+            if not ok(vals):
+                raise ParameterError(f"{self.name}: {msg}")
+        return vals
+
+    def run(self, out_dir, quick=False, solver=None, backend="numba", **options):
+        vals = self.values(quick, solver, backend, **options)
+        solver = solver or self.default_solver
         out = Path(out_dir)
-        out.mkdir(parents=True, exist_ok=True)
-        t0 = time.perf_counter()
-        res = self.func(out, quick=quick, solver=solver or "exact", backend=backend,
-                        **{**self.options, **options})
-        res = {"scene": self.name, "quick": bool(quick), "solver": solver or "exact", "backend": backend,
-               **res, "wall_time_s": time.perf_counter() - t0}
-        write_json(out / "results.json", res)
+        with folder(out):
+            t0 = time.perf_counter()
+            res = self.func(out, quick=quick, solver=solver, backend=backend, **vals)
+            record = {o.name: {"value": vals[o.name], "unit": o.unit} for o in self.params
+                      if not o.solver or o.solver == solver}
+            res = {"scene": self.name, "quick": bool(quick), "solver": solver, "backend": backend,
+                   "options": record, **res, "wall_time_s": time.perf_counter() - t0}
+            write_json(out / "results.json", res)
         return res
+
+
+@contextmanager
+def folder(out):
+    """Create ``out`` (and parents); if the body fails, remove the folders it created that are empty."""
+    out = Path(out)
+    created, p = [], out.absolute()
+    while not p.exists():
+        created.append(p)
+        p = p.parent
+    before = set() if created else {q for q in out.rglob("*") if q.is_dir()}
+    out.mkdir(parents=True, exist_ok=True)
+    try:
+        yield out
+    except BaseException:
+        new = [q for q in out.rglob("*") if q.is_dir() and q not in before] if out.is_dir() else []
+        for d in sorted(new, key=lambda q: len(q.parts), reverse=True) + created:  # innermost first
+            try:
+                d.rmdir()  # only if empty
+            except OSError:
+                pass
+        raise
 
 
 def write_json(path, data):

@@ -20,6 +20,7 @@ from .. import analysis
 from ..calculators import Dipoles, ExternalField, Springs, UniformField
 from ..protocols import FieldRamp
 from ..structures import compact_square_lattice, square_lattice, triangular_lattice
+from .._progress import bars, note
 from .common import frame, md_settings, side_by_side
 from .solve import make_calc
 
@@ -54,7 +55,7 @@ def _ramp(model, B, angle, out, solver, backend, md, dipoles=False):
     ramp = FieldRamp(a, B, angle_deg=angle, solver=solver, fmax=1e-6 if solver == "exact" else 1e-5,
                      steps=500, md=md, dynamic=solver == "md",
                      maxstep=RAMP_MAXSTEP if solver == "exact" else None)
-    res = ramp.run(out, progress=False, plot=False)
+    res = ramp.run(out, progress=bars(), plot=False)
     return a, start, res
 
 
@@ -76,9 +77,9 @@ def _rotations(row, atoms, cls):
 
 
 def actuation(out, quick, solver, backend, lattices, B_max_mT, increments, compact_fields, compact_source,
-              check_dipoles, md_timestep, md_damping, md_steps):
+              check_dipoles, mesh_mm, compact_mesh_mm, md_timestep, md_damping, md_steps):
     md = md_settings(md_timestep, md_damping, md_steps) if solver == "md" else None
-    lc = 0.5 if quick else 0.25
+    lc = mesh_mm
     shapes_out = {}
     for name in lattices:
         build, angle = LATTICES[name]
@@ -97,10 +98,13 @@ def actuation(out, quick, solver, backend, lattices, B_max_mT, increments, compa
                             "lattice_turn_deg": turn, "net_moment_Am2": model.dipole.sum(0)[:2].tolist(),
                             "rotation_rel_mean_deg": float(rot.mean()), "rotation_rel_max_deg": float(rot.max()),
                             "failures": res.failures}
-    compact = _compact(out, lc, solver, backend, md, compact_fields, compact_source, check_dipoles)
+        note(f"{name}: {model.n_atoms} atoms, {B_max_mT:g} mT at {angle:g} deg, whole-lattice turn "
+             f"{turn:.1f} deg, magnets turn {float(rot.mean()):.1f} deg relative to it")
+    compact = _compact(out, compact_mesh_mm, solver, backend, md, compact_fields, compact_source, check_dipoles)
     return {"paper": {"compact_rotation_deg": PAPER_ROTATION},
             "parameters": {"E_MPa": 3.0, "thickness_mm": 1.5, "moment_Am2": 5.67e-3, "B_max_mT": B_max_mT,
-                           "increments": increments, "mesh_mm": lc, "terms": "springs + uniform field"},
+                           "increments": increments, "mesh_mm": lc,
+                           "compact_mesh_mm": compact_mesh_mm, "terms": "springs + uniform field"},
             "lattices": shapes_out, "compact": compact}
 
 
@@ -116,6 +120,8 @@ def _compact(out, lc, solver, backend, md, fields, source, check_dipoles):
     rows = [{"B_mT": b, **_rotations(r, a, cls)} for b, r in zip(B, res.rows)]
     side_by_side(out / "compact.png", [start, frame(a)], ["initial", f"{B[-1]:g} mT at 90 deg"], model,
                  suptitle="square-achiral-compact-3x3")
+    note(f"compact 3x3 ({source}): inner magnets turn " + ", ".join(
+        f"{r['inner_deg']:.2f}" for r in rows) + f" deg at {', '.join(f'{b:g}' for b in B)} mT")
     result = {"source": source, "atoms": model.n_atoms, "field_angle_deg": 90.0, "rotations": rows,
               "wall_time_s": res.wall_s, "failures": res.failures}
     if check_dipoles:
