@@ -8,13 +8,15 @@ construction; every error names the offending node, edge, triangle or file.
 """
 from __future__ import annotations
 
+import contextlib
+import io
 import os
 from dataclasses import dataclass, field
 
 import numpy as np
 
 from . import units
-from .errors import MeshError, MissingGroupError
+from .errors import MeshError, MissingGroupError, ParameterError
 
 
 @dataclass
@@ -62,14 +64,24 @@ class Mesh:
         import meshio
 
         path = os.fspath(path)
+        try:
+            scale = units.factor(length_unit, "length")
+        except ParameterError as exc:
+            raise ParameterError(f"{path}: length_unit: {exc}") from None
         if not os.path.exists(path):
             raise MeshError(f"{path}: no such mesh file")
+        if os.path.isdir(path):
+            raise MeshError(f"{path}: is a folder, not a mesh file")
+        if os.path.getsize(path) == 0:
+            raise MeshError(f"{path}: the file is empty; expected a gmsh .msh mesh")
         fmt = "gmsh" if path.lower().endswith(".msh") else None
-        try:
-            m = meshio.read(path, file_format=fmt)
+        said = io.StringIO()
+        try:  # meshio prints its complaints to the console: keep them for the message instead
+            with contextlib.redirect_stdout(said), contextlib.redirect_stderr(said):
+                m = meshio.read(path, file_format=fmt)
         except (Exception, SystemExit) as exc:  # meshio raises many types (even SystemExit); name the file
-            raise MeshError(f"{path}: unreadable mesh ({type(exc).__name__}: {exc})") from exc
-        scale = units.factor(length_unit)
+            why = " ".join(said.getvalue().split()) or f"{type(exc).__name__}: {exc}"
+            raise MeshError(f"{path}: unreadable mesh ({why})") from None
         points = _planar(np.asarray(m.points, float), path) * scale
         phys = m.cell_data.get("gmsh:physical")
         geom = m.cell_data.get("gmsh:geometrical")
@@ -110,7 +122,7 @@ class Mesh:
         """Read the current in-memory gmsh model (initialized and meshed in 2D)."""
         import gmsh
 
-        scale = units.factor(length_unit)
+        scale = units.factor(length_unit, "length")
         tags, coords, _ = gmsh.model.mesh.getNodes(dim=2, tag=-1, includeBoundary=True,
                                                    returnParametricCoord=False)
         if len(tags) == 0:

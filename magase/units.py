@@ -85,14 +85,35 @@ _UNITS = {
 }
 
 
-def factor(unit: str) -> float:
-    """Factor that turns a value in ``unit`` into internal units."""
-    try:
-        return _UNITS[unit]
-    except KeyError:
-        raise ValueError(
-            f"unknown unit {unit!r}; expected one of {sorted(_UNITS)}"
-        ) from None
+#: the units of each kind of quantity (for messages that list only what fits)
+QUANTITIES = {
+    "length": ("mm", "cm", "m", "um"),
+    "mass": ("g", "kg"),
+    "time": ("ms", "s", "us"),
+    "force": ("N", "dyn"),
+    "energy": ("mJ", "J", "erg"),
+    "stress": ("MPa", "Pa", "kPa", "GPa", "Ba"),
+    "field": ("mT", "T", "G"),
+    "moment": ("A m^2", "A*m^2", "Am2", "erg/G", "emu"),
+    "density": ("g/cm^3", "g/mm^3", "kg/m^3"),
+    "stiffness": ("N/mm", "dyn/cm", "N/m"),
+    "magnetization": ("A/m",),
+}
+
+
+def factor(unit: str, quantity: str | None = None) -> float:
+    """Factor that turns a value in ``unit`` into internal units.
+
+    quantity: "length", "field", ... (keys of :data:`QUANTITIES`): ``unit`` must be one of
+    that quantity's units. Raises :class:`magase.errors.ParameterError` (a ValueError) naming
+    the accepted units.
+    """
+    from .errors import ParameterError
+    allowed = QUANTITIES[quantity] if quantity is not None else tuple(_UNITS)
+    if unit not in allowed or unit not in _UNITS:
+        what = f"{quantity} unit" if quantity else "unit"
+        raise ParameterError(f"unknown {what} {unit!r}; expected one of {', '.join(allowed)}")
+    return _UNITS[unit]
 
 
 def to_internal(value, unit: str):

@@ -102,34 +102,76 @@ def sphere_density(diameter, mass):
     return np.where(d > 0, m / np.where(d > 0, vol, 1.0), m)
 
 
+def _read_lines(path, what="LAMMPS data file"):
+    """The text lines of ``path``; a missing, unreadable or binary file is a LammpsDataError naming it."""
+    try:
+        with open(path, encoding="utf-8") as fh:
+            text = fh.read()
+    except FileNotFoundError:
+        raise LammpsDataError(f"{path}: no such {what}") from None
+    except IsADirectoryError:
+        raise LammpsDataError(f"{path}: is a folder, not a {what}") from None
+    except UnicodeDecodeError as exc:
+        line = exc.object[:exc.start].count(b"\n") + 1
+        raise LammpsDataError(f"{path}: line {line}: not a text file (undecodable byte 0x{exc.object[exc.start]:02x}); "
+                              f"expected a {what}") from None
+    except OSError as exc:
+        raise LammpsDataError(f"{path}: cannot read the {what} ({exc.strerror or exc})") from None
+    if "\x00" in text:
+        line = text[:text.index("\x00")].count("\n") + 1
+        raise LammpsDataError(f"{path}: line {line}: not a text file (a NUL byte); expected a {what}")
+    return text.splitlines()
+
+
 def _split_sections(path):
-    """Header lines and {section name: list of data lines} (comments stripped)."""
+    """Title, header [(line number, text)] and {section name: [(line number, text)]} (comments stripped)."""
+    lines = _read_lines(path)
+    if not lines:
+        raise LammpsDataError(f"{path}: the file is empty; expected a LAMMPS data file")
     header, sections, current = [], {}, None
-    with open(path) as fh:
-        title = fh.readline().strip()
-        for raw in fh:
-            line = raw.split("#", 1)[0].strip()
-            if not line:
-                continue
-            name = next((s for s in _SECTIONS if line == s), None)
-            if name is not None:
-                current = sections.setdefault(name, [])
-            elif current is None:
-                header.append(line)
-            else:
-                current.append(line)
+    title = lines[0].strip()
+    for no, raw in enumerate(lines[1:], start=2):
+        line = raw.split("#", 1)[0].strip()
+        if not line:
+            continue
+        name = next((s for s in _SECTIONS if line == s), None)
+        if name is not None:
+            current = sections.setdefault(name, [])
+        elif current is None:
+            header.append((no, line))
+        else:
+            current.append((no, line))
     return title, header, sections
 
 
+_COLUMNS = {"Atoms": "id type x y z q mux muy muz molecule diameter density", "Velocities": "id vx vy vz",
+            "Bond Coeffs": "type K r0", "Bonds": "id type atom1 atom2"}
+
+
 def _table(lines, ncol, what, path):
-    try:
-        arr = np.array([ln.split()[:ncol] for ln in lines], dtype=float)
-    except ValueError as exc:
-        raise LammpsDataError(f"{path}: {what} section: expected {ncol} numeric columns ({exc})") from None
-    if arr.ndim != 2 or arr.shape[1] != ncol:
-        raise LammpsDataError(f"{path}: {what} section: expected {ncol} columns, got rows of "
-                              f"{sorted({len(ln.split()) for ln in lines})}")
+    """(rows, ncol) floats from [(line number, text)]; a short or non-numeric row names its line."""
+    arr = np.empty((len(lines), ncol))
+    cols = _COLUMNS.get(what, f"{ncol} numbers")
+    for r, (no, text) in enumerate(lines):
+        tok = text.split()
+        if len(tok) < ncol:
+            raise LammpsDataError(f"{path}: line {no}: {what} line has {len(tok)} columns, expected {ncol} "
+                                  f"({cols}): {text[:80]!r}")
+        try:
+            arr[r] = [float(t) for t in tok[:ncol]]
+        except ValueError:
+            bad = next(t for t in tok[:ncol] if not _is_number(t))
+            raise LammpsDataError(f"{path}: line {no}: {what} line has a non-numeric value {bad!r} "
+                                  f"({cols}): {text[:80]!r}") from None
     return arr
+
+
+def _is_number(t):
+    try:
+        float(t)
+        return True
+    except ValueError:
+        return False
 
 
 def parse_lammps_data(path) -> LammpsData:
@@ -137,20 +179,22 @@ def parse_lammps_data(path) -> LammpsData:
     path = Path(path)
     title, header, sec = _split_sections(path)
     counts, box = {}, np.array([[-1.0, 1.0]] * 3)
-    for line in header:
+    for no, line in header:
         tok = line.split()
-        if len(tok) >= 4 and tok[2] + tok[3] in ("xloxhi", "yloyhi", "zlozhi"):
-            box["xyz".index(tok[2][0])] = float(tok[0]), float(tok[1])
-        elif len(tok) >= 2:
-            counts[" ".join(tok[1:])] = int(tok[0])
+        try:
+            if len(tok) >= 4 and tok[2] + tok[3] in ("xloxhi", "yloyhi", "zlozhi"):
+                box["xyz".index(tok[2][0])] = float(tok[0]), float(tok[1])
+            elif len(tok) >= 2:
+                counts[" ".join(tok[1:])] = int(tok[0])
+            else:
+                raise ValueError(line)
+        except ValueError:
+            raise LammpsDataError(f"{path}: line {no}: header line {line[:80]!r} is not 'COUNT atoms', "
+                                  "'COUNT bond types', 'LO HI xlo xhi' ...") from None
     n, nb = counts.get("atoms", 0), counts.get("bonds", 0)
     if "Atoms" not in sec or len(sec["Atoms"]) != n:
         raise LammpsDataError(f"{path}: header says {n} atoms, Atoms section has "
                               f"{len(sec.get('Atoms', []))} lines")
-    ncol = len(sec["Atoms"][0].split())
-    if ncol < 12:
-        raise LammpsDataError(f"{path}: Atoms lines have {ncol} columns; expected 12 "
-                              "(id type x y z q mux muy muz molecule diameter density)")
     a = _table(sec["Atoms"], 12, "Atoms", path)
     ids = a[:, 0].astype(np.int64)
     order = np.argsort(ids, kind="stable")  # keep IDs ascending: rows = atoms in ID order
@@ -160,7 +204,10 @@ def parse_lammps_data(path) -> LammpsData:
     if "Velocities" in sec:
         v = _table(sec["Velocities"], 4, "Velocities", path)
         vel = np.zeros((n, 3))
-        vel[[row_of[int(i)] for i in v[:, 0]]] = v[:, 1:4]
+        try:
+            vel[[row_of[int(i)] for i in v[:, 0]]] = v[:, 1:4]
+        except KeyError as exc:
+            raise LammpsDataError(f"{path}: Velocities section refers to unknown atom ID {exc}") from None
     coeff = {}
     if nb:
         c = _table(sec.get("Bond Coeffs", []), 3, "Bond Coeffs", path)
@@ -222,13 +269,22 @@ def read_rigid_ids(path, ids=None) -> np.ndarray:
     ``id value`` lines. With ``ids`` (the data file's atom IDs) the result is
     in that order and every atom must be listed.
     """
-    with open(path) as fh:
-        rows = [ln.split("#", 1)[0].split() for ln in fh]
-    rows = [r for r in rows if r]
-    if not rows or len(rows[0]) != 1:
-        raise LammpsDataError(f"{path}: expected a count on the first line, got {rows[:1]}")
-    count = int(rows[0][0])
-    body = {int(r[0]): int(round(float(r[1]))) for r in rows[1:count + 1]}
+    rows = [(no, ln.split("#", 1)[0].split()) for no, ln in enumerate(_read_lines(path, "rigid-ID file"), 1)]
+    rows = [(no, r) for no, r in rows if r]
+    if not rows or len(rows[0][1]) != 1 or not rows[0][1][0].isdigit():
+        got = " ".join(rows[0][1]) if rows else "an empty file"
+        raise LammpsDataError(f"{path}: line {rows[0][0] if rows else 1}: expected the atom count alone on the "
+                              f"first line of a rigid-ID file, got {got!r}")
+    count = int(rows[0][1][0])
+    body = {}
+    for no, r in rows[1:count + 1]:
+        try:
+            if len(r) < 2:
+                raise ValueError
+            body[int(r[0])] = int(round(float(r[1])))
+        except ValueError:
+            raise LammpsDataError(f"{path}: line {no}: expected 'atom-ID body' (two numbers), got "
+                                  f"{' '.join(r)[:80]!r}") from None
     if len(body) != count:
         raise LammpsDataError(f"{path}: count line says {count} atoms, found {len(body)}")
     if ids is None:

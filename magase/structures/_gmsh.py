@@ -15,7 +15,7 @@ import os
 
 import numpy as np
 
-from ..errors import GeometryError
+from ..errors import GeometryError, ParameterError
 
 _counter = itertools.count()
 
@@ -38,15 +38,33 @@ DETERMINISTIC = {
 
 
 # --------------------------------------------------------------- checks
+#: parameters that are not geometry (a bad value is a ParameterError, not a GeometryError), with units
+MATERIAL_UNITS = {"E": "MPa", "thickness": "mm", "density": "g/mm^3", "rigid_density": "g/mm^3",
+                  "magnet_density": "g/mm^3", "moment": "A m^2", "magnetization": "A/m",
+                  "magnet_volume": "mm^3", "Br": "T"}
+#: geometry parameters without a length unit
+RATIOS = ("w_over_L", "a_over_b")
+
+
+def unit_of(name):
+    """The unit of a builder parameter ("" for ratios; lengths are mm)."""
+    return MATERIAL_UNITS.get(name, "" if name in RATIOS else "mm")
+
+
 def check_positive(**kw):
-    """Each keyword value must be a finite number > 0 (names its unit in the message)."""
+    """Each keyword value must be a finite number > 0; the error names the parameter and its unit.
+
+    Material parameters (E, densities, moments, thickness) raise ParameterError, geometry GeometryError.
+    """
     for name, v in kw.items():
         try:
-            ok = math.isfinite(float(v)) and float(v) > 0
+            ok = not isinstance(v, bool) and math.isfinite(float(v)) and float(v) > 0
         except (TypeError, ValueError):
             ok = False
         if not ok:
-            raise GeometryError(f"{name}: expected a finite number > 0, got {v!r}")
+            unit = unit_of(name)
+            cls = ParameterError if name in MATERIAL_UNITS else GeometryError
+            raise cls(f"{name}{f' ({unit})' if unit else ''}: expected a finite number > 0, got {v!r}")
 
 
 def check_count(**kw):
@@ -63,7 +81,12 @@ def require(cond, msg):
 def unit_vector(d, name):
     """A direction as a normalized 3-vector (2-vectors get z = 0; angles in degrees are in-plane)."""
     if np.ndim(d) == 0:
-        a = math.radians(float(d))
+        try:
+            a = math.radians(float(d))
+        except (TypeError, ValueError):
+            a = math.nan
+        if not math.isfinite(a):
+            raise GeometryError(f"{name}: expected a finite angle (deg) or a nonzero 2- or 3-vector, got {d!r}")
         return (math.cos(a), math.sin(a), 0.0)
     v = np.asarray(d, float).reshape(-1)
     if v.shape == (2,):
