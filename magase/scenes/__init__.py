@@ -63,7 +63,7 @@ SCENES: dict[str, Scene] = {s.name: s for s in (
               Option("increments", "int", 32, "", "indenter increments (0 to 31.5 mm)", lo=1, quick=8),
               Option("open_threshold", "bool", True, "", "bisect the smallest opening gap that straightens "
                      "the 100 MPa fold", quick=False),
-              _lc_beam(0.6), *_md())),
+              _lc_beam(0.8), *_md())),
     Scene("beam-unfold", "S1 Fig. 3: constrained unfolding at 100 MPa (bodies on x only), energy by term "
           "against the gap, the local energy maximum",
           beam.unfold, (
