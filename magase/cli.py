@@ -165,7 +165,8 @@ def _stability_summary(r):
     for E, row in r["outcomes"].items():
         lines.append(f"  E = {E:>5s} MPa: {row['outcome']:16s} (straight -> {row['straight']}, indented -> "
                      f"{row['indented']}, fold -> {row['folded']}, opened -> {row['opened']})")
-    lines.append("  paper: " + "; ".join(f"{k} MPa {v}" for k, v in r["paper"].items()))
+    lines.append("  paper: " + "; ".join(f"{k} MPa {v}" if k.isdigit() else f"{k.replace('_', ' ')}: {v}"
+                                       for k, v in r["paper"].items()))
     if r.get("open_threshold_100MPa"):
         lines.append(f"  100 MPa fold straightens when opened by {r['open_threshold_100MPa']['bracket_mm']} mm")
     return lines

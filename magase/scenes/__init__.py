@@ -1,7 +1,9 @@
 """The paper's validation scenes as runnable objects (SCENES.md): ``SCENES[name].run(out_dir, ...)``.
 
-Each :class:`Scene` has ``.name``, ``.description``, ``.options`` (defaults)
-and ``.run(out_dir, quick=False, solver=None, backend="numba", **options)``,
+Each :class:`Scene` has ``.name``, ``.description``, ``.params`` (its
+:class:`~.options.Option` declarations: type, unit, default, quick default,
+range; the one source of ``magase run SCENE --help``, of the checks and of the
+``options`` record in results.json), ``.options`` (the defaults) and ``.run(out_dir, quick=False, solver=None, backend="numba", **options)``,
 which writes ``results.json`` (and the protocol folders, trajectories and
 PNGs) into ``out_dir`` and returns the results dict.
 
