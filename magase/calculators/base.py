@@ -191,6 +191,10 @@ class Term:
     def state_key(self):
         return key_of(self.parameters())
 
+    def describe(self) -> str:
+        """One line saying what the term is, with its main parameters and units (for results.json)."""
+        return self.name
+
     #: "atoms", "magnets" or None (module docstring)
     hessian_kind = None
 

@@ -356,6 +356,12 @@ class Contact(Term):
                 "idx": getattr(self, "idx", None), "rad": getattr(self, "rad", None),
                 "setid": getattr(self, "setid", None), "mass": getattr(self, "mass", None)}
 
+    def describe(self):
+        k = self._k_all if self._pairs is None else {f"{a}-{b}": v for (a, b), v in self._pairs.items()}
+        sets = sorted(self.groups) if self.groups is not None else ["boundary"]
+        k = f"{k:g} N/mm" if not isinstance(k, dict) else f"{k} N/mm"
+        return f"{self.name} ({k}, sets {sets}{', dissipative' if self.dissipative else ''})"
+
     def __repr__(self):
         k = self._k_all if self._pairs is None else self._pairs
         return f"Contact(stiffness={k!r}, groups={self.groups!r}, dissipative={self.dissipative})"

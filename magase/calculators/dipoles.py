@@ -109,6 +109,9 @@ class Dipoles(Term):
 
     hessian_kind = "magnets"
 
+    def describe(self):
+        return self.name if self.cutoff is None else f"{self.name} (cutoff {self.cutoff:g} mm)"
+
     def stiffness(self, state):
         """Per magnet: sum over the others of 12 mu0/4pi |m_i| |m_j| / r^5 x 2 (the curvature of a
         dipole pair's energy along r is at most 12 mu0/4pi m^2 / r^5; doubled for the torque coupling)."""

@@ -105,6 +105,9 @@ class CylindricalIndenter(PlacedTerm):
 
     hessian_kind = "atoms"
 
+    def describe(self):
+        return f"{self.name} (indenter R {self.radius:g} mm, K {self.stiffness:g} N/mm^2)"
+
     def hessian(self, state, gauss_newton=False):
         d = state.positions[self.idx] - self._place()
         r = np.hypot(d[:, 0], d[:, 1])

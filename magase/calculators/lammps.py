@@ -400,6 +400,8 @@ class LammpsCalculator(MagnetoMechanical):
     ``lammps_setups`` (neighbour-list builds so far).
     """
 
+    backend = "lammps"
+
     def __init__(self, model, terms=("springs", "dipoles"), field=None, dipole_cutoff=None,
                  extra_terms=(), workdir=None, **kwargs):
         super().__init__(model, terms=terms, field=field, dipole_cutoff=dipole_cutoff,

@@ -52,6 +52,8 @@ class MagnetoMechanical(Calculator):
 
     implemented_properties = ["energy", "free_energy", "forces"]
     nolabel = True
+    #: which engine evaluates the terms (results.json, fingerprints)
+    backend = "numba"
 
     def __init__(self, model, terms=("springs", "dipoles"), field=None, dipole_cutoff=None,
                  extra_terms=(), **kwargs):

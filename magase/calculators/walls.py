@@ -221,6 +221,9 @@ class FlatWall(PlacedTerm):
 
     hessian_kind = "atoms"
 
+    def describe(self):
+        return f"{self.name} ({type(self).__name__}, strength {self.strength:g}, cutoff {self.cutoff:g} mm)"
+
     def _d2U(self, s):
         """d2U/ds2 (N/mm) at signed distances s from the wall."""
         raise NotImplementedError

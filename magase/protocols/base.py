@@ -102,10 +102,7 @@ def backend_name(calc):
             if n not in names:
                 names.append(n)
         return "+".join(names)
-    if type(calc).__name__ == "LammpsCalculator":
-        return "lammps"
-    from ..calculators.magneto import MagnetoMechanical
-    return "numba" if isinstance(calc, MagnetoMechanical) else type(calc).__name__
+    return getattr(calc, "backend", type(calc).__name__)
 
 
 def calculator_fingerprint(calc):

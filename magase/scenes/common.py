@@ -75,28 +75,10 @@ class Scene:
         return res
 
 
-def describe_term(t):
-    """One line saying what a term is, read from the term itself (a LAMMPS wrapper: its inner term)."""
-    t = getattr(t, "term", t)
-    name = getattr(t, "name", type(t).__name__)
-    kind = type(t).__name__
-    if kind == "Dipoles":
-        return name if t.cutoff is None else f"{name} (cutoff {t.cutoff:g} mm)"
-    if kind == "Contact":
-        k = t._k_all if t._pairs is None else {f"{a}-{b}": v for (a, b), v in t._pairs.items()}
-        sets = sorted(t.groups) if t.groups is not None else ["boundary"]
-        k = f"{k:g} N/mm" if not isinstance(k, dict) else f"{k} N/mm"
-        return f"{name} ({k}, sets {sets}{', dissipative' if t.dissipative else ''})"
-    if kind in ("HarmonicWall", "SoftWall"):
-        return f"{name} ({kind}, strength {t.strength:g}, cutoff {t.cutoff:g} mm)"
-    if kind == "CylindricalIndenter":
-        return f"{name} (indenter R {t.radius:g} mm, K {t.stiffness:g} N/mm^2)"
-    return name
-
-
 def describe_terms(terms):
-    """'springs + field + dipoles (cutoff 120 mm) + ...' for the terms actually used."""
-    return " + ".join(describe_term(t) for t in terms)
+    """'springs + field + dipoles (cutoff 120 mm) + ...' for the terms actually used (each term's
+    ``describe()``; give a calculator's ``term_list()`` for a LAMMPS run)."""
+    return " + ".join(t.describe() for t in terms)
 
 
 def common_value(named, key):

@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..solvers.hessian import calculator_terms
 from .. import analysis
 from ..calculators import Dipoles, ExternalField, Springs, UniformField
 from ..protocols import FieldRamp
@@ -93,7 +94,7 @@ def actuation(out, quick, solver, backend, lattices, B_max_mT, increments, compa
                            ["initial", f"{B_max_mT:g} mT at {angle:g} deg",
                             f"same, whole-lattice turn ({turn:.1f} deg) removed"], model, suptitle=name)
         rot = np.abs(analysis.body_rotations(a) - turn)
-        used[name] = {**model.describe(), "terms": describe_terms(a.calc.terms)}
+        used[name] = {**model.describe(), "terms": describe_terms(calculator_terms(a.calc))}
         shapes_out[name] = {"field_angle_deg": angle, "atoms": model.n_atoms, "bonds": int(len(model.bonds)),
                             "magnets": int(len(model.magnets)), "png": png, "wall_time_s": res.wall_s,
                             "lattice_turn_deg": turn, "net_moment_Am2": model.dipole.sum(0)[:2].tolist(),
@@ -129,7 +130,7 @@ def _compact(out, lc, solver, backend, md, fields, source, check_dipoles):
         f"{r['inner_deg']:.2f}" for r in rows) + f" deg at {', '.join(f'{b:g}' for b in B)} mT")
     result = {"source": source, "atoms": model.n_atoms, "field_angle_deg": 90.0, "rotations": rows,
               "wall_time_s": res.wall_s, "failures": res.failures,
-              "model": {**model.describe(), "terms": describe_terms(a.calc.terms)}}
+              "model": {**model.describe(), "terms": describe_terms(calculator_terms(a.calc))}}
     if check_dipoles:
         ad, _, resd = _ramp(model, B, 90.0, out / f"compact-{source}-dipoles-{solver}-{backend}", solver, backend, md,
                             dipoles=True)
@@ -140,5 +141,5 @@ def _compact(out, lc, solver, backend, md, fields, source, check_dipoles):
                             "change_inner_deg": rd["inner_deg"] - r["inner_deg"],
                             "change_mean_deg": rd["mean_deg"] - r["mean_deg"]})
         result["dipole_check"] = with_dd
-        result["dipole_check_terms"] = describe_terms(ad.calc.terms)
+        result["dipole_check_terms"] = describe_terms(calculator_terms(ad.calc))
     return result

@@ -37,6 +37,12 @@ class SumCalc(Calculator):
         super().__init__()
         self.calcs = calcs
         self.model = calcs[0].model
+        names = []
+        for c in calcs:
+            b = getattr(c, "backend", type(c).__name__)
+            if b not in names:
+                names.append(b)
+        self.backend = "+".join(names)  # e.g. "lammps+numba"
 
     @property
     def terms(self):

@@ -1,0 +1,67 @@
+"""Pull the S4 chain by its upper pin in small increments with the exact solver (issue 15's test).
+
+The lower pin is held (FixRigid dof "fixed"), the upper pin's atoms are held by a Grip that the
+loop moves along the chain; springs + all-pairs dipoles + conservative contact. The first
+relaxation settles the pre-stretched elastomer around the magnets. Each increment prints its
+status, Newton steps, wall time, the pin's reaction and the lowest eigenvalues.
+
+    python benchmarks/bench_chain_pull.py [--cells 10] [--step 0.1] [--strain 0.05] [--Q 1]
+"""
+from __future__ import annotations
+
+import argparse
+import time
+
+import numpy as np
+
+from magase import Grip
+from magase.calculators import Contact, Dipoles, MagnetoMechanical
+from magase.constraints import FixRigid
+from magase.solvers import relax
+from magase.structures import phase_chain
+
+
+def chain_atoms(cells, Q=1.0, lc=0.2, cutoff=None, contact_N_per_mm=100.0):
+    model = phase_chain(Q=Q, cells=cells, lc=lc)
+    atoms = model.to_atoms()
+    fix = next(c for c in atoms.constraints if isinstance(c, FixRigid))
+    lo, hi = fix.index_of("Pins#1"), fix.index_of("Pins#2")
+    fix.set_dof(lo, "fixed")
+    b = fix.bodies
+    grip = Grip(b.order[b.starts[hi]:b.starts[hi + 1]], name="upper pin").attach(atoms)
+    atoms.calc = MagnetoMechanical(model, terms=("springs", Dipoles(cutoff), Contact(contact_N_per_mm)))
+    c, _ = fix.poses(atoms)
+    return model, atoms, grip, float(c[hi, 1] - c[lo, 1])
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--cells", type=int, default=10)
+    ap.add_argument("--Q", type=float, default=1.0)
+    ap.add_argument("--step", type=float, default=0.1, help="mm per increment")
+    ap.add_argument("--strain", type=float, default=0.05)
+    ap.add_argument("--fmax", type=float, default=1e-5, help="N")
+    ap.add_argument("--lc", type=float, default=0.2, help="mesh size, mm (published 0.2)")
+    a = ap.parse_args(argv)
+    t0 = time.perf_counter()
+    model, atoms, grip, L0 = chain_atoms(a.cells, a.Q, a.lc)
+    print(f"{a.cells} cells, {len(atoms)} atoms, {len(model.bonds)} bonds, pins {L0:.3f} mm apart; "
+          f"built in {time.perf_counter() - t0:.1f} s", flush=True)
+    r = relax(atoms, "exact", fmax=a.fmax, steps=400)
+    print(f"settle: {r.status}, {r.steps} steps, {r.wall_s:.1f} s, lowest eigenvalues "
+          f"{np.round(r.eigenvalues, 8).tolist()} N/mm", flush=True)
+    n = int(round(a.strain * L0 / a.step))
+    walls = []
+    for i in range(1, n + 1):
+        u = i * a.step
+        grip.displacement = np.array([0.0, u])
+        r = relax(atoms, "exact", fmax=a.fmax, steps=200)
+        walls.append(r.wall_s)
+        print(f"u {u:6.2f} mm  strain {u / L0:.4f}  {r.status:8s} {r.steps:3d} steps {r.wall_s:6.2f} s  "
+              f"reaction {grip.get_reaction(atoms)[1]:+.5f} N  lambda_min {r.eigenvalues[0] if r.eigenvalues else float('nan'):.3g}",
+              flush=True)
+    print(f"{n} increments: median {np.median(walls):.2f} s, max {np.max(walls):.2f} s per increment")
+
+
+if __name__ == "__main__":
+    main()
