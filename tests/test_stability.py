@@ -238,10 +238,9 @@ def test_magnet_pitchfork_at_the_closed_form_field():
     assert res.rows[-1]["converged"] and abs(res.rows[-1]["rot_magnet_deg"]) > 10  # took a tilted branch
 
 
-def test_snap_is_recorded_with_its_energy_release():
-    """A magnet on a spring, pushed by its grip toward a fixed magnet that attracts it (displacement
-    control): past the limit point the far equilibrium vanishes and the magnet snaps onto the stop.
-    The limit point from an independent 1D energy, the release from the two branches' energies."""
+def _snap_structure():
+    """A magnet on a spring, pushed by its grip toward a fixed magnet that attracts it, a stop in front;
+    returns (atoms, grip, 1D energy(x, u), x_far(u), limit displacement u_lim, C, k)."""
     from scipy.optimize import brentq, minimize_scalar
     from magase import Elastic
     m = 0.01  # A m^2, both along +x (head to tail attract)
@@ -280,7 +279,16 @@ def test_snap_is_recorded_with_its_energy_release():
         return minimize_scalar(lambda x: dE(x, u), bounds=(1.75, 4.0), method="bounded").fun
 
     u_lim = brentq(crit, -2.5, 0.0)
-    u_lim_snap = u_lim  # below u_lim (pushing in) the far state vanishes; we load toward it from u = 0
+    return atoms, grip, energy, x_of, u_lim, C, k
+
+
+def test_snap_is_recorded_with_its_energy_release():
+    """A magnet on a spring, pushed by its grip toward a fixed magnet that attracts it (displacement
+    control): past the limit point the far equilibrium vanishes and the magnet snaps onto the stop.
+    The limit point from an independent 1D energy, the release from the two branches' energies."""
+    from scipy.optimize import minimize_scalar
+    atoms, grip, energy, x_of, u_lim, C, k = _snap_structure()
+    u_lim_snap = u_lim
     us = np.linspace(0.0, u_lim - 0.3, 13)[1:]
     p = DisplacementLoading(atoms, grip, us, direction=(1.0, 0.0), solver="exact", fmax=1e-10,
                             bracket_tol=1e-3)
@@ -294,3 +302,23 @@ def test_snap_is_recorded_with_its_energy_release():
     x_near = minimize_scalar(lambda x: energy(x, u_hi), bounds=(1.0, 2.0), method="bounded").x
     release = energy(x_far, u_hi) - energy(x_near, u_hi)
     assert ev["energy_release_mJ"] == pytest.approx(release, rel=0.05)
+
+
+def test_arclength_traces_the_fold_a_snap_cuts_across():
+    """Pseudo-arclength continuation follows the same structure's path through its limit point: the load
+    turns at u_lim (independent 1D energy; located by step halving where stability changes) and the
+    branch beyond, which the snap cuts across, is traced as unstable."""
+    from magase.protocols.continuation import trace_path
+    atoms, grip, energy, x_of, u_lim, C, k = _snap_structure()
+    p = DisplacementLoading(atoms, grip, [0.0], direction=(1.0, 0.0))
+    pts = trace_path(p, 0.0, -0.6, ds=0.02, fmax=1e-10, max_points=40)
+    loads = np.array([q["load"] for q in pts])
+    stable = np.array([q["stable"] for q in pts])
+    assert (~stable).any(), "no unstable branch traced"
+    turn = int(np.argmax(~stable))  # the first unstable point: the fold, located to fold_ds
+    assert loads[turn - 1] == pytest.approx(u_lim, abs=1e-4) and loads[turn] == pytest.approx(u_lim, abs=1e-4)
+    assert stable[:turn].all() and not stable[turn:].any()
+    assert loads[turn + 5] > loads[turn] + 1e-3  # the unstable branch turns back: the S the snap cuts
+    lam = np.array([q["lambda_min_N_per_mm"] for q in pts])
+    assert (np.diff(lam[:turn]) < 0).all()  # the far branch softens monotonically toward the fold
+    assert all(q["steps"] <= 8 for q in pts)

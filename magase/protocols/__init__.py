@@ -39,6 +39,8 @@ Run it again with the same ``out`` to resume.
 * :func:`make_calculator` -- the calculator of either backend.
 """
 from .base import Protocol, ProtocolResult, read_trajectory
+from .branches import PathFollower
+from .continuation import trace_path
 from .bisect import bisect
 from .loading import DisplacementLoading, Indentation, loading_path
 from .locking import lock_shape
@@ -48,7 +50,7 @@ from ..solvers import (SOLVERS, BlowUpError, MDSettings, Relaxation, SparseNewto
                        check_timestep, generalized_fmax, relax, run_md, stable_timestep)
 from .solvers_backend import BACKENDS, make_calculator
 
-__all__ = ["Protocol", "ProtocolResult", "read_trajectory", "FieldRamp", "CurrentRamp", "DisplacementLoading", "Indentation",
+__all__ = ["PathFollower", "trace_path", "Protocol", "ProtocolResult", "read_trajectory", "FieldRamp", "CurrentRamp", "DisplacementLoading", "Indentation",
            "loading_path", "GapScan", "lock_shape", "bisect", "relax", "Relaxation", "MDSettings", "SOLVERS",
            "SparseNewton", "run_md", "stable_timestep", "check_timestep", "BlowUpError",
            "UnstableTimestepError", "generalized_fmax", "make_calculator", "BACKENDS"]

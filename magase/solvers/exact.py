@@ -125,6 +125,8 @@ class ExactNewton:
                     break
                 lam = max(lam * 10.0, 1e-8 * scale)
             self.H, self.lu, self.lam = H, lu, lam
+            if not converged:  # start the next shift where this one ended (fewer factorizations)
+                lam_rel = max(lam_rel, lam / scale / 10)
             if converged:
                 if lam <= 1e-9 * scale:
                     return self._stop("minimum")
@@ -182,14 +184,23 @@ class ExactNewton:
         if g @ v > 0:
             v = -v
         v = v / co.fmax(v)
-        for amp in (0.01, 0.03, 0.1, 0.3, 1.0, 3.0):
-            for s in (1.0, -1.0):
+        # the lowest energy along the mode (both signs, growing amplitudes), not the first that is
+        # lower: on a flat saddle a tiny push leaves a gradient below fmax, and the next check
+        # would stop at the same saddle again
+        best, where = e0 - 1e-12 * max(abs(e0), 1.0), None
+        for s in (1.0, -1.0):
+            for amp in (0.01, 0.03, 0.1, 0.3, 1.0, 3.0):
                 e1 = self.energy(co.move(pos, s * amp * self.max_step * v))
-                if e1 < e0 - 1e-12 * max(abs(e0), 1.0):
-                    self.nsteps += 1
-                    return True
-        co.set(co.move(pos, 0 * v))
-        return False
+                if e1 < best:
+                    best, where = e1, s * amp
+                elif where is not None and np.sign(where) == s:
+                    break  # past the lowest point on this side
+        if where is None:
+            co.set(co.move(pos, 0 * v))
+            return False
+        co.set(co.move(pos, where * self.max_step * v))
+        self.nsteps += 1
+        return True
 
 
 def solve_exact(atoms, fmax, steps, max_step, callback=None, coords=None):
