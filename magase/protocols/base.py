@@ -270,6 +270,8 @@ class Protocol:
         for k in ("dipole", "dipole_angle"):
             if k in a.arrays:
                 data[k] = a.arrays[k]
+        if self.follower is not None:  # the path's memory, so a resumed run predicts as an unbroken one
+            data.update(self.follower.state_arrays())
         tmp = out / (CHECKPOINT + ".tmp.npz")
         np.savez(tmp, **data)
         os.replace(tmp, out / CHECKPOINT)
@@ -305,6 +307,9 @@ class Protocol:
         for k in ("dipole", "dipole_angle"):
             if k in d:
                 a.arrays[k] = d[k].copy()
+        if not self.dynamic:
+            self.follower = PathFollower(self, **self.path)
+            self.follower.load_state(d)
         return nxt, json.loads(str(d["rows"])), json.loads(str(d["failures"])), float(d["wall"])
 
     def _results(self, rows, failures, wall, complete):
@@ -367,6 +372,16 @@ class Protocol:
         t0 = time.perf_counter()
         show = sys.stderr.isatty() if progress is None else progress
         bar = tqdm(total=len(self.values), initial=start, desc=self.name, disable=not show, leave=False)
+        last = [0.0]
+
+        def on_step(info):  # a long relaxation shows its steps, fmax and energy on the bar
+            now = time.perf_counter()
+            if now - last[0] > 0.5:
+                last[0] = now
+                bar.set_postfix_str(f"{info['solver']} step {info['steps']}, fmax {info['fmax_N']:.2e} N, "
+                                    f"E {info['energy_mJ']:.6g} mJ")
+
+        self.on_step = on_step
         complete = True
         written = 0
         for i in range(start, len(self.values)):

@@ -50,9 +50,13 @@ class PathFollower:
     bracket_tol : load units; default 1e-3 of the first load step.
     perturbation_mm : size of the push along a critical mode (largest atom displacement, mm).
     snap_ratio : a release this many times a smooth increment's counts as a snap.
+    predictor : start each relaxation from the secant extrapolation of the last two states on
+        the branch (constraints re-applied: bodies stay rigid, grips in place), which leaves
+        Newton a short correction instead of the whole response to the load step.
     """
 
-    def __init__(self, protocol, branch="lower", bracket_tol=None, perturbation_mm=1e-3, snap_ratio=20.0):
+    def __init__(self, protocol, branch="lower", bracket_tol=None, perturbation_mm=1e-3, snap_ratio=20.0,
+                 predictor=True):
         if branch not in ("lower", "+", "-", "none"):
             raise ValueError(f"branch: expected 'lower', '+', '-' or 'none', got {branch!r}")
         self.p = protocol
@@ -62,13 +66,16 @@ class PathFollower:
         self.bracket_tol = float(bracket_tol) if bracket_tol is not None else 1e-3 * step
         self.events = []
         self.smooth = []  # release / (load step)^2 of smooth increments
+        self.predictor = bool(predictor)
         self.prev = None  # (value, snapshot, energy) of the last stable state
+        self.prev2 = None  # the one before, for the secant predictor (None after an event)
         self.prev_eigs = None
 
     # ------------------------------------------------------------ pieces
     def _relax(self, escape):
         p = self.p
-        return relax(p.atoms, p.solver, p.fmax, p.steps, p.maxstep, p.md, escape=escape)
+        return relax(p.atoms, p.solver, p.fmax, p.steps, p.maxstep, p.md, escape=escape,
+                     progress=getattr(p, "on_step", None))
 
     def _release(self, value, snap=None):
         """Energy (mJ) at ``value`` of the previous state, the load applied, before relaxing."""
@@ -119,22 +126,71 @@ class PathFollower:
             self._remember(value, rel, numeric)
             return rel
         e_start = self._release(value)
+        self._predict(value)
         rel = self._relax(escape=False)
         release = e_start - rel.energy_mJ
         dv = 0.0 if self.prev is None else float(value - self.prev[0])
+        smooth = True
         if rel.status == "saddle" and self.prev is not None:
-            rel = self._bifurcation(i, value, rel)
+            rel, smooth = self._bifurcation(i, value, rel), False
         elif rel.status == "saddle":  # unstable from the start: leave it as the solver would
-            rel = self._relax(escape=True)
+            rel, smooth = self._relax(escape=True), False
         elif rel.converged and self.prev is not None and self._snapped(release, dv):
             self._snap(i, value, rel, release)
+            smooth = False
         elif rel.converged and dv:
             self.smooth.append(max(release, 0.0) / (dv * dv))
-        self._remember(value, rel, numeric)
+        self._remember(value, rel, numeric, smooth)
         return rel
 
-    def _remember(self, value, rel, numeric):
+    # ------------------------------------------------------------ checkpoints
+    def state_arrays(self):
+        """The follower's memory as arrays for a checkpoint (states, smooth releases, events)."""
+        import json
+        out = {"path_smooth": np.array(self.smooth, float),
+               "path_events": np.array(json.dumps([{k: v for k, v in e.items() if k != "mode"}
+                                                   for e in self.events], default=float))}
+        for tag, st in (("prev", self.prev), ("prev2", self.prev2)):
+            if st is not None:
+                out[f"path_{tag}_value"] = np.array([st[0], st[2]])
+                for k, v in st[1].items():
+                    out[f"path_{tag}_{k}"] = v
+        if self.prev_eigs is not None:
+            out["path_prev_eigs"] = np.array(self.prev_eigs, float)
+        return out
+
+    def load_state(self, d):
+        """Restore what :meth:`state_arrays` saved (a checkpoint's npz mapping)."""
+        import json
+        if "path_smooth" not in d:
+            return
+        self.smooth = list(d["path_smooth"])
+        self.events = json.loads(str(d["path_events"]))
+        for tag in ("prev", "prev2"):
+            if f"path_{tag}_value" in d:
+                v, e = d[f"path_{tag}_value"]
+                snap = {k: d[f"path_{tag}_{k}"].copy() for k in ("positions", "dipole", "dipole_angle")
+                        if f"path_{tag}_{k}" in d}
+                setattr(self, tag, (float(v), snap, float(e)))
+        if "path_prev_eigs" in d:
+            self.prev_eigs = list(d["path_prev_eigs"])
+
+    def _predict(self, value):
+        """Secant predictor from the last two states of this branch (see the class docstring)."""
+        if not self.predictor or self.prev is None or self.prev2 is None:
+            return
+        (v1, s1, _), (v0, s0, _) = self.prev, self.prev2
+        if v1 == v0:
+            return
+        f = (float(value) - v1) / (v1 - v0)
+        if not 0 < f <= 2:
+            return
+        a = self.p.atoms
+        a.set_positions(s1["positions"] + f * (s1["positions"] - s0["positions"]), apply_constraint=True)
+
+    def _remember(self, value, rel, numeric, smooth=True):
         if rel.converged and numeric:
+            self.prev2 = self.prev if smooth else None
             self.prev = (float(value), _snapshot(self.p.atoms), float(rel.energy_mJ))
             self.prev_eigs = rel.eigenvalues
 
