@@ -19,7 +19,7 @@ import time
 
 import numpy as np
 
-from ..damped import ViscousVerlet
+from .damped import ViscousVerlet
 from ..errors import MagaseError, NonFiniteError, ParameterError
 from .coordinates import Coordinates
 from .hessian import calculator_terms, preconditioner
