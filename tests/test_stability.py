@@ -95,6 +95,7 @@ def _free_magnet(gradient):
     return atoms
 
 
+@pytest.mark.filterwarnings("ignore::RuntimeWarning")  # ASE's LBFGS divides by zero once its steps run away
 def test_divergence_is_a_failure_that_says_what_runs_away():
     atoms = _free_magnet(gradient=5.0)  # mT/mm: a constant pull along +x, no restoring force
     r = relax(atoms, "exact", fmax=1e-8, steps=500)
