@@ -193,7 +193,7 @@ class FixRigid(FixConstraint):
         th[k] += rotation
         pos = atoms.positions.copy()
         self.bodies.place(pos, c, th)
-        self._rotate_dipoles(atoms, np.where(np.arange(len(th)) == k, rotation, 0.0))
+        self.bodies.sync_moments(atoms.arrays, pos)
         atoms.set_positions(pos, apply_constraint=False)
 
     # ------------------------------------------------------------ ASE constraint API
@@ -210,7 +210,8 @@ class FixRigid(FixConstraint):
         dth[self.rmask == 0] = 0.0
         b.place(new, c0 + dc, th0 + dth)
         new[b.order, 2] = atoms.positions[b.order, 2]
-        self._rotate_dipoles(atoms, dth)
+        if np.any(dth):  # the moments follow their bodies (the same law as the calculator's)
+            b.sync_moments(atoms.arrays, new)
 
     def adjust_forces(self, atoms, forces):
         if self.bodies.n_bodies:
@@ -255,16 +256,6 @@ class FixRigid(FixConstraint):
 
     def __repr__(self):
         return f"FixRigid({self.bodies.n_bodies} bodies: {self.names})"
-
-    # ------------------------------------------------------------ internals
-    def _rotate_dipoles(self, atoms, dth):
-        """Turn the dipoles with their bodies; ``dipole_angle`` records the angle they hold at."""
-        mu = atoms.arrays.get("dipole")
-        if mu is None or not np.any(dth):
-            return
-        if "dipole_angle" not in atoms.arrays:
-            atoms.new_array("dipole_angle", np.zeros(len(atoms)))
-        self.bodies.turn_moments(mu, atoms.arrays["dipole_angle"], dth)
 
 
 register_with_ase(FixPlanar, FixRigid)

@@ -167,21 +167,29 @@ def _torque_forces(forces, torque_on_body, pos, order, starts, w):
 
 
 @numba.njit(cache=True)
-def _turn_moments(mu, angle, order, body_of, dth):
-    """Turn every body atom's nonzero in-plane moment by its body's dth; angle[i] += dth."""
+def turn_moments(mu, order, body_of, th, synced, out, ang):
+    """Every body atom's moment turned by (its body's angle - synced) into ``out``; ang = that angle.
+
+    ``out`` must hold a copy of ``mu`` already (np.copyto is a memcpy; a 2D slice
+    assignment here measured 7x slower). Returns the indices of the atoms whose
+    moment is nonzero (the magnets).
+    """
+    rows = np.empty(order.shape[0], np.int64)
+    n = 0
     for a in range(order.shape[0]):
-        d = dth[body_of[a]]
-        if d == 0.0:
-            continue
         i = order[a]
-        angle[i] += d
-        x = mu[i, 0]
-        y = mu[i, 1]
-        if x != 0.0 or y != 0.0:
+        t = th[body_of[a]]
+        ang[i] = t
+        mx, my, mz = mu[i, 0], mu[i, 1], mu[i, 2]
+        if mx != 0.0 or my != 0.0 or mz != 0.0:
+            d = t - synced[i]
             c = np.cos(d)
             s = np.sin(d)
-            mu[i, 0] = c * x - s * y
-            mu[i, 1] = s * x + c * y
+            out[i, 0] = c * mx - s * my
+            out[i, 1] = s * mx + c * my
+            rows[n] = i
+            n += 1
+    return rows[:n]
 
 
 class RigidBodies:
@@ -235,9 +243,22 @@ class RigidBodies:
         _torque_forces(forces2d, np.ascontiguousarray(torque_on_body, float), positions2d,
                        self.order, self.starts, self.w)
 
-    def turn_moments(self, mu, angle, dth):
-        """In place: moments (N, 3) turned by their body's dth (K,), ``angle`` (N,) advanced."""
-        _turn_moments(mu, angle, self.order, self.body_of, np.ascontiguousarray(dth, float))
+    def sync_moments(self, arrays, positions):
+        """In place: ``arrays["dipole"]`` turned to the bodies' angles at ``positions`` and
+        ``arrays["dipole_angle"]`` set to them -- the one law by which moments follow bodies (the
+        calculator applies the same kernel to the moments it evaluates)."""
+        mu = arrays.get("dipole")
+        if mu is None or not self.n_bodies:
+            return
+        ang = arrays.get("dipole_angle")
+        if ang is None:
+            ang = arrays["dipole_angle"] = np.zeros(len(mu))
+        _, th = self.poses(positions)
+        out, new = mu.copy(), ang.copy()
+        turn_moments(np.ascontiguousarray(mu, float), self.order, self.body_of, th,
+                     np.ascontiguousarray(ang, float), out, new)
+        mu[...] = out
+        ang[...] = new
 
     def body_torques(self, atom_torques):
         """Sum per-atom dipole torques (N,) into per-body torques (K,)."""

@@ -54,27 +54,3 @@ def xy_checked(pos, out):
     return bad
 
 
-@numba.njit(cache=True)
-def turn_moments(mu, order, body_of, th, synced, out, ang):
-    """Every body atom's moment turned by (its body's angle - synced) into ``out``; ang = that angle.
-
-    ``out`` must hold a copy of ``mu`` already (np.copyto is a memcpy; a 2D slice
-    assignment here measured 7x slower). Returns the indices of the atoms whose
-    moment is nonzero (the magnets).
-    """
-    rows = np.empty(order.shape[0], np.int64)
-    n = 0
-    for a in range(order.shape[0]):
-        i = order[a]
-        t = th[body_of[a]]
-        ang[i] = t
-        mx, my, mz = mu[i, 0], mu[i, 1], mu[i, 2]
-        if mx != 0.0 or my != 0.0 or mz != 0.0:
-            d = t - synced[i]
-            c = np.cos(d)
-            s = np.sin(d)
-            out[i, 0] = c * mx - s * my
-            out[i, 1] = s * mx + c * my
-            rows[n] = i
-            n += 1
-    return rows[:n]

@@ -26,7 +26,8 @@ from ase.calculators.calculator import Calculator, PropertyNotImplementedError, 
 
 from ..errors import NonFiniteError, ParameterError
 from ..rigid import RigidBodies
-from ._fast import first_loose_dipole, same_array, to_xyz, turn_moments, xy_checked
+from ..rigid import turn_moments
+from ._fast import first_loose_dipole, same_array, to_xyz, xy_checked
 from .base import State, Term
 from .dipoles import Dipoles
 from .fields import ExternalField
