@@ -30,6 +30,20 @@ def _vec3(v, what):
     return a
 
 
+def finite_values(v, what, expected):
+    """``v`` as a float array, or ParameterError naming ``what`` (name and unit), the first bad
+    entry and ``expected`` (e.g. 'a finite angle')."""
+    try:
+        a = np.asarray(v, dtype=float)
+    except (TypeError, ValueError):
+        raise ParameterError(f"{what} = {v!r}: expected {expected}") from None
+    bad = np.flatnonzero(~np.isfinite(a.reshape(-1)))
+    if bad.size:
+        where = f" value {int(bad[0])}" if a.ndim else ""
+        raise ParameterError(f"{what}{where} = {a.reshape(-1)[bad[0]]}: expected {expected}")
+    return a
+
+
 class UniformField:
     """Spatially uniform field B (mT). ``UniformField.polar(80, 270)`` gives 80 mT at 270 deg."""
 
@@ -38,7 +52,8 @@ class UniformField:
 
     @classmethod
     def polar(cls, magnitude_mT, angle_deg):
-        a = np.deg2rad(angle_deg)
+        magnitude_mT = float(finite_values(magnitude_mT, "magnitude_mT (mT)", "a finite field magnitude"))
+        a = np.deg2rad(float(finite_values(angle_deg, "angle_deg (deg)", "a finite angle")))
         return cls((magnitude_mT * np.cos(a), magnitude_mT * np.sin(a), 0.0))
 
     def evaluate(self, points):

@@ -123,13 +123,18 @@ class DisplacementLoading(Protocol):
 class Indentation(DisplacementLoading):
     """Move an indenter (or wall) term by ``heights`` (mm) along ``direction``, then release.
 
+    Rows hold the height in ``height_mm`` (plotted as "indenter height (mm)").
+
     release_terms : names of the terms removed for the release (default: the indenter);
         the release relaxes under a calculator without them (numba backend).
     release_increments : relaxations after the release (1 is a full relaxation).
     """
 
     name = "indentation"
-    parameter = "displacement_mm"
+    parameter = "height_mm"  # the ``heights`` asked for; 'release' on the release rows
+    plots = [{"x": "height_mm", "y": ["reaction_N"], "file": "force_height.png",
+              "ylabel": "indenter reaction (N)"},
+             {"x": "height_mm", "y": ["energy_mJ", "E_*_mJ"], "file": "energy.png", "ylabel": "energy (mJ)"}]
 
     def __init__(self, atoms, indenter, heights, direction=(0.0, 1.0), release_terms=None,
                  release_increments=1, **kw):

@@ -13,7 +13,7 @@ from __future__ import annotations
 import numpy as np
 
 from .. import analysis
-from ..calculators.fields import DipoleSource, ExternalField, FieldSum, UniformField
+from ..calculators.fields import DipoleSource, ExternalField, FieldSum, UniformField, finite_values
 from ..errors import ParameterError
 from ..solvers.hessian import calculator_terms
 from .base import Protocol
@@ -58,8 +58,8 @@ class FieldRamp(Protocol):
              {"x": "B_mT", "y": ["energy_mJ", "E_*_mJ"], "file": "energy.png", "ylabel": "energy (mJ)"}]
 
     def __init__(self, atoms, B_mT, angle_deg=0.0, **kw):
-        B = np.atleast_1d(np.asarray(B_mT, float))
-        ang = np.atleast_1d(np.asarray(angle_deg, float))
+        B = np.atleast_1d(finite_values(B_mT, "FieldRamp: B_mT (mT)", "a finite field"))
+        ang = np.atleast_1d(finite_values(angle_deg, "FieldRamp: angle_deg (deg)", "a finite angle"))
         n = max(len(B), len(ang))
         if len(B) not in (1, n) or len(ang) not in (1, n):
             raise ParameterError(f"B_mT ({len(B)} values) and angle_deg ({len(ang)}) must have one value "

@@ -84,7 +84,7 @@ def actuation(out, quick, solver, backend, lattices, B_max_mT, increments, compa
     for name in lattices:
         build, angle = LATTICES[name]
         model = build(lc=lc)
-        B = np.linspace(0.0, B_max_mT, increments + 1)[1:]
+        B = np.linspace(0.0, B_max_mT, increments + 1)  # B = 0 first: rows and plots start unloaded
         a, start, res = _ramp(model, B, angle, out / f"{name}-{solver}-{backend}", solver, backend, md)
         turn, back = rigid_fit(start.positions[:, :2], a.positions[:, :2])
         aligned = frame(a)
@@ -96,6 +96,7 @@ def actuation(out, quick, solver, backend, lattices, B_max_mT, increments, compa
         used[name] = {**model.describe(), "terms": describe_terms(a.calc.terms)}
         shapes_out[name] = {"field_angle_deg": angle, "atoms": model.n_atoms, "bonds": int(len(model.bonds)),
                             "magnets": int(len(model.magnets)), "png": png, "wall_time_s": res.wall_s,
+                            "B_mT": [float(r["B_mT"]) for r in res.rows],
                             "lattice_turn_deg": turn, "net_moment_Am2": model.dipole.sum(0)[:2].tolist(),
                             "rotation_rel_mean_deg": float(rot.mean()), "rotation_rel_max_deg": float(rot.max()),
                             "failures": res.failures, "model": used[name]}

@@ -1,0 +1,70 @@
+"""Issue 14 leftovers: error messages that blame the right parameter, plot labels, scene rows.
+
+Each test here failed on the code before its fix.
+"""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from magase.calculators import ExternalField, MagnetoMechanical, UniformField
+from magase.errors import ParameterError
+
+from protocol_models import pinwheel_model
+
+
+# ------------------------------------------------------------------ NaN field angle blames the angle
+@pytest.mark.parametrize("angle", [float("nan"), float("inf")])
+def test_polar_with_a_non_finite_angle_names_the_angle(angle):
+    with pytest.raises(ParameterError, match=r"angle_deg \(deg\).*expected a finite angle") as e:
+        UniformField.polar(20.0, angle)
+    assert "B (mT)" not in str(e.value)
+
+
+def test_polar_with_a_non_finite_magnitude_names_the_magnitude():
+    with pytest.raises(ParameterError, match=r"magnitude_mT \(mT\).*expected a finite"):
+        UniformField.polar(float("nan"), 90.0)
+
+
+def _field_atoms():
+    model = pinwheel_model()
+    atoms = model.to_atoms()
+    atoms.calc = MagnetoMechanical(model, terms=("springs",), field=ExternalField(UniformField((0.0, 0.0, 0.0))))
+    return atoms
+
+
+@pytest.mark.parametrize("kw, match", [
+    ({"B_mT": [10.0, 20.0], "angle_deg": [90.0, float("nan")]}, r"angle_deg \(deg\).*1.*nan.*expected a finite angle"),
+    ({"B_mT": 20.0, "angle_deg": float("inf")}, r"angle_deg \(deg\).*inf.*expected a finite angle"),
+    ({"B_mT": [10.0, float("nan")], "angle_deg": 90.0}, r"B_mT \(mT\).*1.*nan.*expected a finite"),
+])
+def test_field_ramp_checks_its_values_up_front(kw, match):
+    from magase.protocols import FieldRamp
+    with pytest.raises(ParameterError, match=match):
+        FieldRamp(_field_atoms(), **kw)
+
+
+# ------------------------------------------------------------------ lattice ramps start at B = 0
+def test_lattice_actuation_ramps_record_the_unloaded_row(tmp_path):
+    from magase.scenes import SCENES
+    res = SCENES["lattice-actuation"].run(tmp_path, quick=True, lattices=("square-chiral",), compact_fields=(0, 20))
+    B = res["lattices"]["square-chiral"]["B_mT"]
+    np.testing.assert_allclose(B, [0.0, 40.0, 80.0], atol=1e-9)  # quick: 2 increments to 80 mT, and B = 0
+    assert [r["B_mT"] for r in res["compact"]["rotations"]] == [0.0, 20.0]
+
+
+# ------------------------------------------------------------------ indentation plots say "indenter height"
+def test_indentation_plots_against_the_indenter_height(tmp_path):
+    from magase.calculators import CylindricalIndenter
+    from magase.protocols import Indentation
+    from magase.protocols.plots import column_label
+    from protocol_models import clamped_strip
+
+    for spec in Indentation.plots:
+        assert column_label(spec["x"]) == "indenter height (mm)"
+    model, atoms, left, right = clamped_strip()
+    ind = CylindricalIndenter(center=(6.0, -2.5), radius=2.0, stiffness=50.0, name="indenter")
+    atoms.calc = MagnetoMechanical(model, terms=("springs", ind))
+    res = Indentation(atoms, "indenter", heights=[0.5, 1.0], fmax=1e-9, steps=500).run(tmp_path)
+    assert [r["height_mm"] for r in res.rows] == [0.5, 1.0, "release"]
+    assert (tmp_path / "force_height.png").exists() and not (tmp_path / "force_displacement.png").exists()
