@@ -68,3 +68,16 @@ def test_indentation_plots_against_the_indenter_height(tmp_path):
     res = Indentation(atoms, "indenter", heights=[0.5, 1.0], fmax=1e-9, steps=500).run(tmp_path)
     assert [r["height_mm"] for r in res.rows] == [0.5, 1.0, "release"]
     assert (tmp_path / "force_height.png").exists() and not (tmp_path / "force_displacement.png").exists()
+
+
+# ------------------------------------------------------------------ README's first snippet runs as written
+def test_readme_first_snippet_runs_and_prints_what_its_comment_says(tmp_path, monkeypatch, capsys):
+    from pathlib import Path
+    text = (Path(__file__).resolve().parents[1] / "README.md").read_text()
+    code = text.split("```python\n", 1)[1].split("```", 1)[0]
+    assert len(code.strip().splitlines()) <= 15
+    monkeypatch.chdir(tmp_path)
+    exec(compile(code, "README.md", "exec"), {})
+    out = capsys.readouterr().out.splitlines()
+    assert out[0].startswith("10 MPa: minimum, {'springs': 1.95, 'dipoles': -9.67") and "3.7 mm apart" in out[0]
+    assert out[1].startswith("100 MPa: minimum, {'springs': 0.0, 'dipoles': -0.33") and "57.4 mm apart" in out[1]
