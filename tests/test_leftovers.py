@@ -81,3 +81,17 @@ def test_readme_first_snippet_runs_and_prints_what_its_comment_says(tmp_path, mo
     out = capsys.readouterr().out.splitlines()
     assert out[0].startswith("10 MPa: minimum, {'springs': 1.95, 'dipoles': -9.67") and "3.7 mm apart" in out[0]
     assert out[1].startswith("100 MPa: minimum, {'springs': 0.0, 'dipoles': -0.33") and "57.4 mm apart" in out[1]
+
+
+# ------------------------------------------------------------------ the published compact input is found, not hard-coded
+def test_published_compact_input_follows_magase_reference(tmp_path, monkeypatch):
+    from conftest import shared_file
+    from magase.scenes import lattice
+    shared_file("lammps-data", "square-achiral-compact-3x3.lam")  # skips without ../shared beside the clone
+    monkeypatch.delenv("MAGASE_REFERENCE", raising=False)
+    beside = lattice.published_input()
+    monkeypatch.setenv("MAGASE_REFERENCE", str(beside.parents[1]))
+    assert lattice.published_input() == beside
+    monkeypatch.setenv("MAGASE_REFERENCE", str(tmp_path))
+    with pytest.raises(ParameterError, match=r"MAGASE_REFERENCE=.*compact_source='builder'"):
+        lattice.published_input()

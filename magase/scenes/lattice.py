@@ -14,10 +14,14 @@ the compact ramp with it and reports the change of the rotations.
 """
 from __future__ import annotations
 
+import os
+from pathlib import Path
+
 import numpy as np
 
 from .. import analysis
 from ..calculators import Dipoles, ExternalField, Springs, UniformField
+from ..errors import ParameterError
 from ..protocols import FieldRamp
 from ..structures import compact_square_lattice, square_lattice, triangular_lattice
 from .._progress import bars, note
@@ -29,7 +33,20 @@ LATTICES = {"square-achiral": (lambda **k: square_lattice(**k), 270.0),
             "triangular-achiral": (lambda **k: triangular_lattice(**k), 70.0),
             "triangular-chiral": (lambda **k: triangular_lattice(chiral=True, **k), 115.0)}
 PAPER_ROTATION = {0: 0.0, 20: 6.9, 40: 13.5, 80: 25.2}
-PUBLISHED_INPUT = "/work/shared/reference/lammps-data/square-achiral-compact-3x3.lam"
+PUBLISHED_INPUT = "lammps-data/square-achiral-compact-3x3.lam"  # under the authors' reference folder
+
+
+def published_input():
+    """Path of the authors' compact 3 x 3 input: under $MAGASE_REFERENCE if set, else under
+    ../shared/reference beside the clone (ParameterError naming both places if absent)."""
+    env = os.environ.get("MAGASE_REFERENCE")
+    roots = [Path(env)] if env else [Path(__file__).resolve().parents[2].parent / "shared" / "reference"]
+    for root in roots:
+        if (root / PUBLISHED_INPUT).is_file():
+            return root / PUBLISHED_INPUT
+    where = f"MAGASE_REFERENCE={env}" if env else f"{roots[0]} (../shared/reference beside the clone)"
+    raise ParameterError(f"compact_source='published': the authors' input {PUBLISHED_INPUT} is not in {where}; "
+                         "set MAGASE_REFERENCE to the folder holding lammps-data/, or use compact_source='builder'")
 
 
 # mm: a free lattice may turn as a whole, a soft mode Newton takes in few steps
@@ -79,6 +96,8 @@ def _rotations(row, atoms, cls):
 def actuation(out, quick, solver, backend, lattices, B_max_mT, increments, compact_fields, compact_source,
               check_dipoles, mesh_mm, compact_mesh_mm, md_timestep, md_damping, md_steps):
     md = md_settings(md_timestep, md_damping, md_steps) if solver == "md" else None
+    if compact_source == "published":
+        published_input()  # a missing input fails now, not after the four lattices
     lc = mesh_mm
     shapes_out, used = {}, {}  # used: what each run's model and terms actually were
     for name in lattices:
@@ -117,7 +136,7 @@ def actuation(out, quick, solver, backend, lattices, B_max_mT, increments, compa
 def _compact(out, lc, solver, backend, md, fields, source, check_dipoles):
     if source == "published":  # the authors' own input, read in place (never copied)
         from ..io import read_lammps_data
-        model = read_lammps_data(PUBLISHED_INPUT)
+        model = read_lammps_data(published_input())
     else:
         model = compact_square_lattice(lc=lc)
     B = [float(b) for b in fields]
