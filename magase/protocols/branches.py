@@ -94,10 +94,13 @@ class PathFollower:
         return rel, e_start - rel.energy_mJ
 
     def _snapped(self, release, dv):
+        # a baseline needs smooth increments that released something: an indenter that has not
+        # touched yet releases exactly 0 and says nothing about what a smooth step releases
         if len(self.smooth) < 2 or dv == 0:
             return False
         typical = float(np.median(self.smooth)) * dv * dv
-        return release > self.snap_ratio * max(typical, 1e-12 * abs(self.prev[2]) + 1e-15)
+        floor = 1e-8 * max(abs(self.prev[2]), abs(release))  # round-off of the energies compared
+        return release > max(self.snap_ratio * typical, floor)
 
     def _bisect(self, lo, hi, unstable):
         """Narrow [lo, hi] (lo stable, hi not) to bracket_tol; returns (lo, hi, relaxation at hi)."""
@@ -138,8 +141,8 @@ class PathFollower:
         elif rel.converged and self.prev is not None and self._snapped(release, dv):
             self._snap(i, value, rel, release)
             smooth = False
-        elif rel.converged and dv:
-            self.smooth.append(max(release, 0.0) / (dv * dv))
+        elif rel.converged and dv and release > 0:
+            self.smooth.append(release / (dv * dv))
         self._remember(value, rel, numeric, smooth)
         return rel
 
@@ -243,9 +246,10 @@ class PathFollower:
         self._trial(lo)
         old = self._release(hi, None)
         new = self._trial(hi)[0].energy_mJ if rel_hi is None else rel_hi.energy_mJ
-        self.events.append({"kind": "snap", "increment": i, "bracket": [lo, hi], "critical": 0.5 * (lo + hi),
-                            "energy_release_mJ": float(old - new), "increment_release_mJ": float(release),
-                            "eigenvalues_before_N_per_mm": self.prev_eigs})
+        if self._snapped(old - new, hi - v0):  # still a jump at the narrowed bracket: a snap
+            self.events.append({"kind": "snap", "increment": i, "bracket": [lo, hi], "critical": 0.5 * (lo + hi),
+                                "energy_release_mJ": float(old - new), "increment_release_mJ": float(release),
+                                "eigenvalues_before_N_per_mm": self.prev_eigs})
         _restore(a, after)
         self.p.set_value(value)
         a.get_potential_energy()
