@@ -95,3 +95,22 @@ def test_published_compact_input_follows_magase_reference(tmp_path, monkeypatch)
     monkeypatch.setenv("MAGASE_REFERENCE", str(tmp_path))
     with pytest.raises(ParameterError, match=r"MAGASE_REFERENCE=.*compact_source='builder'"):
         lattice.published_input()
+
+
+def test_plain_ase_read_keeps_the_moments_as_arrays(tmp_path):
+    """Frames written by protocols carry the moments under a name ASE keeps as an array (``moment``),
+    and their directions as ``initial_magmoms`` (arrows in ase gui); ``ase.io.read`` needs no helper."""
+    import numpy as np
+    from ase.io import read
+    from magase.protocols import FieldRamp
+    from protocol_models import MOMENT, pinwheel_atoms
+    _, atoms = pinwheel_atoms()
+    FieldRamp(atoms, B_mT=[0.0, 40.0], angle_deg=90.0, solver="exact", fmax=1e-9).run(tmp_path)
+    frames = read(tmp_path / "trajectory.extxyz", index=":")
+    last = frames[-1]
+    mu = last.arrays["moment"]
+    assert mu.shape == (len(atoms), 3) and np.linalg.norm(mu[4]) == pytest.approx(MOMENT)
+    assert "moment" not in getattr(last.calc, "results", {})
+    assert np.allclose(mu[4, :2] / MOMENT, atoms.arrays["dipole"][4, :2] / MOMENT, atol=1e-9)  # turned by the field
+    arrows = last.get_initial_magnetic_moments()
+    assert np.linalg.norm(arrows[4]) == pytest.approx(2.0) and np.allclose(arrows[:4], 0.0)

@@ -38,7 +38,7 @@ Run it again with the same ``out`` to resume.
   :func:`stable_timestep` -- damped MD with a stability guard;
 * :func:`make_calculator` -- the calculator of either backend.
 """
-from .base import Protocol, ProtocolResult, read_trajectory
+from .base import Protocol, ProtocolResult, read_trajectory, viewer_frame
 from .branches import PathFollower
 from .continuation import trace_path
 from .bisect import bisect
@@ -50,7 +50,7 @@ from ..solvers import (SOLVERS, BlowUpError, MDSettings, Relaxation, SparseNewto
                        check_timestep, generalized_fmax, relax, run_md, stable_timestep)
 from .solvers_backend import BACKENDS, make_calculator
 
-__all__ = ["PathFollower", "trace_path", "Protocol", "ProtocolResult", "read_trajectory", "FieldRamp", "CurrentRamp", "DisplacementLoading", "Indentation",
+__all__ = ["viewer_frame", "PathFollower", "trace_path", "Protocol", "ProtocolResult", "read_trajectory", "FieldRamp", "CurrentRamp", "DisplacementLoading", "Indentation",
            "loading_path", "GapScan", "lock_shape", "bisect", "relax", "Relaxation", "MDSettings", "SOLVERS",
            "SparseNewton", "run_md", "stable_timestep", "check_timestep", "BlowUpError",
            "UnstableTimestepError", "generalized_fmax", "make_calculator", "BACKENDS"]

@@ -254,10 +254,8 @@ class Protocol:
 
     def _write_frame(self, path, row):
         from ase.io import write
-        a = self.atoms.copy()
-        a.set_constraint()
         f = self.atoms.get_forces(apply_constraint=False)
-        a.calc = None
+        a = viewer_frame(self.atoms)
         a.new_array("forces_raw", f)
         a.info.update({k: v for k, v in row.items() if isinstance(v, (int, float, str))})
         write(path, a, format="extxyz", append=True)
@@ -413,6 +411,25 @@ class Protocol:
                 from .plots import plot_folder
                 plot_folder(out)
         return res
+
+
+def viewer_frame(atoms):
+    """A calculator- and constraint-free copy of ``atoms`` for trajectory files and viewers.
+
+    Besides magase's arrays it carries ``moment`` (N, 3), the current magnetic moments in A m^2
+    (a name plain ``ase.io.read`` keeps as an array; ``dipole`` it files under the calculator's
+    results), and ``initial_magmoms``: each magnet's moment *direction* as a 2 mm vector, which
+    ``ase gui`` draws as an arrow (View > Show magmoms) -- directions only, since the moments
+    themselves (1e-3 to 1 A m^2) would be invisible or huge at ase gui's scale.
+    """
+    a = atoms.copy()
+    a.set_constraint()
+    a.calc = None
+    mu = np.asarray(atoms.arrays.get("dipole", np.zeros((len(atoms), 3))), float)
+    a.new_array("moment", mu.copy())
+    n = np.linalg.norm(mu, axis=1)
+    a.set_initial_magnetic_moments(np.where(n[:, None] > 0, 2.0 * mu / np.where(n > 0, n, 1.0)[:, None], 0.0))
+    return a
 
 
 def read_trajectory(path, index=":"):

@@ -172,8 +172,7 @@ def frame(atoms):
 
 def save_frames(path, frames):
     from ase.io import write
+    from ..protocols.base import viewer_frame
     for k, f in enumerate(frames):
-        f = f.copy()
-        f.set_constraint()
-        write(path, f, format="extxyz", append=k > 0)
+        write(path, viewer_frame(f), format="extxyz", append=k > 0)
     return str(path)
