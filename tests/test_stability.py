@@ -323,3 +323,23 @@ def test_arclength_traces_the_fold_a_snap_cuts_across():
     lam = np.array([q["lambda_min_N_per_mm"] for q in pts])
     assert (np.diff(lam[:turn]) < 0).all()  # the far branch softens monotonically toward the fold
     assert all(q["steps"] <= 8 for q in pts)
+
+
+def test_magnets_meeting_without_contact_is_a_divergence():
+    """Two free magnets attracting head to tail with nothing between them: they pass into each other.
+    That is a divergence (a missing contact), never a budget or a minimum."""
+    sq = np.array([[0.5, 0.0], [0.0, 0.5], [-0.5, 0.0], [0.0, -0.5], [0.0, 0.0]])
+    pos = np.vstack([sq, sq + [3.0, 0.0]])
+    dip = np.zeros((10, 3))
+    dip[4, 0] = dip[9, 0] = 0.01
+    model = Model(positions=pos, masses=np.full(10, 1e-3), body=np.array([0] * 5 + [1] * 5),
+                  bonds=np.zeros((0, 2), int), bond_k=np.zeros(0), bond_r0=np.zeros(0), dipole=dip,
+                  body_names=["a", "b"], body_dof={"a": "fixed", "b": "x"})
+    for solver in ("exact", "lbfgs"):
+        atoms = model.to_atoms()
+        atoms.calc = MagnetoMechanical(model, terms=("dipoles",))
+        r = relax(atoms, solver, fmax=1e-8, steps=300)
+        assert r.status == "diverged" and not r.converged, (solver, r.message)
+        assert "Contact" in r.message  # the advice names the missing term
+        if solver == "exact":  # checked every step: caught as they meet (L-BFGS sees them fly apart after)
+            assert "overlap" in r.message

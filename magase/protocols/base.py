@@ -413,7 +413,7 @@ class Protocol:
         return res
 
 
-def viewer_frame(atoms):
+def viewer_frame(atoms, results=False):
     """A calculator- and constraint-free copy of ``atoms`` for trajectory files and viewers.
 
     Besides magase's arrays it carries ``moment`` (N, 3), the current magnetic moments in A m^2
@@ -421,10 +421,15 @@ def viewer_frame(atoms):
     results), and ``initial_magmoms``: each magnet's moment *direction* as a 2 mm vector, which
     ``ase gui`` draws as an arrow (View > Show magmoms) -- directions only, since the moments
     themselves (1e-3 to 1 A m^2) would be invisible or huge at ase gui's scale.
+    results : keep the energy (mJ) and raw forces (N) as a single-point calculator.
     """
     a = atoms.copy()
     a.set_constraint()
     a.calc = None
+    if results and atoms.calc is not None:  # energy and forces as ASE's own extxyz writer keeps them
+        from ase.calculators.singlepoint import SinglePointCalculator
+        a.calc = SinglePointCalculator(a, energy=float(atoms.get_potential_energy()),
+                                       forces=atoms.get_forces(apply_constraint=False))
     mu = np.asarray(atoms.arrays.get("dipole", np.zeros((len(atoms), 3))), float)
     a.new_array("moment", mu.copy())
     n = np.linalg.norm(mu, axis=1)

@@ -47,7 +47,7 @@ def beam_relax(out, quick, solver, backend, E, angle, fmax, steps, lc_beam_mm):
         c, _ = fix.poses(atoms)
         rows.append({"frame": len(rows), "energy_mJ": float(atoms.get_potential_energy()),
                      "magnet_distance_mm": float(np.linalg.norm(c[1] - c[0]))})
-        write(traj, viewer_frame(atoms), format="extxyz", append=len(rows) > 1)
+        write(traj, viewer_frame(atoms, results=True), format="extxyz", append=len(rows) > 1)
         now = time.perf_counter()
         if now - last[0] > 1.0:  # a progress line at most every second
             last[0] = now

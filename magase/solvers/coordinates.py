@@ -251,6 +251,24 @@ class Coordinates:
         """Generalized force (m,) of the atoms' calculator at the current positions."""
         return self.generalized_force(self.atoms.get_forces(apply_constraint=False), self.positions())
 
+    def overlapping_magnets(self, pos=None):
+        """(atom i, atom j, distance mm) of two magnets of different bodies closer than the mean of their
+        bodies' radii of gyration -- bodies that have passed into each other (nothing in the model
+        stops point dipoles from meeting but contact) -- or None."""
+        mags = self.magnets
+        if mags.size < 2 or not self.K:
+            return None
+        pos = self.positions() if pos is None else pos
+        k = self.fix.bodies.body[mags]
+        p = pos[mags]
+        d = np.sqrt(((p[:, None, :] - p[None, :, :]) ** 2).sum(-1))
+        lim = 0.5 * (self.L[k][:, None] + self.L[k][None, :])
+        bad = (d < lim) & (k[:, None] != k[None, :])
+        if not bad.any():
+            return None
+        a, b = np.unravel_index(np.argmax(bad), bad.shape)
+        return int(mags[a]), int(mags[b]), float(d[a, b])
+
     def field(self, v, pos=None):
         """Atom displacements (N, 2) of a generalized vector v (m,), linearized at ``pos``."""
         pos = self.positions() if pos is None else pos

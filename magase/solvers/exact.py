@@ -17,8 +17,9 @@ It ends with one of these statuses, and only the first is a success:
   energy, or ``escapes`` escapes were used up;
 * ``"stall"``: ``stall_limit`` line searches in a row found no decrease:
   forces and energy disagree, or fmax is below the round-off of the forces;
-* ``"diverged"``: an atom moved farther than ``diverge_mm`` from the start or
-  the energy became non-finite: magnets collapsing without contact, a load
+* ``"diverged"``: an atom moved farther than ``diverge_mm`` from the start, two
+  magnets' bodies overlap (closer than their radii of gyration: nothing but
+  contact keeps point dipoles apart), or the energy became non-finite: a load
   past what the structure can carry;
 * ``"budget"``: the step budget ran out while still descending.
 """
@@ -30,7 +31,7 @@ import numpy as np
 import scipy.sparse as sp
 from scipy.sparse.linalg import splu
 
-from ..errors import NonFiniteError
+from ..errors import CoincidentMagnetsError, NonFiniteError
 from .coordinates import Coordinates
 from .hessian import HessianAssembler
 from .stability import lowest_modes
@@ -102,13 +103,18 @@ class ExactNewton:
             try:
                 g = self.gradient(pos)
                 e0 = self.energy()
-            except NonFiniteError as err:
+            except (NonFiniteError, CoincidentMagnetsError) as err:
                 return self._stop("diverged", f"non-finite result: {err}")
             self.energy_now, self.fmax_now = float(e0), co.fmax(g)
             if callback is not None and callback(self):
                 return self._stop("stopped", "stopped by the caller")
             if g.size == 0:  # nothing may move
                 return self._stop("minimum")
+            hit = co.overlapping_magnets(pos) if self.nsteps else None
+            if hit is not None:
+                return self._stop("diverged", f"magnets at atoms {hit[0]} and {hit[1]} are {hit[2]:.3g} mm apart: "
+                                  "their bodies overlap (the energy fell to {:.6g} mJ); nothing but contact "
+                                  "keeps magnets apart".format(e0))
             moved = float(np.sqrt(((pos - start) ** 2).sum(1)).max())
             if moved > self.diverge_mm:
                 return self._stop("diverged", f"an atom moved {moved:.3g} mm from its start (limit "
@@ -146,7 +152,7 @@ class ExactNewton:
             for _ in range(40):
                 try:
                     e1 = self.energy(co.move(pos, alpha * p))
-                except NonFiniteError:
+                except (NonFiniteError, CoincidentMagnetsError):  # a trial past a singularity
                     e1 = np.inf
                 if e1 <= e0 + 1e-4 * alpha * slope or (abs(e1 - e0) <= 1e-13 * max(abs(e0), 1.0) and alpha < 1e-3):
                     ok = True

@@ -32,7 +32,7 @@ from dataclasses import asdict, dataclass, field
 import numpy as np
 from ase.optimize import BFGS, FIRE, LBFGS
 
-from ..errors import NonFiniteError, ParameterError
+from ..errors import CoincidentMagnetsError, NonFiniteError, ParameterError
 from .coordinates import Coordinates
 from .exact import ExactNewton
 from .filter import RigidBodyFilter
@@ -213,12 +213,16 @@ def _minimize(atoms, co, solver, fmax, steps, maxstep, logfile, observer, prog, 
     while True:
         try:
             opt.run(fmax=fmax, steps=steps - done)
-        except NonFiniteError as err:
+        except (NonFiniteError, CoincidentMagnetsError) as err:
             status, detail = "diverged", f"non-finite result: {err}"
         fm = co.fmax(co.forces()) if status is None else np.inf
         far, moved = _runaway(atoms, start, limit)
+        hit = co.overlapping_magnets() if status is None else None
         if status is None and far:
             status, detail = "diverged", f"an atom moved {moved:.3g} mm"
+        elif status is None and hit is not None:
+            status, detail = "diverged", f"magnets at atoms {hit[0]} and {hit[1]} are {hit[2]:.3g} mm apart: " \
+                                         "their bodies overlap"
         stab = None
         if status is None and fm < fmax:
             stab = _check(atoms, co, modes)
