@@ -343,3 +343,17 @@ def test_magnets_meeting_without_contact_is_a_divergence():
         assert "Contact" in r.message  # the advice names the missing term
         if solver == "exact":  # checked every step: caught as they meet (L-BFGS sees them fly apart after)
             assert "overlap" in r.message
+
+
+def test_no_snap_from_a_load_that_does_not_touch_yet():
+    """A wall lowered onto a clamped strip: the first increments do nothing (release exactly 0), then the
+    wall presses smoothly. Zero releases are no baseline for a snap: no events (a false-snap regression)."""
+    model, atoms, left, right = clamped_strip()
+    top = model.positions[:, 1].max()
+    wall = HarmonicWall((0.0, top + 0.5), (0.0, -1.0), 20.0, name="lid")
+    atoms.calc = MagnetoMechanical(model, terms=("springs", wall))
+    p = DisplacementLoading(atoms, "lid", np.linspace(0.1, 1.2, 12), direction=(0.0, -1.0), solver="exact",
+                            fmax=1e-9)
+    res = p.run()
+    assert res.rows[0]["reaction_N"] == 0.0 and abs(res.rows[-1]["reaction_N"]) > 0  # untouched, then pressed
+    assert p.follower.events == [], p.follower.events
