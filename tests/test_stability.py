@@ -8,14 +8,14 @@ import numpy as np
 import pytest
 
 from magase import Grip, Model
-from magase.calculators import Contact, ExternalField, MagnetoMechanical, UniformField
+from magase.calculators import Contact, ExternalField, MagnetoMechanical
 from magase.calculators.base import Term
 from magase.calculators.blocks import EMPTY
 from magase.calculators.fields import CallableField
 from magase.calculators.walls import HarmonicWall
 from magase.errors import ParameterError
 from magase.protocols import DisplacementLoading, FieldRamp
-from magase.solvers import Coordinates, ExactNewton, HessianAssembler, relax
+from magase.solvers import Coordinates, HessianAssembler, relax
 from protocol_models import K_SPRING, MOMENT, clamped_strip, pinwheel_atoms
 
 
@@ -243,7 +243,6 @@ def _snap_structure():
     """A magnet on a spring, pushed by its grip toward a fixed magnet that attracts it, a stop in front;
     returns (atoms, grip, 1D energy(x, u), x_far(u), limit displacement u_lim, C, k)."""
     from scipy.optimize import brentq, minimize_scalar
-    from magase import Elastic
     m = 0.01  # A m^2, both along +x (head to tail attract)
     k = 2.0  # N/mm
     # atoms: fixed magnet body (0-4), moving magnet body (5-9), grip atom 10

@@ -77,18 +77,24 @@ class PathFollower:
         return relax(p.atoms, p.solver, p.fmax, p.steps, p.maxstep, p.md, escape=escape,
                      progress=getattr(p, "on_step", None))
 
-    def _release(self, value, snap=None):
-        """Energy (mJ) at ``value`` of the previous state, the load applied, before relaxing."""
+    def _release(self, value, snap=None, increment=None):
+        """Energy (mJ) at ``value`` of the previous state, the load applied, before relaxing.
+
+        increment : apply the protocol's increment (``apply(i)``, which may do more than set the
+        value) instead of ``set_value(value)`` for a load between increments."""
         a = self.p.atoms
         if snap is not None:
             _restore(a, snap)
-        self.p.set_value(value)
+        if increment is None:
+            self.p.set_value(value)
+        else:
+            self.p.apply(increment)
         a.set_positions(a.get_positions(), apply_constraint=True)
         return float(a.get_potential_energy())
 
     def _trial(self, value):
         """Relax at ``value`` from the last stable state without escape: (relaxation, release)."""
-        v0, snap, _ = self.prev
+        _, snap, _ = self.prev
         e_start = self._release(value, snap)
         rel = self._relax(escape=False)
         return rel, e_start - rel.energy_mJ
@@ -120,7 +126,6 @@ class PathFollower:
     def increment(self, i):
         """Relax increment i; returns its :class:`~magase.solvers.Relaxation` (events appended)."""
         p = self.p
-        a = p.atoms
         value = p.values[i]
         numeric = isinstance(value, (int, float, np.number))
         if self.branch == "none" or not numeric:
@@ -128,14 +133,14 @@ class PathFollower:
             rel = self._relax(escape=True)
             self._remember(value, rel, numeric)
             return rel
-        e_start = self._release(value)
+        e_start = self._release(value, increment=i)
         self._predict(value)
         rel = self._relax(escape=False)
         release = e_start - rel.energy_mJ
         dv = 0.0 if self.prev is None else float(value - self.prev[0])
         smooth = True
         if rel.status == "saddle" and self.prev is not None:
-            rel, smooth = self._bifurcation(i, value, rel), False
+            rel, smooth = self._bifurcation(i, value, rel, _snapshot(p.atoms)), False
         elif rel.status == "saddle":  # unstable from the start: leave it as the solver would
             rel, smooth = self._relax(escape=True), False
         elif rel.converged and self.prev is not None and self._snapped(release, dv):
@@ -197,7 +202,8 @@ class PathFollower:
             self.prev = (float(value), _snapshot(self.p.atoms), float(rel.energy_mJ))
             self.prev_eigs = rel.eigenvalues
 
-    def _bifurcation(self, i, value, rel):
+    def _bifurcation(self, i, value, rel, saddle):
+        """rel, saddle: the relaxation that ended at a saddle at ``value`` and its state."""
         a = self.p.atoms
         v0 = self.prev[0]
         lo, hi, rel_hi = self._bisect(v0, float(value), lambda r, rl, m: r.status == "saddle")
@@ -207,9 +213,8 @@ class PathFollower:
             rlo, _ = self._trial(lo)
             stab_lo = rlo.stability
         # back on the unstable branch at this increment's load, then take the branch asked for
-        self._release(value, self.prev[1])
-        sad = self._relax(escape=False)
-        mode = sad.stability.mode if sad.stability is not None and sad.stability.mode is not None else None
+        self._release(value, saddle, increment=i)
+        mode = rel.stability.mode if rel.stability is not None else None
         crit_mode = stab_hi.mode if stab_hi is not None and stab_hi.mode is not None else mode
         event = {"kind": "bifurcation", "increment": i, "bracket": [lo, hi], "critical": 0.5 * (lo + hi),
                  "eigenvalues_stable_end_N_per_mm": None if stab_lo is None else stab_lo.eigenvalues,
@@ -219,7 +224,6 @@ class PathFollower:
             event["branches"] = {}
             self.events.append(event)
             return self._relax(escape=True)
-        saddle = _snapshot(a)
         out = {}
         signs = {"lower": (1.0, -1.0), "+": (1.0,), "-": (-1.0,)}[self.branch]
         for s in signs:
@@ -245,11 +249,9 @@ class PathFollower:
         # energy release at the top of the bracket: old branch (relaxed at lo, load hi applied) vs new
         self._trial(lo)
         old = self._release(hi, None)
-        new = self._trial(hi)[0].energy_mJ if rel_hi is None else rel_hi.energy_mJ
+        new = (rel if rel_hi is None else rel_hi).energy_mJ  # hi is this increment's load unless narrowed
         if self._snapped(old - new, hi - v0):  # still a jump at the narrowed bracket: a snap
             self.events.append({"kind": "snap", "increment": i, "bracket": [lo, hi], "critical": 0.5 * (lo + hi),
                                 "energy_release_mJ": float(old - new), "increment_release_mJ": float(release),
                                 "eigenvalues_before_N_per_mm": self.prev_eigs})
-        _restore(a, after)
-        self.p.set_value(value)
-        a.get_potential_energy()
+        self._release(value, after, increment=i)

@@ -154,7 +154,7 @@ def trace_path(protocol, start, stop, ds=0.05, ds_max=None, ds_min=1e-6, weight=
                 if stable != points[-1]["stable"] and ds > fold_ds:
                     ok = False  # stability changed inside this step: locate it with shorter steps
             if not ok:
-                co.set(co.move(pos0, 0 * t[:m]))
+                co.restore(pos0)
                 lam = lam0
                 path.load(lam)
                 ds *= 0.5

@@ -78,22 +78,23 @@ def _split_unit(name):
     return (stem, unit) if stem and unit in UNITS else (name, None)
 
 
+#: families of columns: (pattern of the name, its label from the captured part)
+PATTERNS = [
+    (r"E_(.+)_mJ", lambda t: f"{TERMS.get(t, t.replace('_', ' '))} energy (mJ)"),
+    (r"magnet(\d+)_deg", lambda k: f"direction of magnet {int(k) + 1} (deg)"),
+    (r"rot_(.+)_deg", lambda b: f"rotation of {b} (deg)"),
+    (r"force_(.+)_N", lambda b: f"force on {b} (N)"),
+]
+
+
 def column_label(name):
     """Axis label, in words with the unit, of an observables column (``B_mT`` -> "magnetic field B (mT)")."""
     if name in LABELS:
         return LABELS[name]
-    m = re.fullmatch(r"E_(.+)_mJ", name)
-    if m:
-        return f"{TERMS.get(m.group(1), m.group(1).replace('_', ' '))} energy (mJ)"
-    m = re.fullmatch(r"magnet(\d+)_deg", name)
-    if m:
-        return f"direction of magnet {int(m.group(1)) + 1} (deg)"
-    m = re.fullmatch(r"rot_(.+)_deg", name)
-    if m:
-        return f"rotation of {m.group(1)} (deg)"
-    m = re.fullmatch(r"force_(.+)_N", name)
-    if m:
-        return f"force on {m.group(1)} (N)"
+    for pattern, label in PATTERNS:
+        m = re.fullmatch(pattern, name)
+        if m:
+            return label(m.group(1))
     stem, unit = _split_unit(name)
     words = stem.replace("_", " ").strip()
     return f"{words} ({UNITS[unit]})" if unit else words

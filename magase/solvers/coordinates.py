@@ -223,6 +223,10 @@ class Coordinates:
         """Put the atoms at ``pos3`` (N, 3) as the coordinates made them (constraints already met)."""
         self.atoms.set_positions(pos3, apply_constraint=False)
 
+    def restore(self, pos):
+        """Put the atoms back at planar positions ``pos`` (N, 2), bodies rebuilt exactly."""
+        self.set(self.move(pos, np.zeros(self.m)))
+
     # ------------------------------------------------------------ forces
     def generalized_force(self, f, pos):
         """(m,) T^T f for raw atom forces f (N, 2+) at positions ``pos`` (N, 2): N, and tau / L on rotations."""

@@ -25,8 +25,6 @@ It ends with one of these statuses, and only the first is a success:
 """
 from __future__ import annotations
 
-import time
-
 import numpy as np
 import scipy.sparse as sp
 from scipy.sparse.linalg import splu
@@ -34,7 +32,7 @@ from scipy.sparse.linalg import splu
 from ..errors import CoincidentMagnetsError, NonFiniteError
 from .coordinates import Coordinates
 from .hessian import HessianAssembler
-from .stability import lowest_modes
+from .stability import lowest_modes, step_off
 
 
 class ExactNewton:
@@ -162,7 +160,7 @@ class ExactNewton:
             if ok and alpha < 1e-6:  # accepted only because nothing moved: no progress either
                 ok = False
             if not ok:
-                co.set(co.move(pos, 0 * p))
+                co.restore(pos)
                 lam_rel = max(lam / scale * 10, 1e-6)
                 fails += 1
                 if fails >= self.stall_limit:
@@ -189,29 +187,7 @@ class ExactNewton:
         v = vecs[:, 0]
         if g @ v > 0:
             v = -v
-        v = v / co.fmax(v)
-        # the lowest energy along the mode (both signs, growing amplitudes), not the first that is
-        # lower: on a flat saddle a tiny push leaves a gradient below fmax, and the next check
-        # would stop at the same saddle again
-        best, where = e0 - 1e-12 * max(abs(e0), 1.0), None
-        for s in (1.0, -1.0):
-            for amp in (0.01, 0.03, 0.1, 0.3, 1.0, 3.0):
-                e1 = self.energy(co.move(pos, s * amp * self.max_step * v))
-                if e1 < best:
-                    best, where = e1, s * amp
-                elif where is not None and np.sign(where) == s:
-                    break  # past the lowest point on this side
-        if where is None:
-            co.set(co.move(pos, 0 * v))
+        if not step_off(co, v, self.max_step, e0):
             return False
-        co.set(co.move(pos, where * self.max_step * v))
         self.nsteps += 1
         return True
-
-
-def solve_exact(atoms, fmax, steps, max_step, callback=None, coords=None):
-    """Run :class:`ExactNewton`; returns (the solver, wall seconds)."""
-    t0 = time.perf_counter()
-    nw = ExactNewton(atoms, fmax=fmax, max_step=max_step, coords=coords)
-    nw.run(steps, callback=callback)
-    return nw, time.perf_counter() - t0

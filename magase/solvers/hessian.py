@@ -55,6 +55,22 @@ def atom_hessian(terms, state, gauss_newton=False):
     return sp.coo_matrix((v, (r, c)), shape=(2 * n, 2 * n)).tocsr()
 
 
+def rotation_curvature(coords, pos, forces, positive=False):
+    """(m, m) diagonal: x_i = c + R(theta) r_i bends with theta, adding sum_i f_i . (x_i - c) / L^2 on
+    each rotation coordinate (f: forces (N, 2+) of the atom terms); ``positive`` clamps it at 0."""
+    m = coords.m
+    rot = np.flatnonzero(coords.body_v[:, 2] != 0) if coords.body_k.size else np.zeros(0, np.int64)
+    if not rot.size:
+        return sp.csc_matrix((m, m))
+    b = coords.fix.bodies
+    c, _ = b.poses(pos)
+    rel = pos[b.order] - c[b.body_of]
+    G = np.bincount(b.body_of, weights=(forces[b.order, :2] * rel).sum(1), minlength=coords.K) / coords.L**2
+    g = G[coords.body_k[rot]] * coords.body_v[rot, 2] ** 2
+    j = coords.n_linear + rot
+    return sp.csc_matrix((np.clip(g, 0, None) if positive else g, (j, j)), shape=(m, m))
+
+
 class HessianAssembler:
     """Reduced Hessians of ``calc`` in the coordinates ``coords`` (module docstring)."""
 
@@ -66,7 +82,6 @@ class HessianAssembler:
             raise ValueError(f"no Hessian for term(s) {missing}")
         self.aterms = [t for t in terms if t.hessian_kind == "atoms"]
         self.mterms = [t for t in terms if t.hessian_kind == "magnets"]
-        self.n_magnet_evals = 0
 
     def _moments(self, pos):
         atoms = self.coords.atoms
@@ -80,7 +95,6 @@ class HessianAssembler:
         st = _state(pos, self._moments(pos), co.magnets)
         for t in self.mterms:
             t.compute(st)
-        self.n_magnet_evals += 1
         c, _ = b.poses(pos)
         k = b.body[co.magnets]
         r = pos[co.magnets] - c[k]
@@ -125,15 +139,7 @@ class HessianAssembler:
         pos = co.positions() if pos is None else pos
         T = co.tangent(pos)
         Hx, f = self.atom_part(pos)
-        H = (T.T @ Hx @ T).tocsc()
-        rot = np.flatnonzero(co.body_v[:, 2] != 0) if co.body_k.size else np.zeros(0, np.int64)
-        if rot.size:
-            b = co.fix.bodies
-            c, _ = b.poses(pos)
-            rel = pos[b.order] - c[b.body_of]
-            G = np.bincount(b.body_of, weights=(f[b.order] * rel).sum(1), minlength=co.K) / co.L**2
-            j = co.n_linear + rot
-            H = H + sp.csc_matrix((G[co.body_k[rot]] * co.body_v[rot, 2] ** 2, (j, j)), shape=H.shape)
+        H = (T.T @ Hx @ T).tocsc() + rotation_curvature(co, pos, f)
         if magnets and self.mterms and co.K:
             J = co.body_jacobian()
             Hb = self.magnet_hessian(pos)
@@ -153,14 +159,8 @@ def preconditioner(coords, calc, forces=None):
     Hx = atom_hessian(terms, st, gauss_newton=True)
     T = coords.tangent(pos)
     H = (T.T @ Hx @ T).tocsc()
-    rot = np.flatnonzero(coords.body_v[:, 2] != 0) if coords.body_k.size else np.zeros(0, np.int64)
-    if rot.size and forces is not None:
-        b = coords.fix.bodies
-        c, _ = b.poses(pos)
-        rel = pos[b.order] - c[b.body_of]
-        G = np.bincount(b.body_of, weights=(forces[b.order, :2] * rel).sum(1), minlength=coords.K) / coords.L**2
-        j = coords.n_linear + rot
-        H = H + sp.csc_matrix((np.clip(G[coords.body_k[rot]], 0, None), (j, j)), shape=H.shape)
+    if forces is not None:
+        H = H + rotation_curvature(coords, pos, forces, positive=True)
     return H
 
 

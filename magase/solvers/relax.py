@@ -39,7 +39,7 @@ from .filter import RigidBodyFilter
 from .hessian import HessianAssembler, max_stiffness, missing_hessians, preconditioner
 from .md import run_md
 from .precon import SparseNewton
-from .stability import Stability, analyse
+from .stability import Stability, analyse, step_off
 
 log = logging.getLogger("magase.solvers")
 
@@ -179,21 +179,6 @@ def _runaway(atoms, start, limit):
     return moved > limit, moved
 
 
-def _escape(atoms, co, filt, stab):
-    """Step off a saddle along its mode (both signs, growing amplitudes); True if the energy fell."""
-    pos = co.positions()
-    e0 = atoms.get_potential_energy()
-    v = stab.vector / co.fmax(stab.vector)
-    for amp in (0.01, 0.03, 0.1, 0.3, 1.0):
-        for s in (1.0, -1.0):
-            co.set(co.move(pos, s * amp * v))
-            if atoms.get_potential_energy() < e0 - 1e-12 * max(abs(e0), 1.0):
-                filt._q = filt._start()
-                return True
-    co.set(co.move(pos, 0 * v))
-    return False
-
-
 def _minimize(atoms, co, solver, fmax, steps, maxstep, logfile, observer, prog, modes, escape=True):
     t0 = time.perf_counter()
     start = atoms.positions[:, :2].copy()
@@ -229,9 +214,10 @@ def _minimize(atoms, co, solver, fmax, steps, maxstep, logfile, observer, prog, 
             status = "saddle" if stab.verdict == "saddle" else "minimum"
             if status == "saddle":
                 detail = f"lowest eigenvalue {stab.eigenvalues[0]:.3g} N/mm"
-                if escape and escapes < 3 and done + opt.nsteps < steps and _escape(atoms, co, filt, stab):
-                    escapes += 1  # a fresh optimizer: the old memory knows only the saddle's basin
+                if escape and escapes < 3 and done + opt.nsteps < steps and step_off(co, stab.vector, 1.0):
+                    escapes += 1  # a fresh optimizer (and filter): the old memory knows only the saddle's basin
                     status, detail, done = None, "", done + opt.nsteps
+                    filt = RigidBodyFilter(atoms, coords=co)
                     opt = fresh()
                     continue
         elif status is None:

@@ -64,6 +64,33 @@ class Stability:
                 "negative": int(self.negative)}
 
 
+def step_off(coords, v, step, e0=None):
+    """Leave a saddle along the mode v (m,): move to the lowest energy among both signs and growing
+    amplitudes (0.01 to 3 x ``step`` mm for the largest row); True if the energy fell.
+
+    The lowest, not the first lower energy: on a flat saddle a tiny push leaves a gradient below
+    fmax, and the next convergence check would stop at the same saddle again.
+    """
+    atoms = coords.atoms
+    pos = coords.positions()
+    e0 = atoms.get_potential_energy() if e0 is None else e0
+    v = v / coords.fmax(v)
+    best, where = e0 - 1e-12 * max(abs(e0), 1.0), None
+    for s in (1.0, -1.0):
+        for amp in (0.01, 0.03, 0.1, 0.3, 1.0, 3.0):
+            coords.set(coords.move(pos, s * amp * step * v))
+            e1 = atoms.get_potential_energy()
+            if e1 < best:
+                best, where = e1, s * amp
+            elif where is not None and np.sign(where) == s:
+                break  # past the lowest point on this side
+    if where is None:
+        coords.restore(pos)
+        return False
+    coords.set(coords.move(pos, where * step * v))
+    return True
+
+
 def analyse(coords, H, k=4, lu=None, shift=None, tol=1e-8):
     """:class:`Stability` of the reduced Hessian H at the coordinates' current state.
 
