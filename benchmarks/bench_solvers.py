@@ -1,7 +1,7 @@
 """Side-by-side solver comparison on the same relaxations (steps, wall time, final fmax and energy).
 
-    /work/venv/bin/python benchmarks/bench_solvers.py            # S1 beam quick + default mesh
-    /work/venv/bin/python benchmarks/bench_solvers.py --smoke    # tiny, for CI
+    python benchmarks/bench_solvers.py            # S1 beam quick + default mesh
+    python benchmarks/bench_solvers.py --smoke    # tiny, for CI
 
 Cases: the S1 beam bent by 150 deg relaxing under springs + dipoles (the
 `magase run beam-relax` problem) at the --quick mesh and the default CLI

@@ -11,7 +11,7 @@ from magase.errors import ParameterError
 from protocol_models import clamped_strip, pinwheel_angle, pinwheel_atoms
 
 
-@pytest.mark.parametrize("solver", ["newton", "lbfgs", "bfgs", "fire", "fire2", "auto"])
+@pytest.mark.parametrize("solver", ["newton", "lbfgs", "bfgs", "fire", "fire2", "precon-lbfgs", "precon-fire", "auto"])
 def test_every_solver_reaches_the_balance(solver):
     _, atoms = pinwheel_atoms((0.0, 50.0, 0.0))
     r = relax(atoms, solver, fmax=1e-7, steps=5000)

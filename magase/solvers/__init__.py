@@ -5,12 +5,14 @@
 * :func:`relax` -- one relaxation by any solver (``SOLVERS``), converged only at a checked
   minimum; :class:`Relaxation` says what happened (status, fallback, stability);
 * :class:`ExactNewton` (exact sparse Hessian), :class:`SparseNewton` (preconditioned
-  L-BFGS, an ASE Optimizer), :class:`RigidBodyFilter` (ASE's optimizers), damped MD
+  L-BFGS, an ASE Optimizer), :class:`RigidBodyFilter` (ASE's optimizers), :class:`SpringPrecon`
+  (the spring Hessian for ASE's PreconLBFGS / PreconFIRE), damped MD
   (:func:`run_md`, :func:`stable_timestep`);
 * :class:`HessianAssembler`, :func:`lowest_modes`, :func:`analyse` -- eigenvalues and modes.
 
 Protocols (:mod:`magase.protocols`) apply loads and record; they call :func:`relax`.
 """
+from .ase_precon import SpringPrecon
 from .coordinates import Coordinates
 from .exact import ExactNewton
 from .filter import RigidBodyFilter
@@ -22,5 +24,5 @@ from .stability import Stability, analyse, lowest_modes
 
 __all__ = ["Coordinates", "ExactNewton", "RigidBodyFilter", "HessianAssembler", "calculator_terms",
            "missing_hessians", "BlowUpError", "UnstableTimestepError", "check_timestep", "run_md",
-           "stable_timestep", "SparseNewton", "SOLVERS", "MDSettings", "Relaxation", "generalized_fmax",
+           "stable_timestep", "SparseNewton", "SpringPrecon", "SOLVERS", "MDSettings", "Relaxation", "generalized_fmax",
            "relax", "Stability", "analyse", "lowest_modes"]

@@ -12,7 +12,8 @@ have no row.
 
 Steps are applied as increments from the current positions
 (:meth:`Coordinates.move`), so bodies stay rigid to round-off and grips are
-honoured exactly.
+honoured exactly. A grip's prescribed place acts when the filter is made (a
+grip moved later needs a new filter, as every protocol increment makes).
 """
 from __future__ import annotations
 
@@ -25,6 +26,8 @@ from .coordinates import Coordinates
 class RigidBodyFilter:
     def __init__(self, atoms, coords=None):
         self.atoms = atoms
+        if coords is None:  # a grip moved since the last step acts only when positions are set
+            atoms.set_positions(atoms.get_positions(), apply_constraint=True)
         self.coords = Coordinates(atoms) if coords is None else coords
         co = self.coords
         self.fix, self.K, self.L = co.fix, co.K, co.L

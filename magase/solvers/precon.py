@@ -24,6 +24,22 @@ from .filter import RigidBodyFilter
 from .hessian import preconditioner
 
 
+def filter_preconditioner(filt, shift=1e-6):
+    """The spring preconditioner (:func:`~.hessian.preconditioner`) laid out in the (3R,) rows of a
+    :class:`RigidBodyFilter`, CSC: unused slots get 1 (their force is always 0), and every used
+    coordinate a relative diagonal ``shift`` (x the mean diagonal) that keeps it definite for a
+    structure free to move as a whole."""
+    co = filt.coords
+    Hm = preconditioner(co, filt.atoms.calc, filt.atoms.get_forces(apply_constraint=False))
+    n = 3 * len(filt)
+    P = sp.csr_matrix((np.ones(co.m), (filt._flat, np.arange(co.m))), shape=(n, co.m))
+    d = Hm.diagonal()
+    scale = d.mean() if d.size and d.mean() > 0 else 1.0
+    used = np.zeros(n, bool)
+    used[filt._flat] = True
+    return (P @ Hm @ P.T + sp.diags(np.where(used, shift * scale, 1.0))).tocsc()
+
+
 class SparseNewton(Optimizer):
     """Spring-Hessian-preconditioned L-BFGS with a line search (see module docstring).
 
@@ -53,17 +69,7 @@ class SparseNewton(Optimizer):
         self._age = 0
 
     def _factor(self):
-        filt = self.filter
-        co = filt.coords
-        Hm = preconditioner(co, filt.atoms.calc, filt.atoms.get_forces(apply_constraint=False))
-        n = 3 * len(filt)
-        P = sp.csr_matrix((np.ones(co.m), (filt._flat, np.arange(co.m))), shape=(n, co.m))
-        d = Hm.diagonal()
-        scale = d.mean() if d.size else 1.0
-        used = np.zeros(n, bool)
-        used[filt._flat] = True
-        H = P @ Hm @ P.T + sp.diags(np.where(used, self.shift * scale, 1.0))
-        self._lu = splu(H.tocsc(), permc_spec="MMD_AT_PLUS_A")
+        self._lu = splu(filter_preconditioner(self.filter, self.shift), permc_spec="MMD_AT_PLUS_A")
         self._age = 0
         self.n_factor += 1
 

@@ -8,6 +8,8 @@ Solvers (``solver=``):
 * ``"lbfgs"``, ``"bfgs"``, ``"fire"``, ``"fire2"`` -- ASE's optimizers with step sizes
   scaled to the model (mm, N/mm); BFGS keeps a dense Hessian and is refused above
   ``BFGS_MAX_DOF``;
+* ``"precon-lbfgs"``, ``"precon-fire"`` -- ASE's PreconLBFGS / PreconFIRE with
+  :class:`~magase.solvers.ase_precon.SpringPrecon` (the spring Hessian as preconditioner);
 * ``"md"`` -- damped MD (:class:`magase.damped.ViscousVerlet`, T = 0) until the force
   tolerance, with ``md=MDSettings(...)``;
 * ``"auto"`` -- ``"exact"``; ``"newton"`` where a term declares no Hessian (the fallback is
@@ -38,12 +40,13 @@ from .exact import ExactNewton
 from .filter import RigidBodyFilter
 from .hessian import HessianAssembler, max_stiffness, missing_hessians, preconditioner
 from .md import run_md
+from .ase_precon import SpringPrecon
 from .precon import SparseNewton
 from .stability import Stability, analyse, step_off
 
 log = logging.getLogger("magase.solvers")
 
-SOLVERS = ("auto", "exact", "newton", "lbfgs", "bfgs", "fire", "fire2", "md")
+SOLVERS = ("auto", "exact", "newton", "lbfgs", "bfgs", "fire", "fire2", "precon-lbfgs", "precon-fire", "md")
 BFGS_MAX_DOF = 3000
 LOG_EVERY_S = 5.0
 
@@ -108,6 +111,7 @@ ADVICE = {
 HINTS = {"exact": ", or try solver='newton'", "newton": ", or try solver='exact' (a wall or contact much "
          "stiffer than the springs slows it)", "lbfgs": ", or try solver='exact'", "bfgs": ", or try 'exact'",
          "fire": "; FIRE creeps along soft bending modes, try 'exact'", "fire2": "; try 'exact'",
+         "precon-lbfgs": ", or try solver='exact'", "precon-fire": ", or try solver='exact'",
          "md": " (md.steps) or the friction; or use a quasi-static solver"}
 
 
@@ -151,6 +155,13 @@ def _check(atoms, co, modes):
 def _make(solver, filt, maxstep, logfile):
     if solver == "newton":
         return SparseNewton(filt, logfile=logfile, maxstep=maxstep or 5.0)
+    if solver == "precon-lbfgs":
+        from ase.optimize.precon import PreconLBFGS
+        return PreconLBFGS(filt, logfile=logfile, maxstep=maxstep or 0.5, precon=SpringPrecon())  # ASE caps maxstep at 1
+    if solver == "precon-fire":
+        # the step is P^-1 F (Newton-like, mm): dt ~ 1 is natural, maxmove caps it
+        from ase.optimize.precon import PreconFIRE
+        return PreconFIRE(filt, logfile=logfile, maxmove=maxstep or 0.5, dt=0.1, dtmax=1.0, precon=SpringPrecon())
     H = preconditioner(filt.coords, filt.atoms.calc)
     d = H.diagonal()
     kmax = max_stiffness(H)
