@@ -9,6 +9,10 @@ the same time step (half the stability limit magase computes), one core. Blocks 
 interleaved so that a change in the machine's load hits both alike; medians per step are reported.
 
     python benchmarks/bench_native.py [--steps 200] [--blocks 3] [--files square-achiral.lam ...]
+
+magase runs twice: ViscousVerlet (one ASE round trip per step) and FusedViscousVerlet
+(the same steps inside one compiled loop between observer calls; files with contact have
+no fused kernel yet).
 """
 from __future__ import annotations
 
@@ -23,9 +27,11 @@ from magase.calculators import Dipoles, MagnetoMechanical, UniformField
 from magase.calculators.contact import Contact
 from magase.calculators.lammps import lammps_status, load_lammps
 from magase.calculators.lammps_deck import write_lammps_input
+from magase.errors import ParameterError
 from magase.io import read_lammps_data
 from magase.solvers import stable_timestep
 from magase.solvers.damped import ViscousVerlet
+from magase.solvers.fused import FusedViscousVerlet
 
 REF = Path(os.environ.get("MAGASE_REFERENCE", Path(__file__).resolve().parents[2] / "shared" / "reference"))
 FILES = {
@@ -63,10 +69,10 @@ def lammps_runner(model, dt_ms, folder):
     return run, lmp
 
 
-def magase_runner(model, dt_ms):
+def magase_runner(model, dt_ms, driver=ViscousVerlet):
     atoms = model.to_atoms()
     atoms.calc = MagnetoMechanical(model, terms=terms(model), field=UniformField((0.0, 80.0, 0.0)))
-    dyn = ViscousVerlet(atoms, dt_ms, friction=1.0 / DAMPING_MS)
+    dyn = driver(atoms, dt_ms, friction=1.0 / DAMPING_MS)
     dyn.run(10)
 
     def run(n):
@@ -89,8 +95,9 @@ def main(argv=None):
     if not data.is_dir():
         raise SystemExit(f"published data files not found at {data} (set MAGASE_REFERENCE)")
     print(f"LAMMPS {why}; damped rigid-body MD, {a.steps} steps x {a.blocks} interleaved blocks, one core")
-    print("| file | atoms | terms | dt (ms) | magase ms/step | LAMMPS ms/step | LAMMPS/magase |")
-    print("|---|---|---|---|---|---|---|")
+    print("| file | atoms | terms | dt (ms) | ViscousVerlet ms/step | Fused ms/step | LAMMPS ms/step "
+          "| LAMMPS/ViscousVerlet | LAMMPS/Fused |")
+    print("|---|---|---|---|---|---|---|---|---|")
     for name in a.files:
         ids = FILES.get(name)
         model = read_lammps_data(data / name, rigid_ids=None if ids is None else data / ids)
@@ -100,14 +107,23 @@ def main(argv=None):
         with tempfile.TemporaryDirectory(prefix="magase-native-") as tmp:
             run_l, lmp = lammps_runner(model, dt, tmp)
             run_m = magase_runner(model, dt)
-            tm, tl = [], []
+            try:  # contact has no fused kernel yet: the fused driver refuses it by name
+                run_f = magase_runner(model, dt, FusedViscousVerlet)
+            except ParameterError:
+                run_f = None
+            tm, tf, tl = [], [], []
             for _ in range(a.blocks):
                 tm.append(run_m(a.steps) / a.steps)
+                if run_f is not None:
+                    tf.append(run_f(a.steps) / a.steps)
                 tl.append(run_l(a.steps) / a.steps)
             lmp.close()
         m, l_ = statistics.median(tm) * 1e3, statistics.median(tl) * 1e3
+        f = statistics.median(tf) * 1e3 if tf else None
         names = "+".join(t if isinstance(t, str) else t.name for t in terms(model)) + "+field"
-        print(f"| {name} | {model.n_atoms} | {names} | {dt:.3g} | {m:.3f} | {l_:.3f} | {l_ / m:.2f} |", flush=True)
+        fs, fr = (f"{f:.3f}", f"{l_ / f:.2f}") if f else ("n/a (contact)", "")
+        print(f"| {name} | {model.n_atoms} | {names} | {dt:.3g} | {m:.3f} | {fs} | {l_:.3f} | {l_ / m:.2f} | {fr} |",
+              flush=True)
 
 
 if __name__ == "__main__":

@@ -7,6 +7,7 @@
 * :class:`ExactNewton` (exact sparse Hessian), :class:`SparseNewton` (preconditioned
   L-BFGS, an ASE Optimizer), :class:`RigidBodyFilter` (ASE's optimizers), :class:`SpringPrecon`
   (the spring Hessian for ASE's PreconLBFGS / PreconFIRE), damped MD
+  (:class:`FusedViscousVerlet`: the steps between observer calls in one compiled loop),
   (:func:`run_md`, :func:`stable_timestep`);
 * :class:`HessianAssembler`, :func:`lowest_modes`, :func:`analyse` -- eigenvalues and modes.
 
@@ -16,6 +17,7 @@ from .ase_precon import SpringPrecon
 from .coordinates import Coordinates
 from .exact import ExactNewton
 from .filter import RigidBodyFilter
+from .fused import FusedViscousVerlet
 from .hessian import HessianAssembler, calculator_terms, missing_hessians
 from .md import BlowUpError, UnstableTimestepError, check_timestep, run_md, stable_timestep
 from .precon import SparseNewton
@@ -25,4 +27,4 @@ from .stability import Stability, analyse, lowest_modes
 __all__ = ["Coordinates", "ExactNewton", "RigidBodyFilter", "HessianAssembler", "calculator_terms",
            "missing_hessians", "BlowUpError", "UnstableTimestepError", "check_timestep", "run_md",
            "stable_timestep", "SparseNewton", "SpringPrecon", "SOLVERS", "MDSettings", "Relaxation", "generalized_fmax",
-           "relax", "Stability", "analyse", "lowest_modes"]
+           "relax", "Stability", "analyse", "lowest_modes", "FusedViscousVerlet"]

@@ -1,0 +1,268 @@
+"""FusedViscousVerlet: ViscousVerlet with K steps at a time inside one compiled loop.
+
+The paper's protocols are long runs of damped rigid-body dynamics. With
+:class:`~magase.solvers.damped.ViscousVerlet` every step is a round trip
+through ASE (``set_positions`` with the constraints, ``get_forces`` through
+the calculator's cache, ``set_momenta``): array copies and checks that cost
+more than the physics. Here the same step -- the same splitting, the same
+rigid-body placement (:func:`magase.rigid._increments`, ``_place``), the same
+moment-turning law, the same force kernels -- runs inside one numba function
+for all the steps between two observer calls, so ASE's ``attach``,
+observers and trajectories work unchanged and see exactly the states the
+unfused driver would (equal to round-off: tested over 1000 steps).
+
+Fused terms: :class:`~magase.calculators.Springs`, :class:`~magase.calculators.Dipoles`
+(all pairs or a hard cutoff), :class:`~magase.calculators.ExternalField` of a
+:class:`~magase.calculators.UniformField`. Constraints: FixPlanar, one FixRigid.
+Anything else is refused by name (use ViscousVerlet): a silently dropped term
+would be a wrong trajectory.
+
+    FusedViscousVerlet(atoms, timestep=1e-4, friction=1.0).run(20000)   # ms, 1/ms
+"""
+from __future__ import annotations
+
+import math
+
+import numba
+import numpy as np
+from ase.md.md import MolecularDynamics
+
+from ..calculators.dipoles import Dipoles, dipole_energy_forces
+from ..calculators.fields import ExternalField, UniformField
+from ..calculators.springs import Springs, spring_energy_forces
+from ..constraints import FixPlanar, FixRigid
+from ..errors import ParameterError
+from ..rigid import _increments, _place, _poses, _project, _torque_forces, turn_moments
+
+
+@numba.njit(cache=True)
+def _fused_steps(nsteps, dt, damp, pos, mom, masses, f,
+                 order, starts, ref, w, body_of, tmask, tdir, rmask,
+                 bi, bj, k, r0, mu, synced, magnets, use_dip, rc2, B, use_field, max_move):
+    """``nsteps`` damped Verlet steps in place on pos (N, 3), mom (N, 3), f (N, 2) raw forces,
+    mu (N, 3) moments and synced (N,) their angles. Returns (energy of the last step (mJ), steps
+    done): it stops before a step that would move an atom by more than ``max_move`` (mm) or
+    to a non-finite place (a blow-up), leaving the state of the step before."""
+    n = pos.shape[0]
+    K = starts.shape[0] - 1
+    new = np.empty((n, 3))
+    ang = np.empty(n)
+    tau = np.zeros(n)
+    e = 0.0
+    keep = mom.copy()
+    for step in range(nsteps):
+        # half kick (with the friction half step) and drift
+        far = False
+        for i in range(n):
+            for a in range(2):
+                keep[i, a] = mom[i, a]
+                mom[i, a] = mom[i, a] * damp + 0.5 * dt * f[i, a]
+                new[i, a] = pos[i, a] + dt * mom[i, a] / masses[i]
+                d = new[i, a] - pos[i, a]
+                if not (abs(d) <= max_move):  # NaN too
+                    far = True
+            mom[i, 2] = mom[i, 2] * damp
+            new[i, 2] = pos[i, 2]  # FixPlanar
+        if far:
+            for i in range(n):
+                mom[i, 0] = keep[i, 0]
+                mom[i, 1] = keep[i, 1]
+            return e, step
+        # FixRigid.adjust_positions: the rigid increment of each body, applied exactly
+        if K > 0:
+            c0, th0 = _poses(pos, order, starts, ref, w)
+            dc, dth = _increments(pos, new, order, starts, w)
+            moved = False
+            for b in range(K):
+                if tmask[b] == 1:
+                    p = dc[b, 0] * tdir[b, 0] + dc[b, 1] * tdir[b, 1]
+                    dc[b, 0] = p * tdir[b, 0]
+                    dc[b, 1] = p * tdir[b, 1]
+                elif tmask[b] == 0:
+                    dc[b, 0] = 0.0
+                    dc[b, 1] = 0.0
+                if rmask[b] == 0:
+                    dth[b] = 0.0
+                if dth[b] != 0.0:
+                    moved = True
+                c0[b, 0] += dc[b, 0]
+                c0[b, 1] += dc[b, 1]
+                th0[b] += dth[b]
+            _place(new, order, starts, ref, c0, th0)
+            for a in range(order.shape[0]):
+                new[order[a], 2] = pos[order[a], 2]
+            if moved:  # the moments follow their bodies (RigidBodies.sync_moments)
+                _, th = _poses(new, order, starts, ref, w)
+                out = mu.copy()
+                turn_moments(mu, order, body_of, th, synced, out, ang)
+                for a in range(order.shape[0]):
+                    i = order[a]
+                    mu[i, 0] = out[i, 0]
+                    mu[i, 1] = out[i, 1]
+                    synced[i] = ang[i]
+        # momenta from the constrained move; positions updated
+        for i in range(n):
+            for a in range(3):
+                mom[i, a] = (new[i, a] - pos[i, a]) * masses[i] / dt
+                pos[i, a] = new[i, a]
+        # raw forces (the calculator's sum; ASE's get_forces(md=True) applies no constraint)
+        for i in range(n):
+            f[i, 0] = 0.0
+            f[i, 1] = 0.0
+            tau[i] = 0.0
+        e = spring_energy_forces(pos, bi, bj, k, r0, f)
+        if use_dip:
+            e += dipole_energy_forces(pos, mu, magnets, rc2, f, tau)
+        if use_field:
+            for a in range(magnets.shape[0]):
+                i = magnets[a]
+                tau[i] += mu[i, 0] * B[1] - mu[i, 1] * B[0]
+                e -= mu[i, 0] * B[0] + mu[i, 1] * B[1] + mu[i, 2] * B[2]
+        if K > 0:
+            tb = np.zeros(K)
+            for a in range(order.shape[0]):
+                tb[body_of[a]] += tau[order[a]]
+            _torque_forces(f, tb, pos, order, starts, w)
+        # second half kick; set_momenta applies FixPlanar, then FixRigid's projection
+        for i in range(n):
+            for a in range(2):
+                mom[i, a] = (mom[i, a] + 0.5 * dt * f[i, a]) * damp
+            mom[i, 2] = 0.0
+        if K > 0:
+            _project(mom, pos, order, starts, w, tmask, tdir, rmask)
+    return e, nsteps
+
+
+def _plan(atoms):
+    """What the fused loop needs from the calculator and constraints, or ParameterError naming
+    the first thing it cannot fuse."""
+    calc = atoms.calc
+    if calc is None or not hasattr(calc, "term_list"):
+        raise ParameterError("FusedViscousVerlet needs a MagnetoMechanical calculator on the atoms")
+    if getattr(calc, "backend", "numba") != "numba":
+        raise ParameterError(f"FusedViscousVerlet runs numba kernels; the calculator's backend is {calc.backend!r}")
+    springs = dip = field = None
+    for t in calc.term_list():
+        if isinstance(t, Springs) and springs is None:
+            springs = t
+        elif isinstance(t, Dipoles) and type(t) is Dipoles and dip is None:
+            dip = t
+        elif isinstance(t, ExternalField) and isinstance(t.field, UniformField) and field is None:
+            field = t
+        else:
+            raise ParameterError(f"FusedViscousVerlet: term {t.name!r} ({t!r}) has no fused kernel; "
+                                 "use ViscousVerlet for this calculator")
+    fix = None
+    for c in atoms.constraints:
+        if isinstance(c, FixRigid) and fix is None:
+            fix = c
+        elif not isinstance(c, FixPlanar):
+            raise ParameterError(f"FusedViscousVerlet: constraint {type(c).__name__} has no fused form; "
+                                 "use ViscousVerlet")
+    if not any(isinstance(c, FixPlanar) for c in atoms.constraints):
+        raise ParameterError("FusedViscousVerlet is planar: the atoms need FixPlanar (Model.to_atoms adds it)")
+    if fix is not None and fix.bodies.n_atoms != len(atoms):
+        raise ParameterError(f"FixRigid covers {fix.bodies.n_atoms} atoms but atoms has {len(atoms)}")
+    return springs, dip, field, fix
+
+
+class FusedViscousVerlet(MolecularDynamics):
+    """Damped velocity Verlet (as :class:`ViscousVerlet`), the steps between observer calls fused.
+
+    timestep : ms.  friction : 1/ms (1 / damping time).  max_fused : most steps per compiled call.
+    A step that would move an atom by more than half the shortest bond raises BlowUpError
+    (the state is that of the step before).
+    """
+
+    def __init__(self, atoms, timestep, friction, max_fused=100000, **kwargs):
+        if not (friction >= 0 and math.isfinite(friction)):
+            raise ValueError(f"friction: expected a rate >= 0 in 1/ms, got {friction!r}")
+        super().__init__(atoms, timestep, **kwargs)
+        self.friction = float(friction)
+        self.max_fused = int(max_fused)
+        self._plan = _plan(atoms)
+        springs = self._plan[0]
+        # a step that moves an atom by half the shortest bond is a blow-up (as run_md's check)
+        self.max_move = 0.5 * float(springs.r0.min()) if springs is not None and len(springs.r0) else np.inf
+
+    def todict(self):
+        d = super().todict()
+        d["friction"] = self.friction
+        return d
+
+    def _gap(self):
+        """Steps to the next observer call (ASE calls observer (f, interval) when nsteps % interval == 0)."""
+        gap = self.max_steps - self.nsteps
+        for _, interval, _, _ in self.observers:
+            if interval > 0:
+                gap = min(gap, interval - self.nsteps % interval)
+            elif -interval > self.nsteps:
+                gap = min(gap, -interval - self.nsteps)
+        return max(1, min(gap, self.max_fused))
+
+    def _advance(self, nsteps):
+        atoms = self.atoms
+        springs, dip, field, fix = self._plan
+        n = len(atoms)
+        pos = np.ascontiguousarray(atoms.positions, dtype=float).copy()
+        mom = np.ascontiguousarray(atoms.get_momenta(), dtype=float).copy()
+        f = np.ascontiguousarray(atoms.get_forces(md=True)[:, :2], dtype=float).copy()
+        masses = np.ascontiguousarray(atoms.get_masses(), dtype=float)
+        # the calculator turns the stored moments to the bodies' current angles: start from those
+        mu, ang, magnets = atoms.calc.current_dipoles(atoms)
+        mu = np.ascontiguousarray(mu, dtype=float)
+        synced = np.ascontiguousarray(ang, dtype=float).copy()
+        if fix is not None:
+            b = fix.bodies
+            order, starts, ref, w, body_of = b.order, b.starts, b.ref, b.w, b.body_of
+            tmask, tdir, rmask = fix.tmask, np.ascontiguousarray(fix.tdir, float), fix.rmask
+        else:
+            order = body_of = tmask = rmask = np.zeros(0, np.int64)
+            starts = np.zeros(1, np.int64)
+            ref, w, tdir = np.zeros((0, 2)), np.zeros(0), np.zeros((0, 2))
+        if springs is not None:
+            bi, bj, k, r0 = springs.bi, springs.bj, springs.k, springs.r0
+        else:
+            bi = bj = np.zeros(0, np.int32)
+            k = r0 = np.zeros(0)
+        rc2 = np.inf if dip is None or dip.cutoff is None else float(dip.cutoff) ** 2
+        B = np.zeros(3) if field is None else np.asarray(field.field.evaluate(np.zeros((1, 3)))[0][0], float)
+        damp = math.exp(-0.5 * self.friction * self.dt)
+        _, done = _fused_steps(int(nsteps), float(self.dt), damp, pos, mom, masses, f,
+                               order, starts, ref, w, body_of, tmask, tdir, rmask,
+                               bi, bj, k, r0, mu, synced, np.ascontiguousarray(magnets, np.int64),
+                               dip is not None, rc2, B, field is not None, self.max_move)
+        # hand the state back: moments at their bodies' angles, so the calculator turns nothing
+        if "dipole" in atoms.arrays:
+            atoms.arrays["dipole"][...] = mu
+        else:
+            atoms.arrays["dipole"] = mu
+        atoms.arrays["dipole_angle"] = synced
+        atoms.set_positions(pos, apply_constraint=False)
+        atoms.set_momenta(mom, apply_constraint=False)
+        if done < nsteps or not np.isfinite(pos).all():
+            from .md import BlowUpError
+            self.nsteps += done  # the steps that were taken (irun adds them only on success)
+            raise BlowUpError(f"FusedViscousVerlet: step {self.nsteps + 1} would move an atom by more "
+                              f"than {self.max_move:.3g} mm (half the shortest bond): blow-up; lower the time "
+                              f"step ({self.dt:g} ms; see stable_timestep)")
+
+    def irun(self, steps=50):
+        self.max_steps = self.nsteps + steps
+        if self.nsteps == 0:
+            self._refresh_properties()
+            self.log()
+            self.call_observers()
+        yield self.nsteps == self.max_steps
+        while self.nsteps < self.max_steps:
+            k = self._gap()
+            self._advance(k)
+            self.nsteps += k
+            self._refresh_properties()
+            self.log()
+            self.call_observers()
+            yield self.nsteps == self.max_steps
+
+    def step(self, forces=None):
+        self._advance(1)
+        return self.atoms.get_forces(md=True)

@@ -1,0 +1,76 @@
+"""FusedViscousVerlet: the compiled K-step loop gives ViscousVerlet's trajectory and keeps ASE's observers."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from magase.analysis import rigid_fix
+from magase.calculators import Contact, Dipoles, MagnetoMechanical, Springs, UniformField
+from magase.errors import ParameterError
+from magase.grips import Grip
+from magase.solvers.damped import ViscousVerlet
+from magase.solvers.fused import FusedViscousVerlet
+from magase.solvers.md import BlowUpError
+from magase.structures import square_lattice
+
+
+@pytest.fixture(scope="module")
+def lattice():
+    return square_lattice(lc=1.0)
+
+
+def lattice_atoms(model, dof=None):
+    atoms = model.to_atoms()
+    atoms.calc = MagnetoMechanical(model, terms=[Springs(), Dipoles(25.0)], field=UniformField((0.0, -80.0, 0.0)))
+    if dof is not None:  # first magnet slides on x only, second may not turn
+        fix = rigid_fix(atoms)
+        fix.set_dof(fix.names[0], "x")
+        fix.set_dof(fix.names[1], "translate")
+    return atoms
+
+
+def trace(cls, atoms, steps=1000, every=250):
+    md = cls(atoms, timestep=1e-4, friction=1.0)
+    seen = []
+    md.attach(lambda: seen.append((md.nsteps, atoms.positions.copy(), atoms.get_potential_energy())), interval=every)
+    md.run(steps)
+    return seen, atoms
+
+
+@pytest.mark.parametrize("dof", [None, "restricted"])
+def test_fused_trajectory_equals_viscous_verlet(lattice, dof):
+    ref, a0 = trace(ViscousVerlet, lattice_atoms(lattice, dof))
+    got, a1 = trace(FusedViscousVerlet, lattice_atoms(lattice, dof))
+    assert [s for s, _, _ in got] == [s for s, _, _ in ref] == [0, 250, 500, 750, 1000]
+    moved = np.abs(a0.positions[:, :2] - lattice.positions[:, :2]).max()
+    assert moved > 1e-3  # the field turned the magnets: a real trajectory, not a resting one
+    for (_, p0, e0), (_, p1, e1) in zip(ref, got):
+        assert np.abs(p1 - p0).max() <= 1e-12 * max(1.0, np.abs(p0).max())
+        assert e1 == pytest.approx(e0, rel=1e-10, abs=1e-14)
+    assert np.abs(a1.get_momenta() - a0.get_momenta()).max() <= 1e-12 * np.abs(a0.get_momenta()).max()
+    assert np.abs(a1.arrays["dipole"] - a0.arrays["dipole"]).max() < 1e-14
+
+
+def test_fused_refuses_what_it_cannot_fuse(lattice):
+    atoms = lattice.to_atoms()
+    atoms.calc = MagnetoMechanical(lattice, terms=["springs"], extra_terms=[Contact(10.0)])
+    with pytest.raises(ParameterError, match="term 'contact'"):
+        FusedViscousVerlet(atoms, timestep=1e-4, friction=1.0)
+    atoms = lattice_atoms(lattice)
+    Grip([0, 1], name="clamp").attach(atoms)
+    with pytest.raises(ParameterError, match="constraint Grip"):
+        FusedViscousVerlet(atoms, timestep=1e-4, friction=1.0)
+
+
+def test_fused_blow_up_is_reported(lattice):
+    atoms = lattice_atoms(lattice)
+    with pytest.raises(BlowUpError, match="time step"):
+        FusedViscousVerlet(atoms, timestep=1.0, friction=0.0).run(2000)
+
+
+def test_fused_blow_up_keeps_the_last_good_state(lattice):
+    atoms = lattice_atoms(lattice)
+    md = FusedViscousVerlet(atoms, timestep=0.05, friction=0.0)
+    with pytest.raises(BlowUpError):
+        md.run(5000)
+    assert np.isfinite(atoms.positions).all() and 0 < md.nsteps < 5000
