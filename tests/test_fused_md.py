@@ -74,3 +74,17 @@ def test_fused_blow_up_keeps_the_last_good_state(lattice):
     with pytest.raises(BlowUpError):
         md.run(5000)
     assert np.isfinite(atoms.positions).all() and 0 < md.nsteps < 5000
+
+
+def test_run_md_fuses_where_it_can_with_the_same_result(lattice):
+    from magase.solvers import run_md
+    a0, a1 = lattice_atoms(lattice), lattice_atoms(lattice)
+    r0 = run_md(a0, 1e-4, 400, 1.0, check_every=50, fused=False)
+    r1 = run_md(a1, 1e-4, 400, 1.0, check_every=50)
+    assert (r0["driver"], r1["driver"]) == ("ViscousVerlet", "FusedViscousVerlet")
+    assert np.abs(a1.positions - a0.positions).max() <= 1e-12 * np.abs(a0.positions).max()
+    a2 = lattice.to_atoms()
+    a2.calc = MagnetoMechanical(lattice, terms=["springs"], extra_terms=[Contact(10.0)])
+    assert run_md(a2, 1e-4, 20, 1.0)["driver"] == "ViscousVerlet"
+    with pytest.raises(ParameterError, match="contact"):
+        run_md(a2, 1e-4, 20, 1.0, fused=True)

@@ -91,8 +91,22 @@ def _shortest_bond(calc):
     return float(r0.min()) if r0.size else 1.0
 
 
+def _driver(atoms, timestep, friction, fused):
+    """FusedViscousVerlet where it can fuse the calculator and constraints (the same trajectory,
+    compiled), else ViscousVerlet; fused=True insists (ParameterError naming what cannot fuse)."""
+    if fused is not False:
+        from ..errors import ParameterError
+        from .fused import FusedViscousVerlet
+        try:
+            return FusedViscousVerlet(atoms, timestep, friction=friction, logfile=None)
+        except ParameterError:
+            if fused:
+                raise
+    return ViscousVerlet(atoms, timestep, friction=friction, logfile=None)
+
+
 def run_md(atoms, timestep, steps, friction, fmax=None, check_every=10, load=None, safety=0.9,
-           jump=0.2, observer=None):
+           jump=0.2, observer=None, fused=None):
     """Damped MD at T = 0 (:class:`magase.damped.ViscousVerlet`: velocity Verlet with viscous
     damping, no random numbers) for ``steps`` steps of ``timestep`` ms.
 
@@ -100,12 +114,14 @@ def run_md(atoms, timestep, steps, friction, fmax=None, check_every=10, load=Non
     fmax : N; stop early once the largest generalized force (RigidBodyFilter) is below it.
     load : callable(fraction in (0, 1]) applied every ``check_every`` steps (a ramp).
     jump : blow-up if any atom moves more than ``jump`` x the shortest bond in one step.
-    Returns a dict: converged, steps, fmax_N, energy_mJ, wall_s, stable_dt_ms.
+    fused : None (default) -- :class:`~.fused.FusedViscousVerlet` where the terms and constraints
+        allow it, else ViscousVerlet (the same trajectory); True -- fused or ParameterError; False -- never.
+    Returns a dict: converged, steps, fmax_N, energy_mJ, wall_s, stable_dt_ms, driver.
     """
     t0 = time.perf_counter()
     limit = check_timestep(atoms, timestep, safety)
     steps = int(steps)
-    dyn = ViscousVerlet(atoms, timestep, friction=float(friction), logfile=None)
+    dyn = _driver(atoms, timestep, float(friction), fused)
     co = Coordinates(atoms)
     lmin = _shortest_bond(atoms.calc)
     state = {"pos": atoms.positions.copy(), "etot": None, "done": 0, "fmax": np.inf}
@@ -149,4 +165,4 @@ def run_md(atoms, timestep, steps, friction, fmax=None, check_every=10, load=Non
         converged = state["fmax"] < fmax
     return {"converged": bool(converged), "steps": done, "fmax_N": state["fmax"],
             "energy_mJ": float(atoms.get_potential_energy()), "wall_s": time.perf_counter() - t0,
-            "stable_dt_ms": limit}
+            "stable_dt_ms": limit, "driver": type(dyn).__name__}
