@@ -53,8 +53,8 @@ def test_fused_trajectory_equals_viscous_verlet(lattice, dof):
 
 def test_fused_refuses_what_it_cannot_fuse(lattice):
     atoms = lattice.to_atoms()
-    atoms.calc = MagnetoMechanical(lattice, terms=["springs"], extra_terms=[Contact(10.0)])
-    with pytest.raises(ParameterError, match="term 'contact'"):
+    atoms.calc = MagnetoMechanical(lattice, terms=["springs"], extra_terms=[Contact(10.0, damping=1.0)])
+    with pytest.raises(ParameterError, match="term 'contact'"):  # dissipative contact: not fused
         FusedViscousVerlet(atoms, timestep=1e-4, friction=1.0)
     atoms = lattice_atoms(lattice)
     Grip([0, 1], name="clamp").attach(atoms)
@@ -84,7 +84,31 @@ def test_run_md_fuses_where_it_can_with_the_same_result(lattice):
     assert (r0["driver"], r1["driver"]) == ("ViscousVerlet", "FusedViscousVerlet")
     assert np.abs(a1.positions - a0.positions).max() <= 1e-12 * np.abs(a0.positions).max()
     a2 = lattice.to_atoms()
-    a2.calc = MagnetoMechanical(lattice, terms=["springs"], extra_terms=[Contact(10.0)])
+    a2.calc = MagnetoMechanical(lattice, terms=["springs"], extra_terms=[Contact(10.0, damping=1.0)])
     assert run_md(a2, 1e-4, 20, 1.0)["driver"] == "ViscousVerlet"
     with pytest.raises(ParameterError, match="contact"):
         run_md(a2, 1e-4, 20, 1.0, fused=True)
+
+
+def test_fused_contact_equals_viscous_verlet():
+    """The cellular solid pressed by its contact (nodes placed overlapping): the fused loop's
+    Verlet list and Hooke forces give ViscousVerlet's trajectory."""
+    from magase.structures import cellular_solid
+    model = cellular_solid(lc=1.0)
+
+    def make():
+        a = model.to_atoms()
+        a.calc = MagnetoMechanical(model, terms=["springs"], extra_terms=[Contact(5.0)],
+                                   field=UniformField((0.0, 0.0, 50.0)))
+        pos = a.positions.copy()
+        pos[:, 0] *= 0.97  # squeeze: the holes' boundary nodes come within reach
+        a.set_positions(pos, apply_constraint=False)
+        return a
+    ref, a0 = trace(ViscousVerlet, make(), steps=600, every=200)
+    got, a1 = trace(FusedViscousVerlet, make(), steps=600, every=200)
+    start = make()
+    start.get_potential_energy()
+    assert start.calc.results["contact_count"] > 0  # the contact acts, not only the springs
+    for (_, p0, e0), (_, p1, e1) in zip(ref, got):
+        assert np.abs(p1 - p0).max() <= 1e-12 * max(1.0, np.abs(p0).max())
+        assert e1 == pytest.approx(e0, rel=1e-10, abs=1e-14)

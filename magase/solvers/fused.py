@@ -13,7 +13,8 @@ unfused driver would (equal to round-off: tested over 1000 steps).
 
 Fused terms: :class:`~magase.calculators.Springs`, :class:`~magase.calculators.Dipoles`
 (all pairs or a hard cutoff), :class:`~magase.calculators.ExternalField` of a
-:class:`~magase.calculators.UniformField`. Constraints: FixPlanar, one FixRigid.
+:class:`~magase.calculators.UniformField`, conservative
+:class:`~magase.calculators.Contact` (Hooke, its Verlet list rebuilt by the same rule). Constraints: FixPlanar, one FixRigid.
 Anything else is refused by name (use ViscousVerlet): a silently dropped term
 would be a wrong trajectory.
 
@@ -27,8 +28,10 @@ import numba
 import numpy as np
 from ase.md.md import MolecularDynamics
 
+from ..calculators.contact import Contact, hooke_contact
 from ..calculators.dipoles import Dipoles, dipole_energy_forces
 from ..calculators.fields import ExternalField, UniformField
+from ..calculators.neighbors import cell_list_pairs, moved_too_far
 from ..calculators.springs import Springs, spring_energy_forces
 from ..constraints import FixPlanar, FixRigid
 from ..errors import ParameterError
@@ -38,7 +41,8 @@ from ..rigid import _increments, _place, _poses, _project, _torque_forces, turn_
 @numba.njit(cache=True)
 def _fused_steps(nsteps, dt, damp, pos, mom, masses, f,
                  order, starts, ref, w, body_of, tmask, tdir, rmask,
-                 bi, bj, k, r0, mu, synced, magnets, use_dip, rc2, B, use_field, max_move):
+                 bi, bj, k, r0, mu, synced, magnets, use_dip, rc2, B, use_field, max_move,
+                 use_contact, c_idx, c_rad, c_setid, c_allow, c_body, c_excl, c_kmat, skin, pairs, cref):
     """``nsteps`` damped Verlet steps in place on pos (N, 3), mom (N, 3), f (N, 2) raw forces,
     mu (N, 3) moments and synced (N,) their angles. Returns (energy of the last step (mJ), steps
     done): it stops before a step that would move an atom by more than ``max_move`` (mm) or
@@ -50,6 +54,7 @@ def _fused_steps(nsteps, dt, damp, pos, mom, masses, f,
     tau = np.zeros(n)
     e = 0.0
     keep = mom.copy()
+    tab_atoms, tab_reach, tab_stiff = _contact_table(pairs, c_idx, c_rad, c_setid, c_kmat)
     for step in range(nsteps):
         # half kick (with the friction half step) and drift
         far = False
@@ -67,7 +72,7 @@ def _fused_steps(nsteps, dt, damp, pos, mom, masses, f,
             for i in range(n):
                 mom[i, 0] = keep[i, 0]
                 mom[i, 1] = keep[i, 1]
-            return e, step
+            return e, step, pairs
         # FixRigid.adjust_positions: the rigid increment of each body, applied exactly
         if K > 0:
             c0, th0 = _poses(pos, order, starts, ref, w)
@@ -113,6 +118,14 @@ def _fused_steps(nsteps, dt, damp, pos, mom, masses, f,
         e = spring_energy_forces(pos, bi, bj, k, r0, f)
         if use_dip:
             e += dipole_energy_forces(pos, mu, magnets, rc2, f, tau)
+        if use_contact:
+            if moved_too_far(pos, c_idx, cref, 0.5 * skin):
+                pairs = cell_list_pairs(pos, c_idx, c_rad, c_setid, c_allow, c_body, c_excl, skin)
+                for a in range(c_idx.shape[0]):
+                    cref[a, 0] = pos[c_idx[a], 0]
+                    cref[a, 1] = pos[c_idx[a], 1]
+                tab_atoms, tab_reach, tab_stiff = _contact_table(pairs, c_idx, c_rad, c_setid, c_kmat)
+            e += hooke_contact(pos, tab_atoms, tab_reach, tab_stiff, f)[0]
         if use_field:
             for a in range(magnets.shape[0]):
                 i = magnets[a]
@@ -130,7 +143,23 @@ def _fused_steps(nsteps, dt, damp, pos, mom, masses, f,
             mom[i, 2] = 0.0
         if K > 0:
             _project(mom, pos, order, starts, w, tmask, tdir, rmask)
-    return e, nsteps
+    return e, nsteps, pairs
+
+
+@numba.njit(cache=True)
+def _contact_table(pairs, idx, rad, setid, kmat):
+    """Per-pair atoms, reach r_a + r_b and stiffness (as Contact.compute's table)."""
+    P = pairs.shape[0]
+    atoms = np.empty((P, 2), np.int64)
+    reach = np.empty(P)
+    stiff = np.empty(P)
+    for p in range(P):
+        a, b = pairs[p, 0], pairs[p, 1]
+        atoms[p, 0] = idx[a]
+        atoms[p, 1] = idx[b]
+        reach[p] = rad[a] + rad[b]
+        stiff[p] = kmat[setid[a], setid[b]]
+    return atoms, reach, stiff
 
 
 def _plan(atoms):
@@ -141,7 +170,7 @@ def _plan(atoms):
         raise ParameterError("FusedViscousVerlet needs a MagnetoMechanical calculator on the atoms")
     if getattr(calc, "backend", "numba") != "numba":
         raise ParameterError(f"FusedViscousVerlet runs numba kernels; the calculator's backend is {calc.backend!r}")
-    springs = dip = field = None
+    springs = dip = field = contact = None
     for t in calc.term_list():
         if isinstance(t, Springs) and springs is None:
             springs = t
@@ -149,6 +178,8 @@ def _plan(atoms):
             dip = t
         elif isinstance(t, ExternalField) and isinstance(t.field, UniformField) and field is None:
             field = t
+        elif type(t) is Contact and not t.dissipative and contact is None:
+            contact = t
         else:
             raise ParameterError(f"FusedViscousVerlet: term {t.name!r} ({t!r}) has no fused kernel; "
                                  "use ViscousVerlet for this calculator")
@@ -163,7 +194,7 @@ def _plan(atoms):
         raise ParameterError("FusedViscousVerlet is planar: the atoms need FixPlanar (Model.to_atoms adds it)")
     if fix is not None and fix.bodies.n_atoms != len(atoms):
         raise ParameterError(f"FixRigid covers {fix.bodies.n_atoms} atoms but atoms has {len(atoms)}")
-    return springs, dip, field, fix
+    return springs, dip, field, contact, fix
 
 
 class FusedViscousVerlet(MolecularDynamics):
@@ -202,7 +233,7 @@ class FusedViscousVerlet(MolecularDynamics):
 
     def _advance(self, nsteps):
         atoms = self.atoms
-        springs, dip, field, fix = self._plan
+        springs, dip, field, contact, fix = self._plan
         n = len(atoms)
         pos = np.ascontiguousarray(atoms.positions, dtype=float).copy()
         mom = np.ascontiguousarray(atoms.get_momenta(), dtype=float).copy()
@@ -227,11 +258,23 @@ class FusedViscousVerlet(MolecularDynamics):
             k = r0 = np.zeros(0)
         rc2 = np.inf if dip is None or dip.cutoff is None else float(dip.cutoff) ** 2
         B = np.zeros(3) if field is None else np.asarray(field.field.evaluate(np.zeros((1, 3)))[0][0], float)
+        if contact is not None:
+            nl = contact.nlist
+            cargs = (True, nl.idx, nl.radius, nl.setid, nl.allow, nl.body, nl.excl, np.ascontiguousarray(contact.kmat),
+                     nl.skin, np.ascontiguousarray(nl.pairs, np.int64),
+                     np.full((nl.idx.size, 2), np.nan) if nl._ref is None else nl._ref.copy())
+        else:
+            cargs = (False, np.zeros(0, np.int64), np.zeros(0), np.zeros(0, np.int64), np.zeros((1, 1), np.bool_),
+                     np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros((1, 1)), 1.0,
+                     np.zeros((0, 2), np.int64), np.zeros((0, 2)))
         damp = math.exp(-0.5 * self.friction * self.dt)
-        _, done = _fused_steps(int(nsteps), float(self.dt), damp, pos, mom, masses, f,
-                               order, starts, ref, w, body_of, tmask, tdir, rmask,
-                               bi, bj, k, r0, mu, synced, np.ascontiguousarray(magnets, np.int64),
-                               dip is not None, rc2, B, field is not None, self.max_move)
+        _, done, pairs = _fused_steps(int(nsteps), float(self.dt), damp, pos, mom, masses, f,
+                                      order, starts, ref, w, body_of, tmask, tdir, rmask,
+                                      bi, bj, k, r0, mu, synced, np.ascontiguousarray(magnets, np.int64),
+                                      dip is not None, rc2, B, field is not None, self.max_move, *cargs)
+        if contact is not None:  # the list as the term would have it now
+            nl.pairs, nl._ref = pairs, cargs[-1]
+            contact._table_pairs = None
         # hand the state back: moments at their bodies' angles, so the calculator turns nothing
         if "dipole" in atoms.arrays:
             atoms.arrays["dipole"][...] = mu
