@@ -33,13 +33,16 @@ def test_solvers_agree_on_a_sheared_strip():
 
 
 def test_newton_leaves_the_saddle_of_a_compressed_strip():
-    """A clamped strip compressed past buckling: the straight state has zero force but is a saddle."""
+    """A clamped strip compressed past buckling: the straight state has zero force but is a saddle.
+    (In 0.5 mm increments: one 3 mm jump of the grip turned the triangles beside it inside out,
+    a spurious minimum this test once took for the buckled state.)"""
     out = {}
     for solver in ("newton", "lbfgs"):
         _, atoms, left, right = clamped_strip(nx=25)
-        right.displacement = np.array([-3.0, 0.0])
-        r = relax(atoms, solver, fmax=1e-8, steps=5000)
-        assert r.converged, r.message
+        for u in np.arange(0.5, 3.01, 0.5):
+            right.displacement = np.array([-u, 0.0])
+            r = relax(atoms, solver, fmax=1e-8, steps=5000)
+            assert r.converged, r.message
         out[solver] = (r.energy_mJ, r.stability.verdict == "minimum", np.ptp(atoms.positions[:, 1]))
     assert out["newton"][1] and out["newton"][2] > 3.0  # buckled, a true minimum
     assert out["newton"][0] < out["lbfgs"][0] or out["lbfgs"][1]

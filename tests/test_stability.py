@@ -20,7 +20,14 @@ from protocol_models import K_SPRING, MOMENT, clamped_strip, pinwheel_atoms
 
 
 def _compressed_strip(u, nx=61, ny=5):
+    """The strip compressed by u (mm), its nodes placed by the uniform compression (a grip moved
+    u in one jump alone turns the triangles beside it inside out: a spurious state)."""
     model, atoms, left, right = clamped_strip(nx=nx, ny=ny)
+    atoms.set_positions(atoms.positions)  # the grips take their reference at rest
+    x = model.positions[:, 0]
+    pos = atoms.positions.copy()
+    pos[:, 0] = x - u * (x - x.min()) / np.ptp(x)
+    atoms.set_positions(pos, apply_constraint=False)
     right.displacement = np.array([-u, 0.0])
     return model, atoms, left, right
 

@@ -39,6 +39,7 @@ from .coordinates import Coordinates
 from .exact import ExactNewton
 from .filter import RigidBodyFilter
 from .hessian import HessianAssembler, max_stiffness, missing_hessians, preconditioner
+from .inversion import inverted_triangles, model_of
 from .md import run_md
 from .ase_precon import SpringPrecon
 from .precon import SparseNewton
@@ -67,7 +68,8 @@ class Relaxation:
     """Outcome of one relaxation.
 
     converged : at a checked minimum below fmax. status : minimum | saddle | stall | diverged |
-    budget | stopped. fmax_N : largest generalized force reached (N). fallback : which solver
+    budget | stopped | inverted (triangles turned inside out: :mod:`~magase.solvers.inversion`).
+    inverted_triangles : how many the relaxation turned inside out. fmax_N : largest generalized force reached (N). fallback : which solver
     stood in for which and why, or "". stability : :class:`~magase.solvers.stability.Stability`.
     """
     converged: bool
@@ -81,6 +83,7 @@ class Relaxation:
     status: str = "minimum"
     fallback: str = ""
     stability: Stability | None = None
+    inverted_triangles: int = 0
 
     def todict(self):
         d = asdict(self)
@@ -107,6 +110,8 @@ ADVICE = {
     "saddle": "a symmetric structure at a bifurcation: perturb it along the unstable mode (the protocols' "
               "branch following does) or use solver='exact', which steps off saddles",
     "stopped": "stopped by the caller",
+    "inverted": "elastic triangles turned inside out: a spring network's spurious minimum, not an "
+                "elastomer's state; load in smaller increments (or use a smaller maxstep)",
 }
 HINTS = {"exact": ", or try solver='newton'", "newton": ", or try solver='exact' (a wall or contact much "
          "stiffer than the springs slows it)", "lbfgs": ", or try solver='exact'", "bfgs": ", or try 'exact'",
@@ -277,8 +282,25 @@ def relax(atoms, solver="auto", fmax=1e-5, steps=2000, maxstep=None, md=None, lo
     escape : step off saddles (default). False keeps a solver on the branch it started on and
         reports a saddle (status "saddle") -- how protocols find where a branch turns unstable.
     Returns a :class:`Relaxation`; never raises on non-convergence (check ``.converged`` and
-    ``.status``); raises ParameterError on bad input, BlowUpError on MD blow-up.
+    ``.status``); raises ParameterError on bad input, BlowUpError on MD blow-up. A relaxation
+    that turns elastic triangles inside out ends with status "inverted", not converged.
     """
+    model = model_of(atoms)
+    before = inverted_triangles(model, atoms.positions).size if model is not None else 0
+    r = _relax(atoms, solver, fmax, steps, maxstep, md, logfile, observer, callback, modes, progress, escape)
+    if model is None or r.status == "diverged":
+        return r
+    bad = inverted_triangles(model, atoms.positions)
+    r.inverted_triangles = max(0, int(bad.size) - before)
+    if r.inverted_triangles and r.status in ("minimum", "saddle", "budget", "stall"):
+        t = model.triangles[bad[0]]
+        r.converged, r.status = False, "inverted"
+        r.message = (f"{r.solver}: inverted; {r.inverted_triangles} elastic triangle(s) turned inside out "
+                     f"(first: atoms {t[0]}, {t[1]}, {t[2]}); {ADVICE['inverted']}")
+    return r
+
+
+def _relax(atoms, solver, fmax, steps, maxstep, md, logfile, observer, callback, modes, progress, escape):
     if solver not in SOLVERS:
         raise ParameterError(f"unknown solver {solver!r}; expected one of {SOLVERS}")
     if not (fmax > 0):

@@ -1,0 +1,44 @@
+"""Inverted triangles: a relaxation that turns elastic triangles inside out is never 'converged'."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from magase.solvers import relax
+from magase.solvers.inversion import inverted_triangles, signed_areas
+from protocol_models import clamped_strip
+
+
+def strip(uy):
+    model, atoms, _, right = clamped_strip(nx=41, ny=3)
+    right.displacement = np.array([0.0, uy])
+    return model, atoms, right
+
+
+@pytest.mark.parametrize("solver", ["exact", "lbfgs"])
+def test_one_big_jump_into_a_spurious_minimum_is_reported(solver):
+    """The end moved 8 mm across in one increment: the solvers stop at zero force with triangles
+    turned inside out (a minimum of the spring network only); before the check this was 'converged'."""
+    model, atoms, _ = strip(8.0)
+    r = relax(atoms, solver, fmax=1e-6, steps=3000)
+    assert r.status == "inverted" and not r.converged
+    assert r.inverted_triangles == inverted_triangles(model, atoms.positions).size > 0
+    assert "smaller increments" in r.message and "atoms" in r.message
+
+
+def test_the_same_load_in_increments_reaches_the_true_minimum():
+    model, atoms, right = strip(0.0)
+    for u in np.linspace(0.5, 8.0, 16):
+        right.displacement = np.array([0.0, u])
+        r = relax(atoms, "exact", fmax=1e-6)
+        assert r.converged, r.message
+    assert r.inverted_triangles == 0 and inverted_triangles(model, atoms.positions).size == 0
+    assert r.energy_mJ < 0.5  # the smooth bend: 0.21 mJ, against 3.30 / 2.60 mJ of the spurious minima
+
+
+def test_signed_area_and_rest_orientation():
+    model, atoms, _ = strip(0.0)
+    assert (signed_areas(model.triangles, model.positions) != 0).all()
+    pos = model.positions.copy()
+    pos[:, 1] *= -1.0  # a mirror turns every triangle over
+    assert inverted_triangles(model, pos).size == len(model.triangles)
