@@ -1,0 +1,189 @@
+"""numba kernels of the finite-magnet models: sets of sub-dipoles or charges carried by rigid magnets.
+
+Every magnet a has its centre c_a (mm, in the plane), its frame angle beta_a
+(given as cos, sin) and elements e in ``estart[a]:estart[a+1]`` at offsets
+p_e (3D, mm, in the magnet's own frame). An element's world position is
+x_e = c_a + R(beta_a) p_e (z unchanged). For each pair (a, b) of ``pairs``
+the kernels add every element-element interaction; the force on magnet a is
+the sum of its elements' forces (in-plane part: the model is planar), its
+torque about z (N mm, about c_a) the sum of (x_e - c_a) x f_e plus, for
+dipoles, m_e x B. That torque is -dU/dbeta_a for a rigid turn of the whole
+magnet (elements and moments together), which is what a rigid body needs.
+
+Energies in mJ with MU0_4PI = 1e5: dipoles U = c / r^3 [m.m' - 3 (m.r)(m'.r)]
+(moments A m^2); charges U = c q q' / r (charges A m^2 / mm).
+"""
+from __future__ import annotations
+
+import numba
+import numpy as np
+
+from ..units import MU0_4PI
+
+
+@numba.njit(cache=True)
+def world_elements(cpos, cs, estart, epos, out):
+    """World positions (K, 3) of all elements (rotated by each magnet's angle, shifted to its centre)."""
+    for a in range(cpos.shape[0]):
+        c, s = cs[a, 0], cs[a, 1]
+        for e in range(estart[a], estart[a + 1]):
+            x, y = epos[e, 0], epos[e, 1]
+            out[e, 0] = cpos[a, 0] + c * x - s * y
+            out[e, 1] = cpos[a, 1] + s * x + c * y
+            out[e, 2] = epos[e, 2]
+
+
+@numba.njit(cache=True)
+def dipole_set_pairs(cpos, cs, estart, epos, emom, pairs, forces, torques):
+    """Energy (mJ) of sub-dipole sets over ``pairs``; adds forces (M, 2) N and torques (M,) N mm."""
+    K = epos.shape[0]
+    x = np.empty((K, 3))
+    world_elements(cpos, cs, estart, epos, x)
+    m = np.empty((K, 3))
+    for a in range(cpos.shape[0]):
+        c, s = cs[a, 0], cs[a, 1]
+        for e in range(estart[a], estart[a + 1]):
+            m[e, 0] = c * emom[e, 0] - s * emom[e, 1]
+            m[e, 1] = s * emom[e, 0] + c * emom[e, 1]
+            m[e, 2] = emom[e, 2]
+    energy = 0.0
+    for p in range(pairs.shape[0]):
+        a, b = pairs[p, 0], pairs[p, 1]
+        fax = fay = ta = tb = 0.0
+        for k in range(estart[a], estart[a + 1]):
+            for l in range(estart[b], estart[b + 1]):
+                dx = x[k, 0] - x[l, 0]
+                dy = x[k, 1] - x[l, 1]
+                dz = x[k, 2] - x[l, 2]
+                r2 = dx * dx + dy * dy + dz * dz
+                r = np.sqrt(r2)
+                ux, uy, uz = dx / r, dy / r, dz / r
+                mk = m[k]
+                ml = m[l]
+                mm = mk[0] * ml[0] + mk[1] * ml[1] + mk[2] * ml[2]
+                mku = mk[0] * ux + mk[1] * uy + mk[2] * uz
+                mlu = ml[0] * ux + ml[1] * uy + ml[2] * uz
+                c3 = MU0_4PI / (r2 * r)
+                energy += c3 * (mm - 3.0 * mku * mlu)
+                c4 = 3.0 * c3 / r
+                fx = c4 * (mm * ux + mku * ml[0] + mlu * mk[0] - 5.0 * mku * mlu * ux)
+                fy = c4 * (mm * uy + mku * ml[1] + mlu * mk[1] - 5.0 * mku * mlu * uy)
+                fax += fx
+                fay += fy
+                # lever arms about each magnet's centre, and m x B of each element
+                ta += (x[k, 0] - cpos[a, 0]) * fy - (x[k, 1] - cpos[a, 1]) * fx
+                tb -= (x[l, 0] - cpos[b, 0]) * fy - (x[l, 1] - cpos[b, 1]) * fx
+                blx = c3 * (3.0 * mlu * ux - ml[0])
+                bly = c3 * (3.0 * mlu * uy - ml[1])
+                bkx = c3 * (3.0 * mku * ux - mk[0])
+                bky = c3 * (3.0 * mku * uy - mk[1])
+                ta += mk[0] * bly - mk[1] * blx
+                tb += ml[0] * bky - ml[1] * bkx
+        forces[a, 0] += fax
+        forces[a, 1] += fay
+        forces[b, 0] -= fax
+        forces[b, 1] -= fay
+        torques[a] += ta
+        torques[b] += tb
+    return energy
+
+
+@numba.njit(cache=True)
+def charge_set_pairs(cpos, cs, estart, epos, eq, pairs, forces, torques):
+    """Energy (mJ) of surface-charge sets over ``pairs`` (Coulomb, q in A m^2/mm); adds forces and torques."""
+    K = epos.shape[0]
+    x = np.empty((K, 3))
+    world_elements(cpos, cs, estart, epos, x)
+    energy = 0.0
+    for p in range(pairs.shape[0]):
+        a, b = pairs[p, 0], pairs[p, 1]
+        fax = fay = ta = tb = 0.0
+        for k in range(estart[a], estart[a + 1]):
+            for l in range(estart[b], estart[b + 1]):
+                dx = x[k, 0] - x[l, 0]
+                dy = x[k, 1] - x[l, 1]
+                dz = x[k, 2] - x[l, 2]
+                r2 = dx * dx + dy * dy + dz * dz
+                r = np.sqrt(r2)
+                u = MU0_4PI * eq[k] * eq[l] / r
+                energy += u
+                c = u / r2
+                fx = c * dx
+                fy = c * dy
+                fax += fx
+                fay += fy
+                ta += (x[k, 0] - cpos[a, 0]) * fy - (x[k, 1] - cpos[a, 1]) * fx
+                tb -= (x[l, 0] - cpos[b, 0]) * fy - (x[l, 1] - cpos[b, 1]) * fx
+        forces[a, 0] += fax
+        forces[a, 1] += fay
+        forces[b, 0] -= fax
+        forces[b, 1] -= fay
+        torques[a] += ta
+        torques[b] += tb
+    return energy
+
+
+@numba.njit(cache=True)
+def _spline(coef, s_max, s):
+    """Value and d/ds of a cubic spline on a uniform grid of [0, s_max] (coef (4, n): c0 (s-s_k)^3 + ...)."""
+    n = coef.shape[1]
+    h = s_max / n
+    k = int(s / h)
+    if k >= n:
+        k = n - 1  # the last piece continued (pairs closer than the table's first distance)
+    if k < 0:
+        k = 0
+    t = s - k * h
+    c0, c1, c2, c3 = coef[0, k], coef[1, k], coef[2, k], coef[3, k]
+    return ((c0 * t + c1) * t + c2) * t + c3, (3.0 * c0 * t + 2.0 * c1) * t + c2
+
+
+@numba.njit(cache=True)
+def tabulated_pairs(pos, mu, sites, pairs, dref, coef, s_max, forces, torques):
+    """Energy (mJ) of identical axisymmetric magnets from tabulated ratios to the point-dipole energy.
+
+    U = c / r^3 [gx (-2) mx m'x + gy my m'y + gz mz m'z] with mx, my the moments' components along and
+    across the bearing, gp = 1 + table_p(s), s = (dref / r)^2 (coef (3, 4, n) on [0, s_max]); beyond
+    the table (s = 0) gp = 1, the point dipole. Adds forces (N, 2) and z-torques (N,) on atoms ``sites``.
+    """
+    energy = 0.0
+    for p in range(pairs.shape[0]):
+        i, j = sites[pairs[p, 0]], sites[pairs[p, 1]]
+        dx = pos[i, 0] - pos[j, 0]
+        dy = pos[i, 1] - pos[j, 1]
+        r2 = dx * dx + dy * dy
+        r = np.sqrt(r2)
+        ux, uy = dx / r, dy / r
+        s = dref * dref / r2
+        gx, dgx = _spline(coef[0], s_max, s)
+        gy, dgy = _spline(coef[1], s_max, s)
+        gz, dgz = _spline(coef[2], s_max, s)
+        gx += 1.0
+        gy += 1.0
+        gz += 1.0
+        mi = mu[i]
+        mj = mu[j]
+        ai, aj = mi[0] * ux + mi[1] * uy, mj[0] * ux + mj[1] * uy  # along the bearing
+        bi, bj = -mi[0] * uy + mi[1] * ux, -mj[0] * uy + mj[1] * ux  # across it
+        c3 = MU0_4PI / (r2 * r)
+        # U = c3 (Kx ai aj + Ky bi bj + Kz zi zj), Kx = -2 gx, Ky = gy, Kz = gz
+        kx, ky, kz = -2.0 * gx, gy, gz
+        zz = mi[2] * mj[2]
+        u = c3 * (kx * ai * aj + ky * bi * bj + kz * zz)
+        energy += u
+        # dU/dr at fixed directions: c3' K + c3 dK/ds ds/dr, ds/dr = -2 s / r
+        dsdr = -2.0 * s / r
+        dudr = -3.0 * u / r + c3 * dsdr * (-2.0 * dgx * ai * aj + dgy * bi * bj + dgz * zz)
+        # d/dphi of the bearing angle: dai/dphi = bi, dbi/dphi = -ai (same for j)
+        dudphi = c3 * (kx * (bi * aj + ai * bj) + ky * (-ai * bj - bi * aj))
+        # gradient w.r.t. x_i: dU/dr rhat + dU/dphi phihat / r, phihat = (-uy, ux)
+        gxi = dudr * ux - dudphi * uy / r
+        gyi = dudr * uy + dudphi * ux / r
+        forces[i, 0] -= gxi
+        forces[i, 1] -= gyi
+        forces[j, 0] += gxi
+        forces[j, 1] += gyi
+        # turning moment i by dtheta: dai = -bi, dbi = ai; torque = -dU/dtheta
+        torques[i] += c3 * (kx * bi * aj - ky * ai * bj)
+        torques[j] += c3 * (kx * ai * bj - ky * bi * aj)
+    return energy
