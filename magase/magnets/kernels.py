@@ -123,19 +123,61 @@ def charge_set_pairs(cpos, cs, estart, epos, eq, pairs, forces, torques):
     return energy
 
 
-@numba.njit(cache=True)
-def _spline(coef, s_max, s):
-    """Value and d/ds of a cubic spline on a uniform grid of [0, s_max] (coef (4, n): c0 (s-s_k)^3 + ...)."""
-    n = coef.shape[1]
+@numba.njit(cache=True, inline="always")
+def _spline(coef, c, s_max, s):
+    """Value and d/ds of spline c of a table on a uniform grid of [0, s_max] (coef (3, 4, n):
+    coef[c, 0, k] (s - s_k)^3 + ... + coef[c, 3, k])."""
+    n = coef.shape[2]
     h = s_max / n
-    k = int(s / h)
+    k = int(s * (n / s_max))
     if k >= n:
         k = n - 1  # the last piece continued (pairs closer than the table's first distance)
-    if k < 0:
-        k = 0
     t = s - k * h
-    c0, c1, c2, c3 = coef[0, k], coef[1, k], coef[2, k], coef[3, k]
+    c0, c1, c2, c3 = coef[c, 0, k], coef[c, 1, k], coef[c, 2, k], coef[c, 3, k]
     return ((c0 * t + c1) * t + c2) * t + c3, (3.0 * c0 * t + 2.0 * c1) * t + c2
+
+
+@numba.njit(cache=True, inline="always")
+def _tabulated_pair(pos, mu, i, j, dref, coef, s_max, forces, torques):
+    """One pair of :func:`tabulated_pairs` (atoms i, j); returns its energy."""
+    dx = pos[i, 0] - pos[j, 0]
+    dy = pos[i, 1] - pos[j, 1]
+    r2 = dx * dx + dy * dy
+    r = np.sqrt(r2)
+    ux, uy = dx / r, dy / r
+    s = dref * dref / r2
+    gx, dgx = _spline(coef, 0, s_max, s)
+    gy, dgy = _spline(coef, 1, s_max, s)
+    mix, miy, miz = mu[i, 0], mu[i, 1], mu[i, 2]
+    mjx, mjy, mjz = mu[j, 0], mu[j, 1], mu[j, 2]
+    zz = miz * mjz
+    gz, dgz = 1.0, 0.0
+    if zz != 0.0:
+        gz, dgz = _spline(coef, 2, s_max, s)
+        gz += 1.0
+    gx += 1.0
+    gy += 1.0
+    ai, aj = mix * ux + miy * uy, mjx * ux + mjy * uy  # along the bearing
+    bi, bj = -mix * uy + miy * ux, -mjx * uy + mjy * ux  # across it
+    c3 = MU0_4PI / (r2 * r)
+    # U = c3 (Kx ai aj + Ky bi bj + Kz zi zj), Kx = -2 gx, Ky = gy, Kz = gz
+    kx, ky = -2.0 * gx, gy
+    u = c3 * (kx * ai * aj + ky * bi * bj + gz * zz)
+    # dU/dr at fixed directions: c3' K + c3 dK/ds ds/dr, ds/dr = -2 s / r
+    dudr = -3.0 * u / r - 2.0 * s / r * c3 * (-2.0 * dgx * ai * aj + dgy * bi * bj + dgz * zz)
+    # d/dphi of the bearing angle: dai/dphi = bi, dbi/dphi = -ai (same for j)
+    dudphi = c3 * (kx - ky) * (bi * aj + ai * bj)
+    # gradient w.r.t. x_i: dU/dr rhat + dU/dphi phihat / r, phihat = (-uy, ux)
+    gxi = dudr * ux - dudphi * uy / r
+    gyi = dudr * uy + dudphi * ux / r
+    forces[i, 0] -= gxi
+    forces[i, 1] -= gyi
+    forces[j, 0] += gxi
+    forces[j, 1] += gyi
+    # turning moment i by dtheta: dai = -bi, dbi = ai; torque = -dU/dtheta
+    torques[i] += c3 * (kx * bi * aj - ky * ai * bj)
+    torques[j] += c3 * (kx * ai * bj - ky * bi * aj)
+    return u
 
 
 @numba.njit(cache=True)
@@ -148,42 +190,43 @@ def tabulated_pairs(pos, mu, sites, pairs, dref, coef, s_max, forces, torques):
     """
     energy = 0.0
     for p in range(pairs.shape[0]):
-        i, j = sites[pairs[p, 0]], sites[pairs[p, 1]]
-        dx = pos[i, 0] - pos[j, 0]
-        dy = pos[i, 1] - pos[j, 1]
-        r2 = dx * dx + dy * dy
-        r = np.sqrt(r2)
-        ux, uy = dx / r, dy / r
-        s = dref * dref / r2
-        gx, dgx = _spline(coef[0], s_max, s)
-        gy, dgy = _spline(coef[1], s_max, s)
-        gz, dgz = _spline(coef[2], s_max, s)
-        gx += 1.0
-        gy += 1.0
-        gz += 1.0
-        mi = mu[i]
-        mj = mu[j]
-        ai, aj = mi[0] * ux + mi[1] * uy, mj[0] * ux + mj[1] * uy  # along the bearing
-        bi, bj = -mi[0] * uy + mi[1] * ux, -mj[0] * uy + mj[1] * ux  # across it
-        c3 = MU0_4PI / (r2 * r)
-        # U = c3 (Kx ai aj + Ky bi bj + Kz zi zj), Kx = -2 gx, Ky = gy, Kz = gz
-        kx, ky, kz = -2.0 * gx, gy, gz
-        zz = mi[2] * mj[2]
-        u = c3 * (kx * ai * aj + ky * bi * bj + kz * zz)
-        energy += u
-        # dU/dr at fixed directions: c3' K + c3 dK/ds ds/dr, ds/dr = -2 s / r
-        dsdr = -2.0 * s / r
-        dudr = -3.0 * u / r + c3 * dsdr * (-2.0 * dgx * ai * aj + dgy * bi * bj + dgz * zz)
-        # d/dphi of the bearing angle: dai/dphi = bi, dbi/dphi = -ai (same for j)
-        dudphi = c3 * (kx * (bi * aj + ai * bj) + ky * (-ai * bj - bi * aj))
-        # gradient w.r.t. x_i: dU/dr rhat + dU/dphi phihat / r, phihat = (-uy, ux)
-        gxi = dudr * ux - dudphi * uy / r
-        gyi = dudr * uy + dudphi * ux / r
-        forces[i, 0] -= gxi
-        forces[i, 1] -= gyi
-        forces[j, 0] += gxi
-        forces[j, 1] += gyi
-        # turning moment i by dtheta: dai = -bi, dbi = ai; torque = -dU/dtheta
-        torques[i] += c3 * (kx * bi * aj - ky * ai * bj)
-        torques[j] += c3 * (kx * ai * bj - ky * bi * aj)
+        energy += _tabulated_pair(pos, mu, sites[pairs[p, 0]], sites[pairs[p, 1]], dref, coef, s_max,
+                                  forces, torques)
     return energy
+
+
+@numba.njit(cache=True)
+def tabulated_all(pos, mu, idx, dref, coef, s_max, rc2, contact2, forces, torques, bad):
+    """:func:`tabulated_pairs` over all pairs of atoms ``idx`` within ``rc2`` (mm^2); the first pair
+    closer than sqrt(contact2) (touching or overlapping cylinders, or coincident) goes into ``bad``."""
+    energy = 0.0
+    n = idx.shape[0]
+    for a in range(n):
+        i = idx[a]
+        for b in range(a + 1, n):
+            j = idx[b]
+            dx = pos[i, 0] - pos[j, 0]
+            dy = pos[i, 1] - pos[j, 1]
+            r2 = dx * dx + dy * dy
+            if r2 <= contact2:
+                if bad[0] < 0:
+                    bad[0] = a
+                    bad[1] = b
+                continue
+            if r2 > rc2:
+                continue
+            energy += _tabulated_pair(pos, mu, i, j, dref, coef, s_max, forces, torques)
+    return energy
+
+
+@numba.njit(cache=True)
+def first_tilted(mu, sites, cosz0, tol):
+    """Index (into ``sites``) of the first moment whose z direction cosine differs from ``cosz0`` by more
+    than ``tol`` (a moment that is not its rest moment turned about z), or -1."""
+    for a in range(sites.shape[0]):
+        i = sites[a]
+        n = np.sqrt(mu[i, 0] ** 2 + mu[i, 1] ** 2 + mu[i, 2] ** 2)
+        c = mu[i, 2] / n if n > 0.0 else 0.0
+        if abs(c - cosz0[a]) > tol:
+            return a
+    return -1

@@ -33,3 +33,33 @@ def pair(shape_a, shape_b, m_a, m_b, r, model="exact", **options):
     """Energy, forces, torques of magnet a at the origin and b at r (2,) mm, moments as at rest."""
     term = pair_term(shape_a, shape_b, m_a, m_b, model, **options)
     return evaluate(term, [[0.0, 0.0], list(r)], [m_a, m_b])
+
+
+#: magnets in the system a model's per-pair cost is measured on (enough pairs to hide per-call overhead)
+COST_MAGNETS = {"point": 40, "tabulated": 40, "distributed": 12, "charges": 12, "exact": 3}
+
+
+def cost_per_pair(shape, model, n=None, spacing=1.5, budget=0.5, seed=0, **options):
+    """Wall time (s) per pair of one evaluation of ``model``: n identical magnets (default COST_MAGNETS)
+    on a square grid ``spacing`` diameters apart, random in-plane moments, all pairs; the median of
+    repeats for about ``budget`` seconds (at least 3)."""
+    import time
+    n = n or COST_MAGNETS[model]
+    k = int(np.ceil(np.sqrt(n)))
+    step = spacing * shape.reach * 2.0
+    pos = np.array([[step * (i % k), step * (i // k)] for i in range(n)], float)
+    rng = np.random.default_rng(seed)
+    a = rng.uniform(0, 2 * np.pi, n)
+    m = 1e-3 * shape.volume  # 1e6 A/m
+    mu = np.column_stack([m * np.cos(a), m * np.sin(a), np.zeros(n)])
+    term = FiniteMagnets(model=model, **options)
+    term.setup(np.arange(n), [shape] * n, mu)
+    state = State(positions=pos, dipoles=mu, velocities=None, forces=np.zeros((n, 2)), torques=np.zeros(n),
+                  magnets=np.arange(n))
+    term.compute(state)
+    ts, t_end = [], time.perf_counter() + budget
+    while time.perf_counter() < t_end or len(ts) < 3:
+        t0 = time.perf_counter()
+        term.compute(state)
+        ts.append(time.perf_counter() - t0)
+    return float(np.median(ts)) / (n * (n - 1) / 2)

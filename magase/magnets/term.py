@@ -44,6 +44,7 @@ import numpy as np
 
 from ..errors import CoincidentMagnetsError, ParameterError
 from ..calculators.base import State, Term
+from ..calculators.dipoles import dipole_energy_forces_checked
 from . import kernels
 from .fields import field_in_frame
 from .shapes import as_shape, distributed_dipoles, overlap, surface_charges, volume_points
@@ -65,7 +66,8 @@ class FiniteMagnets(Term):
     model: one of MODELS, for every pair. pair_models: {(magnet a, magnet b): model} overrides
     (magnets named by body name or site atom index). shapes: a shape for every magnet, a dict
     {body name | part name | site atom: shape}, or None (the materials' ``shape``).
-    mesh, mesh_size (mm), layers: the distributed model's cross-section (:func:`.shapes.cross_section`).
+    mesh, mesh_size (mm), layers, mesh_algorithm: the distributed model's cross-section
+    (:func:`.shapes.cross_section`; the algorithm is gmsh's, for mesh="gmsh").
     exact_nodes / charge_nodes: quadrature node counts (dicts with n_phi, n_z, n_r).
     cutoff: mm between centres, or None (all pairs). table: options of the tabulated model
     (:func:`.tabulated.build_table`).
@@ -74,7 +76,7 @@ class FiniteMagnets(Term):
     hessian_kind = "magnets"
 
     def __init__(self, model="exact", shapes=None, pair_models=None, mesh="polar", mesh_size=None, layers=1,
-                 exact_nodes=None, charge_nodes=None, cutoff=None, table=None, name="magnets"):
+                 mesh_algorithm=6, exact_nodes=None, charge_nodes=None, cutoff=None, table=None, name="magnets"):
         if model not in MODELS:
             raise ParameterError(f"finite magnets: model must be one of {', '.join(MODELS)}, got {model!r}")
         if cutoff is not None and not (math.isfinite(cutoff) and cutoff > 0):
@@ -85,7 +87,7 @@ class FiniteMagnets(Term):
         for k, v in self.pair_models.items():
             if v not in MODELS:
                 raise ParameterError(f"finite magnets: pair {k}: model must be one of {', '.join(MODELS)}, got {v!r}")
-        self.mesh, self.mesh_size, self.layers = mesh, mesh_size, int(layers)
+        self.mesh, self.mesh_size, self.layers, self.mesh_algorithm = mesh, mesh_size, int(layers), int(mesh_algorithm)
         self.exact_nodes = {**EXACT_NODES, **(exact_nodes or {})}
         self.charge_nodes = {**CHARGE_NODES, **(charge_nodes or {})}
         self.cutoff = cutoff
@@ -136,6 +138,7 @@ class FiniteMagnets(Term):
         self.m0 = m0
         self.m0_norm = np.linalg.norm(m0, axis=1)
         self.alpha0 = np.arctan2(m0[:, 1], m0[:, 0])
+        self.cosz0 = np.where(self.m0_norm > 0, m0[:, 2] / np.where(self.m0_norm > 0, self.m0_norm, 1.0), 0.0)
         self.inplane = np.hypot(m0[:, 0], m0[:, 1]) > 1e-12 * np.maximum(self.m0_norm, 1e-300)
         self.pair_model = np.full((M, M), MODELS.index(self.model), np.int64)
         for (a, b), mod in self.pair_models.items():
@@ -164,6 +167,7 @@ class FiniteMagnets(Term):
                                          "its in-plane orientation cannot follow the moment")
                 self.gamma[k] = 0.0
                 self.M_frame[k] = m0[k] / sh.volume
+        self.reach = np.array([0.0 if sh is None else sh.reach for sh in self.shape_list])
         self._elements = {}
         for mod in used - {"exact", "tabulated"}:
             self._elements[mod] = self._build_elements(mod)
@@ -195,7 +199,8 @@ class FiniteMagnets(Term):
                 if sh is None:  # no shape: the moment in the frame (gamma = 0) is the rest moment
                     v = self.m0[k][None, :]
             elif mod == "distributed":
-                p, v, _ = distributed_dipoles(sh, self.M_frame[k], self.mesh, self.mesh_size, self.layers)
+                p, v, _ = distributed_dipoles(sh, self.M_frame[k], self.mesh, self.mesh_size, self.layers,
+                                              self.mesh_algorithm)
             else:
                 p, v = surface_charges(sh, self.M_frame[k], **self.charge_nodes)
             pos.append(p)
@@ -226,6 +231,8 @@ class FiniteMagnets(Term):
         M = len(self.sites)
         if M < 2:
             return 0.0
+        if self.model in ("point", "tabulated") and not self.pair_models:
+            return self._all_pairs(state)
         pos = np.ascontiguousarray(state.positions[self.sites])
         mu = np.ascontiguousarray(state.dipoles[self.sites])
         beta, scale = self._frames(mu)
@@ -240,7 +247,9 @@ class FiniteMagnets(Term):
                                          f"({pos[a[zero[0]], 0]:g}, {pos[a[zero[0]], 1]:g}) mm")
         keep = np.ones(len(a), bool) if self.cutoff is None else r <= self.cutoff
         kind = self.pair_model[a, b]
-        for p in np.flatnonzero(keep & (kind != 0)):
+        # overlap: only pairs whose bounding circles meet need the shapes' own test
+        near = keep & (kind != 0) & (r <= self.reach[a] + self.reach[b])
+        for p in np.flatnonzero(near):
             ia, ib = a[p], b[p]
             if overlap(self.shape_list[ia], pos[ia], beta[ia], self.shape_list[ib], pos[ib], beta[ib]):
                 raise OverlappingMagnetsError(
@@ -275,6 +284,31 @@ class FiniteMagnets(Term):
         state.forces[self.sites] += f
         state.torques[self.sites] += t
         return energy
+
+    def _all_pairs(self, state):
+        """One model for every pair, point or tabulated: a numba loop over all pairs (no pair lists)."""
+        rc2 = np.inf if self.cutoff is None else float(self.cutoff) ** 2
+        bad = np.full(2, -1, np.int64)
+        if self.model == "point":
+            e = dipole_energy_forces_checked(state.positions, state.dipoles, self.sites, rc2, state.forces,
+                                             state.torques, bad)
+            if bad[0] >= 0:
+                i, j = sorted(bad.tolist())
+                raise CoincidentMagnetsError(f"{self.name}: magnets at atoms {i} and {j} coincide")
+            return e
+        if kernels.first_tilted(state.dipoles, self.sites, self.cosz0, 1e-9) >= 0:
+            self._frames(state.dipoles[self.sites])  # raises, naming the magnet
+        T = self.table
+        e = kernels.tabulated_all(state.positions, state.dipoles, self.sites, T.dref, T.coef, T.s_max, rc2,
+                                  T.dref ** 2, state.forces, state.torques, bad)
+        if bad[0] >= 0:
+            ia, ib = int(bad[0]), int(bad[1])
+            r = float(np.hypot(*(state.positions[self.sites[ia]] - state.positions[self.sites[ib]])))
+            raise OverlappingMagnetsError(
+                f"{self.name}: {self.labels[ia]} and {self.labels[ib]} overlap ({self.shape_list[ia]}, "
+                f"{self.shape_list[ib]}; centres {r:.6g} mm apart): the tabulated model is undefined there "
+                "(add contact between them)")
+        return e
 
     def _ensure(self, mod):
         self._elements[mod] = self._build_elements(mod)
@@ -319,6 +353,7 @@ class FiniteMagnets(Term):
         return {"model": self.model, "shapes": shapes,
                 "pair_models": {f"{k[0]}|{k[1]}": v for k, v in self.pair_models.items()},
                 "mesh": self.mesh, "mesh_size": self.mesh_size, "layers": self.layers,
+                "mesh_algorithm": self.mesh_algorithm,
                 "exact_nodes": dict(self.exact_nodes), "charge_nodes": dict(self.charge_nodes),
                 "cutoff": self.cutoff, "table": dict(self.table_options)}
 

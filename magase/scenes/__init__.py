@@ -28,7 +28,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from . import beam, lattice
+from . import beam, lattice, magnets
 from .common import Scene
 from .options import Option
 
@@ -103,6 +103,7 @@ SCENES: dict[str, Scene] = {s.name: s for s in (
               _positive("mesh_mm", 0.25, "mm", "mesh size of the four lattices", quick=0.75),
               _positive("compact_mesh_mm", 0.25, "mm", "mesh size of the compact lattice", quick=0.5),
               *_md())),
+    *magnets.SCENES,
 )}
 
 __all__ = ["SCENES", "Scene", "Option"]
