@@ -73,7 +73,7 @@ SCENES: dict[str, Scene] = {s.name: s for s in (
               _positive("thickness", 10.0, "mm", "depth of beam and cases"),
               _positive("gap_max_mm", 20.0, "mm", "largest gap between the cases"),
               _positive("gap_step_mm", 0.25, "mm", "gap increment", quick=0.5),
-              _lc_beam(0.4), *_md()),
+              _lc_beam(0.4), *_md(), magnets.model_option()),
           checks=((_gaps_inside, "gap_max_mm / gap_step_mm: need at least 3 gaps between 0.5 mm and "
                    "gap_max_mm - 0.5 mm to locate the energy maximum"),)),
     Scene("beam-critical-modulus", "S1 critical modulus: bisection with the constrained folding test "
@@ -86,7 +86,7 @@ SCENES: dict[str, Scene] = {s.name: s for s in (
               Option("contact", "str", "faces", "", "case contact: 'faces' (face to face) or 'nodes' "
                      "(the paper's boundary-node disks)", choices=("faces", "nodes")),
               _positive("open_mm", 1.0, "mm", "centre-distance increase that counts as opening"),
-              _lc_beam(0.4), *_md()),
+              _lc_beam(0.4), *_md(), magnets.model_option()),
           checks=((lambda v: v["lo_MPa"] < v["hi_MPa"], "lo_MPa must be below hi_MPa"),)),
     Scene("lattice-actuation", "S2 four lattices under 80 mT at their published angles (initial and final "
           "PNGs); compact 3x3 magnet rotation at 0-100 mT",

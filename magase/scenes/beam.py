@@ -47,9 +47,12 @@ def scaled(model, E):
     return model.with_modulus(E)
 
 
-def beam_terms(model, contact="nodes", indent=False, stiffness=100.0):
-    """Springs, dipoles (cutoff 120 mm), case contact (N/mm), optionally the indenter and wall."""
-    terms = [Springs(), Dipoles(cutoff=120.0)]
+def beam_terms(model, contact="nodes", indent=False, stiffness=100.0, magnets="point"):
+    """Springs, dipoles (cutoff 120 mm), case contact (N/mm), optionally the indenter and wall.
+
+    magnets: the magnet model (magase.magnets.MODELS); "point" is the paper's point dipoles."""
+    from ..magnets.presets import disk_magnets_term
+    terms = [Springs(), disk_magnets_term(model, magnets, cutoff=120.0)]
     if contact == "nodes":
         terms.append(Contact(stiffness, groups={"case": ["C1", "C2"]}))
     elif contact == "faces":
@@ -193,21 +196,21 @@ def _contact_hairpin(model, backend="numba"):
 
 
 def unfold(out, quick, solver, backend, E, thickness, gap_max_mm, gap_step_mm, lc_beam_mm, md_timestep, md_damping,
-           md_steps):
+           md_steps, magnets="point"):
     md = md_settings(md_timestep, md_damping, md_steps) if solver == "md" else None
     model = beam_model(E, thickness, quick, lc_beam_mm)
     note(f"meshed the beam: {model.n_atoms} atoms")
     pos = _contact_hairpin(model)
     note("folded the hairpin to contact")
     a = model.to_atoms()
-    terms = beam_terms(model, contact="faces")
+    terms = beam_terms(model, contact="faces", magnets=magnets)
     a.calc = make_calc(model, terms, backend)
     a.set_positions(pos, apply_constraint=False)
     gaps = np.round(np.arange(0.0, gap_max_mm + 1e-9, gap_step_mm), 6)
     scan = GapScan(a, ("left", "right"), gaps, solver=solver, fmax=1e-6 if solver == "exact" else 1e-5,
                    steps=3000, md=md, dynamic=solver == "md")  # MD: the gap moves during each increment
     note(f"scanning {len(gaps)} gaps, 0 to {gaps[-1]:g} mm")
-    res = scan.run(out / f"scan-{solver}-{backend}", progress=bars())
+    res = scan.run(out / f"scan-{solver}-{backend}{'' if magnets == 'point' else '-' + magnets}", progress=bars())
     g = res.column("gap_mm")
     e = res.column("energy_mJ")
     i = int(np.argmax(np.where((g > 0.5) & (g < gap_max_mm - 0.5), e, -np.inf)))
@@ -250,7 +253,7 @@ def _fig3(path, g, el, mag, tot, gmax, E, h):
 
 
 def critical_modulus(out, quick, solver, backend, thickness, lo_MPa, hi_MPa, tol_MPa, contact, open_mm,
-                     lc_beam_mm, md_timestep, md_damping, md_steps):
+                     lc_beam_mm, md_timestep, md_damping, md_steps, magnets="point"):
     md = md_settings(md_timestep, md_damping, md_steps) if solver == "md" else None
     base = beam_model(100.0, thickness, quick, lc_beam_mm)
     note(f"meshed the beam: {base.n_atoms} atoms")
@@ -258,12 +261,12 @@ def critical_modulus(out, quick, solver, backend, thickness, lo_MPa, hi_MPa, tol
     a0 = base.to_atoms()
     a0.calc = make_calc(base, beam_terms(base, contact=None))
     pos = shapes.hairpin(a0, [start])  # the held beam's shape does not depend on E
-    lin = _linear_estimate(a0, base, start)
+    lin = _linear_estimate(a0, base, start, magnets)
 
     def opens(E, folder):
         model = scaled(base, E)
         a = model.to_atoms()
-        a.calc = make_calc(model, beam_terms(model, contact=contact), backend)
+        a.calc = make_calc(model, beam_terms(model, contact=contact, magnets=magnets), backend)
         a.set_positions(pos, apply_constraint=False)
         fix = shapes.rigid_fix(a)
         for k in range(2):
@@ -279,11 +282,11 @@ def critical_modulus(out, quick, solver, backend, thickness, lo_MPa, hi_MPa, tol
 
     # one folder per variant: finished trials are read back (resume), never across variants
     tag = (f"bisect-{solver}-{backend}-{contact}-h{thickness:g}-open{open_mm:g}"
-           f"{'' if lc_beam_mm == 0.2 else f'-lc{lc_beam_mm:g}'}")
+           f"{'' if lc_beam_mm == 0.2 else f'-lc{lc_beam_mm:g}'}{'' if magnets == 'point' else '-' + magnets}")
     res = bisect(opens, lo_MPa, hi_MPa, tol_MPa, out=out / tag, parameter="E_MPa", key={"tag": tag, "model": base.fingerprint()})
     return {"paper": {"critical_modulus_MPa": PAPER["critical_modulus_MPa"]},
             "parameters": {"thickness_mm": base.describe()["thickness_mm"], "contact": contact,
-                           "terms": describe_terms(beam_terms(base, contact=contact)),
+                           "terms": describe_terms(beam_terms(base, contact=contact, magnets=magnets)),
                            "contact_centre_distance_mm": start,
                            "bracket_start_MPa": [lo_MPa, hi_MPa], "tol_MPa": tol_MPa, "open_threshold_mm": open_mm,
                            "atoms": base.n_atoms},
@@ -291,12 +294,12 @@ def critical_modulus(out, quick, solver, backend, thickness, lo_MPa, hi_MPa, tol
             "trials": res["trials"], "linear_estimate": lin}
 
 
-def _linear_estimate(atoms, model, start):
+def _linear_estimate(atoms, model, start, magnets="point"):
     """E_c from one held state: the elastic force scales with E, the magnetic one does not."""
     from ..calculators.base import State
     pos = np.ascontiguousarray(atoms.positions[:, :2])
     out = {}
-    for t in (Springs(), Dipoles(cutoff=120.0)):
+    for t in beam_terms(model, contact=None, magnets=magnets):
         t.bind(model)
         st = State(positions=pos, dipoles=np.array(atoms.arrays["dipole"]), velocities=None,
                    forces=np.zeros((len(pos), 2)), torques=np.zeros(len(pos)), magnets=model.magnets)

@@ -60,10 +60,11 @@ def pair_accuracy(out, quick, solver, backend, d_mm, h_mm, M_A_per_m, L_over_d, 
                 f"{mod} {row[f'{mod}_error'] * 100:+.2f} %" for mod in models))
         # error at 1.1 d (computed there if it is not in the list) and time per evaluation
         L = 1.1 * d_mm
-        ref = mst_force(shape, np.array(u) * Mi, L)
+        at = [r for r in rows if r["config"] == cname and abs(r["L_over_d"] - 1.1) < 1e-12]
+        ref = at[0]["reference_N"] if at else mst_force(shape, np.array(u) * Mi, L)
         errors[cname] = {"reference_N": ref}
         for mod, term in terms.items():
-            f = evaluate(term, [[0, 0], [L, 0]], [mom, mom])[1][1, 0]
+            f = at[0][f"{mod}_N"] if at else evaluate(term, [[0, 0], [L, 0]], [mom, mom])[1][1, 0]
             errors[cname][mod] = {"force_N": f, "error": f / ref - 1.0}
             if cname == "head-to-tail":
                 costs[mod] = cost_per_pair(shape, mod, budget=0.1 if quick else 0.5, **_model_options(mod, settings))
@@ -194,6 +195,13 @@ def _chart_distributed(out, rows, families, layers, point_err):
     return str(out / "error_vs_aspect.png")
 
 
+def model_option():
+    """The ``magnets`` option of a scene whose magnet model can be chosen (S1: beam-unfold, beam-critical-modulus)."""
+    from ..magnets import MODELS
+    return Option("magnets", "str", "point", "", "magnet model: point dipoles (the paper's) or finite magnets "
+                  "(magase.magnets; tabulated = exact at near point cost)", choices=MODELS)
+
+
 def _pos(name, default, unit, help, **kw):
     return Option(name, "float", default, unit, help, lo=0.0, lo_open=True, **kw)
 
@@ -220,8 +228,9 @@ SCENES = (
               _pos("aspect_d_over_h", 5.0, "", "d / h"),
               _pos("L_over_d", 1.1, "", "centre distance / d"),
               _pos("M_A_per_m", 1e6, "A/m", "magnetization"),
-              Option("sizes_mm", "floats", (5.0, 3.5, 2.5, 1.8, 1.25, 0.9, 0.6, 0.4, 0.3), "mm",
-                     "cross-section element sizes", lo=0.0, lo_open=True, quick=(5.0, 2.5, 1.25, 0.6)),
+              Option("sizes_mm", "floats", (5.0, 2.5, 1.7, 1.25, 0.85, 0.63, 0.42, 0.32), "mm",
+                     "cross-section element sizes (polar: 1, 2, 3, 4, 6, 8, 12, 16 rings on d = 10 mm)",
+                     lo=0.0, lo_open=True, quick=(5.0, 2.5, 1.25, 0.63)),
               Option("layers", "floats", (1, 2, 4), "", "layers through the thickness", lo=1, quick=(1, 2)),
               Option("families", "strs", tuple(FAMILIES), "", "cross-section mesh families",
                      choices=tuple(FAMILIES), quick=("polar", "gmsh-frontal"))),
