@@ -6,7 +6,7 @@
 Each model is timed on identical cylinders on a square grid 1.5 d apart with
 random in-plane moments (``magase.magnets.pair.cost_per_pair``; the number of
 magnets per model hides per-call overhead: 40 for point / tabulated, 12 for
-distributed / charges, 3 for exact), all pairs, median of repeats. The
+distributed / charges, 2 for exact), all pairs, median of repeats. The
 existing :class:`magase.calculators.Dipoles` term is timed on the same layout.
 Rounds are interleaved so that load from other processes spreads over all.
 """

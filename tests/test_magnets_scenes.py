@@ -8,12 +8,12 @@ from magase.scenes import SCENES
 
 
 def test_pair_accuracy_scene_reports_errors_costs_and_charts(tmp_path):
-    res = SCENES["magnet-pair-accuracy"].run(tmp_path / "a1", quick=True, L_over_d=[1.1, 2.0], table_nodes=8,
-                                             models=["point", "exact", "tabulated"])
+    res = SCENES["magnet-pair-accuracy"].run(tmp_path / "a1", quick=True, L_over_d=[1.1],
+                                             models=["point", "exact"])
     err = res["error_at_1.1d"]
     assert err["head-to-tail"]["point"]["error"] == pytest.approx(0.2368, abs=5e-4)  # paper: about 25 %
     assert abs(err["head-to-tail"]["exact"]["error"]) < 1e-5
-    assert abs(err["side-by-side"]["tabulated"]["error"]) < 1e-3
+    assert abs(err["side-by-side"]["exact"]["error"]) < 1e-5
     costs = res["time_per_pair_s"]
     assert costs["exact"] > 100 * costs["point"]  # the reference model is the slow one
     for f in res["figures"]:

@@ -36,7 +36,7 @@ def pair(shape_a, shape_b, m_a, m_b, r, model="exact", **options):
 
 
 #: magnets in the system a model's per-pair cost is measured on (enough pairs to hide per-call overhead)
-COST_MAGNETS = {"point": 40, "tabulated": 40, "distributed": 12, "charges": 12, "exact": 3}
+COST_MAGNETS = {"point": 40, "tabulated": 40, "distributed": 12, "charges": 12, "exact": 2}
 
 
 def cost_per_pair(shape, model, n=None, spacing=1.5, budget=0.5, seed=0, **options):
