@@ -57,6 +57,9 @@ class Magnet:
 
     moment: A m^2; or magnetization (A/m) times volume (mm^3, default part
     area x thickness). direction: 3-vector (normalized), in the rest state.
+    shape: the magnet's own shape for the finite-magnet models (:mod:`magase.magnets`):
+    {"kind": "cylinder", "d": mm, "h": mm} or {"kind": "cuboid", "a": mm, "b": mm, "h": mm}
+    (a along the body's x at rest); None: point dipole only.
     """
     body: str
     thickness: float
@@ -65,6 +68,7 @@ class Magnet:
     direction: tuple = (1.0, 0.0, 0.0)
     density: float = 7.5e-3
     volume: float | None = None
+    shape: dict | None = None
     kind: str = field(default="magnet", init=False)
 
 
