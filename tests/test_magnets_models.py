@@ -112,6 +112,20 @@ def test_charges_agree_with_exact_where_both_are_converged():
     assert qq[1][1, 0] == pytest.approx(ex[1][1, 0], rel=1e-6)
 
 
+@pytest.mark.parametrize("sa,sb,ma,mb,r", [
+    (Cuboid(8, 4, 3), Cuboid(6, 5, 2), (0.1, 0.05, 0), (-0.02, 0.1, 0.04), (9.0, 6.0)),
+    (Cylinder(2.5, 14.0), Cylinder(2.5, 14.0), (0, 0, 0.07), (0, 0, 0.07), (5.0, 0.0)),  # S3-like stacks
+])
+def test_charges_and_exact_agree_for_cuboids_and_axial_cylinders(sa, sb, ma, mb, r):
+    """q-q (own Coulomb sums, no magpylib) against q-B (magpylib's fields): two independent routes."""
+    nodes = {"n_phi": 64, "n_z": 16, "n_r": 16}
+    ex = pair(sa, sb, ma, mb, r, "exact", exact_nodes=nodes)
+    qq = pair(sa, sb, ma, mb, r, "charges", charge_nodes=nodes)
+    assert qq[0] == pytest.approx(ex[0], rel=1e-5)
+    np.testing.assert_allclose(qq[1], ex[1], rtol=1e-5, atol=1e-6 * np.abs(ex[1]).max())
+    np.testing.assert_allclose(qq[2], ex[2], rtol=1e-4, atol=1e-5 * np.abs(ex[2]).max() + 1e-12)
+
+
 def test_pair_models_pick_a_model_per_pair():
     m = M * CYL.volume
     mu = np.array([[m, 0, 0], [m, 0, 0], [0, m, 0]])
