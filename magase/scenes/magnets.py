@@ -234,5 +234,7 @@ SCENES = (
               Option("layers", "floats", (1, 2, 4), "", "layers through the thickness", lo=1, quick=(1, 2)),
               Option("families", "strs", tuple(FAMILIES), "", "cross-section mesh families",
                      choices=tuple(FAMILIES), quick=("polar", "gmsh-frontal"))),
-          default_solver="exact"),
+          default_solver="exact",
+          checks=((lambda v: all(float(x).is_integer() for x in v["layers"]),
+                   "option layers: expected whole numbers of layers (1, 2, 4, ...)"),)),
 )
