@@ -32,6 +32,10 @@ def test_distributed_scene_error_changes_sign_and_lumped_refinement_does_not_con
     assert res["exact_force_N"] == pytest.approx(res["maxwell_stress_force_N"], rel=1e-5)
 
 
+def test_registered():
+    assert {"magnet-pair-accuracy", "distributed-dipoles"} <= set(SCENES)
+
+
 def test_beam_scenes_take_a_magnet_model():
     vals = SCENES["beam-critical-modulus"].values(quick=True, magnets="exact")
     assert vals["magnets"] == "exact"
