@@ -22,7 +22,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..calculators import Contact, CylindricalIndenter, Dipoles, HarmonicWall, Springs
+from ..calculators import Contact, CylindricalIndenter, HarmonicWall, Springs
 from ..protocols import GapScan, Indentation, bisect
 from ..structures import beam_with_magnets
 from . import shapes
