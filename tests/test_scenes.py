@@ -4,8 +4,8 @@ The full meshes reproduce more (docs/results.md); here, in about half a minute:
 S1 -- 1 MPa collapses, 10 and 100 MPa are bistable, 1 GPa is always straight;
 the constrained energy barrier and the critical modulus exist where they should
 (the quick beam is ~15 % stiffer in bending, so both sit lower than the paper's);
-S2 -- the compact lattice's magnets turn with the field, the achiral lattices
-deform, the uniformly magnetized chiral ones only turn as a whole.
+S2 -- the compact lattice's magnets turn with the field; with the published
+patterns the achiral and the chiral lattices deform.
 """
 from __future__ import annotations
 
@@ -89,8 +89,8 @@ def test_lattice_actuation_quick(tmp_path):
     sq = res["lattices"]["square-achiral"]
     assert sq["rotation_rel_mean_deg"] > 5.0 and not sq["failures"]
     ch = res["lattices"]["square-chiral"]
-    assert abs(ch["lattice_turn_deg"] - 100.0) < 1.0 and ch["rotation_rel_mean_deg"] < 0.5
-    assert (tmp_path / "square-achiral.png").exists() and (tmp_path / "compact.png").exists()
+    assert ch["neighbour_rotation_mean_deg"] > 10.0 and not ch["failures"]  # published pattern: it deforms
+    assert (tmp_path / "square-achiral-builder.png").exists() and (tmp_path / "compact.png").exists()
 
 
 def test_lammps_backend_critical_modulus(tmp_path):

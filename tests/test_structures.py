@@ -149,8 +149,11 @@ def test_lattice_patterns():
     ach = square_lattice(lc=1.0)  # corners alternate, as the published square-achiral input
     d = ach.dipole[ach.magnets]
     assert np.allclose(np.abs(d[:, 0]), 5.67e-3) and (d[:, 0] > 0).sum() == 5
-    ch = square_lattice(chiral=True, lc=1.0)
-    assert len(ch.magnets) == 21 and np.allclose(ch.dipole[ch.magnets], [5.67e-3, 0, 0])
+    ch = square_lattice(chiral=True, lc=1.0)  # published: corners +x, mid-beam magnets -x
+    assert len(ch.magnets) == 21 and np.allclose(np.abs(ch.dipole[ch.magnets]), [5.67e-3, 0, 0])
+    assert (ch.dipole[ch.magnets][:, 0] > 0).sum() == 9
+    uni = square_lattice(chiral=True, pattern="uniform", lc=1.0)
+    assert np.allclose(uni.dipole[uni.magnets], [5.67e-3, 0, 0])
     tri = triangular_lattice(pattern=[90.0] * 7, lc=1.0)
     assert np.allclose(tri.dipole[tri.magnets][:, :2], [0.0, 5.67e-3])
     with pytest.raises(GeometryError, match="one per magnet"):

@@ -93,6 +93,8 @@ SCENES: dict[str, Scene] = {s.name: s for s in (
           lattice.actuation, (
               Option("lattices", "strs", tuple(lattice.LATTICES), "", "lattices to actuate",
                      choices=tuple(lattice.LATTICES)),
+              Option("source", "str", "builder", "", "the four lattices: 'builder' (gmsh, published magnet "
+                     "patterns) or 'published' (the authors' LAMMPS data files)", choices=("builder", "published")),
               Option("B_max_mT", "float", 80.0, "mT", "largest field of the ramp", lo=0.0, lo_open=True),
               Option("increments", "int", 4, "", "field increments of the ramp", lo=1, quick=2),
               Option("compact_fields", "floats", (0, 20, 40, 60, 80, 100), "mT",

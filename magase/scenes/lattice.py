@@ -37,17 +37,20 @@ PAPER_ROTATION = {0: 0.0, 20: 6.9, 40: 13.5, 80: 25.2}
 PUBLISHED_INPUT = "lammps-data/square-achiral-compact-3x3.lam"  # under the authors' reference folder
 
 
-def published_input():
-    """Path of the authors' compact 3 x 3 input: under $MAGASE_REFERENCE if set, else under
-    ../shared/reference beside the clone (ParameterError naming both places if absent)."""
+def published_input(relative=PUBLISHED_INPUT, instead="compact_source='builder'"):
+    """Path of one of the authors' files, ``relative`` to their reference folder: under
+    $MAGASE_REFERENCE if set, else under ../shared/reference beside the clone.
+
+    Absent, a ParameterError names the file, where it looked, and ``instead`` (what to use
+    without it)."""
     env = os.environ.get("MAGASE_REFERENCE")
     roots = [Path(env)] if env else [Path(__file__).resolve().parents[2].parent / "shared" / "reference"]
     for root in roots:
-        if (root / PUBLISHED_INPUT).is_file():
-            return root / PUBLISHED_INPUT
+        if (root / relative).is_file():
+            return root / relative
     where = f"MAGASE_REFERENCE={env}" if env else f"{roots[0]} (../shared/reference beside the clone)"
-    raise ParameterError(f"compact_source='published': the authors' input {PUBLISHED_INPUT} is not in {where}; "
-                         "set MAGASE_REFERENCE to the folder holding lammps-data/, or use compact_source='builder'")
+    raise ParameterError(f"the authors' input {relative} is not in {where}; "
+                         f"set MAGASE_REFERENCE to the folder holding lammps-data/, or use {instead}")
 
 
 # mm: a free lattice may turn as a whole, a soft mode Newton takes in few steps
@@ -94,34 +97,61 @@ def _rotations(row, atoms, cls):
     return out | {"mean_deg": float(rot.mean())}
 
 
-def actuation(out, quick, solver, backend, lattices, B_max_mT, increments, compact_fields, compact_source,
-              check_dipoles, mesh_mm, compact_mesh_mm, md_timestep, md_damping, md_steps):
+def neighbour_rotation(atoms, rot_deg):
+    """Mean and max |rotation difference| (deg) of neighbouring magnets (centres closer than 1.2 x the
+    nearest distance): zero when the lattice only turns as a whole."""
+    c = analysis.body_centroids(atoms)
+    d = np.hypot(*(c[:, None, :] - c[None]).transpose(2, 0, 1))
+    near = d[np.triu_indices(len(c), 1)].min()
+    i, j = np.nonzero(np.triu(d < 1.2 * near, 1))
+    diff = np.abs(np.asarray(rot_deg)[i] - np.asarray(rot_deg)[j])
+    return float(diff.mean()), float(diff.max()), int(len(i))
+
+
+def _lattice_model(name, source, lc):
+    if source == "published":  # the authors' data file with its own moments, read in place (never copied)
+        from ..io import read_lammps_data
+        return read_lammps_data(published_input(f"lammps-data/{name}.lam", "source='builder'"))
+    return LATTICES[name][0](lc=lc)
+
+
+def actuation(out, quick, solver, backend, lattices, source, B_max_mT, increments, compact_fields,
+              compact_source, check_dipoles, mesh_mm, compact_mesh_mm, md_timestep, md_damping, md_steps):
     md = md_settings(md_timestep, md_damping, md_steps) if solver == "md" else None
     if compact_source == "published":
         published_input()  # a missing input fails now, not after the four lattices
+    if source == "published":
+        for name in lattices:
+            published_input(f"lammps-data/{name}.lam", "source='builder'")
     lc = mesh_mm
     shapes_out, used = {}, {}  # used: what each run's model and terms actually were
     for name in lattices:
-        build, angle = LATTICES[name]
-        model = build(lc=lc)
+        angle = LATTICES[name][1]
+        model = _lattice_model(name, source, lc)
         B = np.linspace(0.0, B_max_mT, increments + 1)  # B = 0 first: rows and plots start unloaded
-        a, start, res = _ramp(model, B, angle, out / f"{name}-{solver}-{backend}", solver, backend, md)
+        a, start, res = _ramp(model, B, angle, out / f"{name}-{source}-{solver}-{backend}", solver, backend, md)
         turn, back = rigid_fit(start.positions[:, :2], a.positions[:, :2])
         aligned = frame(a)
         aligned.positions[:, :2] = back
-        png = side_by_side(out / f"{name}.png", [start, frame(a), aligned],
+        png = side_by_side(out / f"{name}-{source}.png", [start, frame(a), aligned],
                            ["initial", f"{B_max_mT:g} mT at {angle:g} deg",
                             f"same, whole-lattice turn ({turn:.1f} deg) removed"], model, suptitle=name)
-        rot = np.abs(analysis.body_rotations(a) - turn)
+        rot_all = analysis.body_rotations(a)
+        rot = np.abs(rot_all - turn)
+        nb_mean, nb_max, nb_pairs = neighbour_rotation(a, rot_all)
         used[name] = {**model.describe(), "terms": describe_terms(calculator_terms(a.calc))}
         shapes_out[name] = {"field_angle_deg": angle, "atoms": model.n_atoms, "bonds": int(len(model.bonds)),
                             "magnets": int(len(model.magnets)), "png": png, "wall_time_s": res.wall_s,
                             "B_mT": [float(r["B_mT"]) for r in res.rows],
                             "lattice_turn_deg": turn, "net_moment_Am2": model.dipole.sum(0)[:2].tolist(),
                             "rotation_rel_mean_deg": float(rot.mean()), "rotation_rel_max_deg": float(rot.max()),
+                            "neighbour_rotation_mean_deg": nb_mean, "neighbour_rotation_max_deg": nb_max,
+                            "neighbour_pairs": nb_pairs, "source": source,
+                            "pattern": model.info.get("pattern_signs", "from the data file"),
                             "failures": res.failures, "model": used[name]}
         note(f"{name}: {model.n_atoms} atoms, {B_max_mT:g} mT at {angle:g} deg, whole-lattice turn "
-             f"{turn:.1f} deg, magnets turn {float(rot.mean()):.1f} deg relative to it")
+             f"{turn:.1f} deg, magnets turn {float(rot.mean()):.1f} deg relative to it, neighbours "
+             f"{nb_mean:.1f} deg relative to each other")
     compact = _compact(out, compact_mesh_mm, solver, backend, md, compact_fields, compact_source, check_dipoles)
     used["compact"] = compact["model"]
     if "dipole_check" in compact:

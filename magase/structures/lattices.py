@@ -7,11 +7,13 @@ beam also carries a case at its middle. A case holds a magnet or, where the
 lattice has none, is left empty (a square hole of the pocket's size).
 
 * achiral (published ``square-achiral``, ``triangular-achiral``): magnets at
-  the lattice corners only, mid cases empty; pattern ``"checkerboard"``.
+  the lattice corners only, mid cases empty;
 * chiral (``square-chiral``, ``triangular-chiral``): magnets in every case;
-  pattern ``"uniform"``.
 * compact (``square-achiral-compact-3x3``): 3 x 3 cells, no mid cases,
-  16 magnets, ``"checkerboard"`` (as the published input: +x / -x alternating).
+  16 magnets.
+
+All four Fig. 4 lattices and the compact one default to ``pattern="published"``:
+the authors' own +x / -x moment of every magnet (:data:`PUBLISHED_PATTERNS`).
 
 Magnet patterns (rest directions, in-plane):
 
@@ -20,6 +22,9 @@ Magnet patterns (rest directions, in-plane):
   (u, v) are the node's coordinates in lattice vectors (corners integers, mid
   cases half-integers): corners alternate like a checkerboard, and a mid-case
   magnet takes the sign of the corner sum below it;
+* ``"published"``: the authors' sign (+direction / -direction) of every
+  magnet of the published lattice (:data:`PUBLISHED_PATTERNS`; only for the
+  published cell counts, where the table has one sign per magnet);
 * a sequence with one entry per magnet (angle in degrees or vector), in the
   order of the model's ``Magnet#k`` groups (sorted by y, then x).
 
@@ -39,6 +44,26 @@ from . import _gmsh
 from ._gmsh import check_count, check_positive, require
 
 ZOU_MAGNETIZATION = 945e3  # A/m
+
+# The authors' magnet patterns: one sign per magnet ("+": along ``direction``,
+# default +x; "-": against it), magnets in the builders' order (Magnet#1, #2, ...:
+# case centres sorted by y, then x, in rows from the bottom). Source: the moments
+# (every one +x or -x) of the published LAMMPS data files
+# lammps-data/{square-achiral, square-chiral, triangular-achiral, triangular-chiral,
+# square-achiral-compact-3x3}.lam of Alkuino & Zhang 2024 (written by their
+# python-examples/*.py, which set them per mesh block), each magnet matched to the
+# nearest builder case (tests/test_s2_patterns.py re-derives this table from those
+# files when they are present). Rows of the chiral lattices are written apart:
+# in both, every corner magnet points +x and every mid-beam magnet -x; the
+# achiral ones alternate over the corners (square: a checkerboard; triangular:
+# the opposite sign of this module's "checkerboard").
+PUBLISHED_PATTERNS = {
+    "square-achiral": "+-+" "-+-" "+-+",
+    "square-chiral": "+-+-+" "---" "+-+-+" "---" "+-+-+",
+    "triangular-achiral": "+-" "+-+" "-+",
+    "triangular-chiral": "+-+" "----" "+-+-+" "----" "+-+",
+    "square-achiral-compact-3x3": "+-+-" "-+-+" "+-+-" "-+-+",
+}
 ZOU_VOLUME = 3.0 * 2.0 * 1.0  # mm^3, the 3 x 2 x 1 mm box magnet
 
 
@@ -73,16 +98,24 @@ def _on_perimeter(ua, ub, rings):
     return rings is not None and _hex_ring(ua) == rings and _hex_ring(ub) == rings
 
 
-def _directions(pattern, direction, uv_magnets):
+def _directions(pattern, direction, uv_magnets, published=None):
     d = np.asarray(_gmsh.unit_vector(direction, "direction"))
     n = len(uv_magnets)
     if isinstance(pattern, str):
+        if pattern == "published":
+            signs = PUBLISHED_PATTERNS.get(published, "")
+            require(published in PUBLISHED_PATTERNS,
+                    f"pattern='published': no published pattern for this lattice (published lattices: "
+                    f"{', '.join(PUBLISHED_PATTERNS)})")
+            require(len(signs) == n, f"pattern='published': the published {published} has {len(signs)} "
+                                     f"magnets, this lattice {n}; give one direction per magnet instead")
+            return [tuple(d if c == "+" else -d) for c in signs]
         if pattern == "uniform":
             return [tuple(d)] * n
         if pattern == "checkerboard":
             s = (-1.0) ** np.floor(uv_magnets.sum(1) + 0.25)
             return [tuple(si * d) for si in s]
-        raise _gmsh.GeometryError(f"pattern: expected 'uniform', 'checkerboard' or one direction per "
+        raise _gmsh.GeometryError(f"pattern: expected 'published', 'uniform', 'checkerboard' or one direction per "
                                   f"magnet, got {pattern!r}")
     pattern = list(pattern)
     require(len(pattern) == n, f"pattern: expected {n} directions (one per magnet), got {len(pattern)}")
@@ -91,7 +124,7 @@ def _directions(pattern, direction, uv_magnets):
 
 def _lattice(kind, name, uv, edges, basis, *, beam_length, beam_width, thickness, case,
              magnet_size, mid_cases, mid_magnets, E, density, magnetization, magnet_volume,
-             magnet_density, pattern, direction, lc, msh, perimeter_offset=0.0, rings=None):
+             magnet_density, pattern, direction, lc, msh, perimeter_offset=0.0, rings=None, published=None):
     check_positive(beam_length=beam_length, beam_width=beam_width, thickness=thickness, case=case,
                    magnet_size=magnet_size, E=E, density=density, magnetization=magnetization,
                    magnet_volume=magnet_volume, magnet_density=magnet_density, lc=lc)
@@ -149,7 +182,7 @@ def _lattice(kind, name, uv, edges, basis, *, beam_length, beam_width, thickness
     # lattice coordinates of each magnet, in the order of Magnet#k
     muv = np.array([c[1] for c in cases if c[2]])
     order = [int(np.argmin(np.hypot(*(centres - _gmsh.group_centroid(mesh, n)).T))) for n in names]
-    dirs = _directions(pattern, direction, muv[order])
+    dirs = _directions(pattern, direction, muv[order], published)
     materials = {"Elastic": Elastic(E=float(E), thickness=float(thickness), density=float(density))}
     for n, d in zip(names, dirs):
         materials[n] = Magnet(body=n, thickness=float(thickness), magnetization=float(magnetization),
@@ -157,6 +190,8 @@ def _lattice(kind, name, uv, edges, basis, *, beam_length, beam_width, thickness
     info = {"structure": kind, "beam_length_mm": beam_length, "beam_width_mm": beam_width,
             "case_mm": case, "magnet_size_mm": magnet_size, "pitch_mm": pitch, "lc_mm": lc,
             "pattern": pattern if isinstance(pattern, str) else "explicit",
+            "pattern_signs": "".join("+" if np.dot(dd, _gmsh.unit_vector(direction, "direction")) > 0 else "-"
+                                     for dd in dirs),
             "magnet_centres_mm": centres[order].tolist()}
     return _gmsh.to_model(mesh, materials, info)
 
@@ -182,32 +217,46 @@ _DOC_COMMON = """
 def square_lattice(*, cells=(2, 2), chiral=False, beam_length=9.75, beam_width=1.5, thickness=1.5,
                    case=4.5, magnet_size=3.0, mid_cases=True, E=3.0, density=1.25e-3,
                    magnetization=ZOU_MAGNETIZATION, magnet_volume=ZOU_VOLUME, magnet_density=7.5e-3,
-                   pattern=None, direction=0.0, lc=0.25, msh=None):
+                   pattern=None, direction=0.0, lc=0.25, msh=None, _published=None):
     """Square beam lattice of ``cells`` = (nx, ny) cells (published: 2 x 2).
 
-    chiral: magnets in the mid cases too and pattern "uniform" (default False:
-        mid cases empty, pattern "checkerboard").
+    chiral: magnets in the mid cases too (default False: mid cases empty).
     mid_cases: a case at the middle of every beam (default True).
+    pattern: default (None) "published" for the published 2 x 2 lattices with mid
+        cases; other lattices have no published pattern and default to
+        "checkerboard" (achiral) / "uniform" (chiral).
     """
     check_count(nx=cells[0], ny=cells[1])
+    published = _published  # the compact builder names its own published lattice ("" for none)
+    if published is None and tuple(cells) == (2, 2) and mid_cases:
+        published = "square-chiral" if chiral else "square-achiral"
     uv, edges, basis = _square_nodes(*cells)
     return _lattice("square_lattice", "square", uv, edges, basis, beam_length=beam_length,
                     beam_width=beam_width, thickness=thickness, case=case, magnet_size=magnet_size,
                     mid_cases=mid_cases, mid_magnets=chiral, E=E, density=density,
                     magnetization=magnetization, magnet_volume=magnet_volume,
-                    magnet_density=magnet_density,
-                    pattern=pattern or ("uniform" if chiral else "checkerboard"),
-                    direction=direction, lc=lc, msh=msh)
+                    magnet_density=magnet_density, pattern=_default_pattern(pattern, published, chiral),
+                    direction=direction, lc=lc, msh=msh, published=published or None)
+
+
+def _default_pattern(pattern, published, chiral):
+    if pattern is not None:
+        return pattern
+    return "published" if published else ("uniform" if chiral else "checkerboard")
 
 
 def compact_square_lattice(*, cells=(3, 3), beam_length=9.0, **kw):
     """The compact square lattice (published ``square-achiral-compact-3x3``).
 
-    3 x 3 cells, no mid cases, a magnet at each of the 16 nodes, checkerboard
-    moments; other parameters as :func:`square_lattice`.
+    3 x 3 cells, no mid cases, a magnet at each of the 16 nodes, the published
+    moments (+x / -x alternating like a checkerboard); other parameters as
+    :func:`square_lattice`.
     """
-    kw.setdefault("pattern", "checkerboard")
-    return square_lattice(cells=cells, beam_length=beam_length, mid_cases=False, chiral=True, **kw)
+    published = "square-achiral-compact-3x3" if tuple(cells) == (3, 3) else None
+    if published is None:
+        kw.setdefault("pattern", "checkerboard")
+    return square_lattice(cells=cells, beam_length=beam_length, mid_cases=False, chiral=True,
+                          _published=published or "", **kw)
 
 
 def triangular_lattice(*, rings=1, chiral=False, beam_length=10.5, beam_width=1.5, thickness=1.5,
@@ -217,7 +266,9 @@ def triangular_lattice(*, rings=1, chiral=False, beam_length=10.5, beam_width=1.
                        perimeter_offset=None, msh=None):
     """Triangular beam lattice filling a hexagon of ``rings`` cells (published: 1, six triangles).
 
-    chiral: magnets in the mid cases too and pattern "uniform" (default False).
+    chiral: magnets in the mid cases too (default False).
+    pattern: default (None) "published" for the published lattices (rings=1, mid
+        cases), else "checkerboard" (achiral) / "uniform" (chiral).
     Beams along the lattice vectors at 60 and 120 deg meet the axis-aligned
     cases obliquely, as in the published meshes.
     perimeter_offset: outward shift of the beams on the hexagon's perimeter
@@ -228,14 +279,16 @@ def triangular_lattice(*, rings=1, chiral=False, beam_length=10.5, beam_width=1.
     if perimeter_offset is None:
         perimeter_offset = beam_width * (math.sqrt(3) - 1) / 2
     check_count(rings=rings)
+    published = (("triangular-chiral" if chiral else "triangular-achiral") if rings == 1 and mid_cases
+                 else None)
     uv, edges, basis = _hex_nodes(rings)
     return _lattice("triangular_lattice", "triangular", uv, edges, basis, beam_length=beam_length,
                     beam_width=beam_width, thickness=thickness, case=case, magnet_size=magnet_size,
                     mid_cases=mid_cases, mid_magnets=chiral, E=E, density=density,
                     magnetization=magnetization, magnet_volume=magnet_volume,
-                    magnet_density=magnet_density,
-                    pattern=pattern or ("uniform" if chiral else "checkerboard"),
-                    direction=direction, lc=lc, msh=msh, perimeter_offset=perimeter_offset, rings=rings)
+                    magnet_density=magnet_density, pattern=_default_pattern(pattern, published, chiral),
+                    direction=direction, lc=lc, msh=msh, perimeter_offset=perimeter_offset, rings=rings,
+                    published=published)
 
 
 square_lattice.__doc__ += _DOC_COMMON
