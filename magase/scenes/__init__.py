@@ -22,13 +22,14 @@ beam-stability           S1 folding tests at 1, 10, 100, 1000 MPa; 2 mm opened f
 beam-unfold              S1 Fig. 3: energy by term against the gap, 100 MPa
 beam-critical-modulus    S1 critical modulus by bisection (constrained folding test)
 lattice-actuation        S2 four lattices at 80 mT; compact 3 x 3 rotation vs field
+lattice-compression      S2 Fig. 5: actuate, lock, compress: modulus, buckling strain
 =======================  ==========================================================
 """
 from __future__ import annotations
 
 import numpy as np
 
-from . import beam, lattice
+from . import beam, compression, lattice
 from .common import Scene
 from .options import Option
 
@@ -104,6 +105,27 @@ SCENES: dict[str, Scene] = {s.name: s for s in (
               Option("check_dipoles", "bool", False, "", "rerun the compact ramp with dipole-dipole forces"),
               _positive("mesh_mm", 0.25, "mm", "mesh size of the four lattices", quick=0.75),
               _positive("compact_mesh_mm", 0.25, "mm", "mesh size of the compact lattice", quick=0.5),
+              *_md())),
+    Scene("lattice-compression", "S2 Fig. 5: compact 3x3 actuated at 0-100 mT, shape locked (2.4 GPa), "
+          "compressed between walls: stress-strain, effective modulus, buckling strain by eigenvalue",
+          compression.lattice_compression, (
+              Option("fields", "floats", (0, 20, 40, 60, 80, 100), "mT", "actuation fields, one curve each",
+                     lo=0.0, quick=(0, 80)),
+              Option("source", "str", "builder", "", "'builder' (actuate the gmsh lattice, then lock) or "
+                     "'published-curved' (the authors' curved lattices, compression-curved/*.lam)",
+                     choices=("builder", "published-curved")),
+              Option("wall", "str", "flat", "", "walls: 'flat' (frictionless harmonic) or 'soft' (the deck's "
+                     "soft potential against a line)", choices=("flat", "soft")),
+              _positive("wall_stiffness", compression.FLAT_K, "N/mm", "flat wall: k of U = k s^2"),
+              _positive("travel_mm", 7.5, "mm", "top-wall travel from first touch (deck: 8 mm, 0.5 of them "
+                        "before touching)", quick=3.0),
+              Option("increments", "int", 15, "", "displacement increments after the six first ones of 0.2 % "
+                     "strain each", lo=1, quick=10),
+              Option("modulus_strain", "floats", (0.0, 0.005), "", "strain range of the modulus fit (lo,hi)",
+                     lo=0.0),
+              Option("cross_check_buckling", "bool", True, "", "perturbed relaxations along the mode just "
+                     "before and past the buckling load", quick=False),
+              _positive("mesh_mm", 0.25, "mm", "mesh size of the compact lattice", quick=0.75),
               *_md())),
 )}
 

@@ -1,0 +1,486 @@
+"""S2 second stage: actuate the compact 3 x 3 lattice, lock its shape, compress it between walls (Fig. 5).
+
+``lattice-compression``, per field B (0, 20, ..., 100 mT):
+
+1. actuate: the compact lattice (published pattern, +x / -x alternating) under a
+   uniform field at 90 deg, ramped quasi-statically 0 -> B in 20 mT steps (as
+   ``lattice-actuation``), springs + field torque only;
+2. lock (:func:`magase.protocols.lock_shape`, only at a checked equilibrium):
+   the relaxed shape becomes the rest state, E 3 MPa -> 2.4 GPa, field and magnets'
+   moments switched off (the magnets stay rigid bodies);
+3. compress between two flat walls, the top one moved down in displacement
+   increments, each relaxed to a checked minimum (:class:`DisplacementLoading`
+   with the exact solver's path following: the lowest eigenvalue of the reduced
+   Hessian, in the rigid-body coordinates, crossing zero is a bifurcation,
+   bisected and written with its mode).
+
+What the published deck (``published-inputs/lattice-structures/compression-test/
+template/in.compress``) does, and what is kept here:
+
+* walls: rows of soft particles (``pair_style soft``, A = 1e6 erg = 100 mJ,
+  cutoff 0.05 cm = 0.5 mm, spacing 0.5 mm) at y = +-23.5 mm, the lattice's
+  extent being +-22.5 mm (B = 0): 0.5 mm of free travel before they touch.
+  Here the walls start touching the lattice (quasi-statically the free travel
+  changes nothing); ``wall="flat"`` (default) is a frictionless harmonic wall
+  (U = k s^2 past the wall line, k = 2000 N/mm: the stiffness 2k equals a soft
+  particle's contact stiffness A (pi / cutoff)^2 = 3950 N/mm at first touch);
+  ``wall="soft"`` is :class:`SoftWall`, the same soft potential against a line
+  (the particle rows made flat: no corrugation, so no slip jumps).
+* rate: the deck moves the top wall at 0.1 mm/s for 80 s (8 mm); the bottom
+  wall is held and its force is the load. Quasi-statically the rate does not
+  enter (``--solver md`` runs damped dynamics at the deck's rate).
+* strain: the deck's ``ystrain = Ly / Ly0 - 1`` with Ly the lattice's own
+  y-extent (not the wall gap; SCENES.md says "from the wall gap"); reported
+  here as the compressive strain 1 - Ly / Ly0.
+* stress: the deck's ``pyy`` = bottom-wall force / (0.15 cm x Lx0), Lx0 the
+  lattice's initial x-extent (45 mm at B = 0). The paper's text instead says
+  the area is the centre-to-centre distance of the end magnets (40.5 mm at
+  B = 0) times the thickness: 11 % higher stresses than the deck's. The deck's
+  definition is used; ``results.json`` holds both areas.
+* the lattice floats between the walls in the deck; with frictionless walls the
+  whole lattice could slide sideways (a zero mode of the Hessian that would hide
+  the buckling eigenvalue), so one bottom node's x is held (it carries no load).
+
+Effective modulus: the least-squares slope of stress against compressive strain
+over ``modulus_strain`` (default 0 to 0.5 %). Buckling: the first bifurcation
+(lowest eigenvalue through zero) of the path, its strain interpolated from the
+rows at the bracket's load, the mode as ``mode-B{B}mT.png``; cross-checked by
+perturbed relaxations along the mode just before (the perturbation dies out)
+and just past it (it grows into the buckled shape).
+"""
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from .. import analysis
+from ..calculators import ExternalField, HarmonicWall, SoftWall, Springs, UniformField
+from ..errors import ParameterError
+from ..grips import Grip
+from ..protocols import DisplacementLoading, FieldRamp
+from ..protocols.locking import lock_shape
+from ..solvers import relax
+from ..structures import compact_square_lattice
+from .._progress import bars, note
+from .common import frame, md_settings
+from .solve import make_calc
+
+E_LOCKED_MPA = 2400.0  # MPa, the locked lattice (paper: Zou et al. 2023's SMP below Tg)
+DECK = {"travel_mm": 8.0, "rate_mm_per_s": 0.1, "free_travel_mm": 0.5, "soft_A_mJ": 100.0,
+        "soft_cutoff_mm": 0.5, "timestep_s": 1e-7, "viscous_g_per_s": 0.01}
+FLAT_K = 2000.0  # N/mm, U = k s^2: 2k = a soft particle's contact stiffness at first touch
+ACTUATION_STEP_MT = 20.0
+DIP = 0.5  # lambda_min below this fraction of both neighbouring increments' is a buckling onset
+GOLDEN_STEPS = 6
+FINE, FINE_STRAIN = 6, 0.012  # six steps of 0.2 % strain first
+
+
+def actuate(B, lc, solver, backend, md, out, source="builder"):
+    """(model, relaxed atoms) of the compact lattice actuated to B mT at 90 deg (0 -> B in 20 mT steps)."""
+    if source == "published-curved":
+        from ..io import read_lammps_data
+        from .lattice import published_input
+        model = read_lammps_data(published_input(
+            f"lammps-data/compression-curved/square-achiral-compact-3x3-B{B:g}mT-curved.lam",
+            "source='builder'"))
+        return model, None
+    model = compact_square_lattice(lc=lc)
+    a = model.to_atoms()
+    a.calc = make_calc(model, [Springs(), ExternalField(UniformField((0.0, 0.0, 0.0)))], backend)
+    fields = np.unique(np.r_[np.arange(0.0, B, ACTUATION_STEP_MT), B])
+    res = FieldRamp(a, fields, angle_deg=90.0, solver=solver, fmax=1e-6 if solver == "exact" else 1e-5,
+                    steps=500, md=md, dynamic=solver == "md", maxstep=5.0 if solver == "exact" else None
+                    ).run(out, progress=bars(), plot=False)
+    if res.failures:
+        raise ParameterError(f"lattice-compression: the actuation to {B:g} mT did not relax "
+                             f"({res.failures[-1].get('message', res.failures[-1])}); nothing to lock")
+    return model, a
+
+
+def walls_for(model, positions, kind, stiffness, thickness):
+    """(bottom, top) wall terms touching the lattice at its y-extent, and what they are."""
+    y = positions[:, 1]
+    lo, hi = float(y.min()), float(y.max())
+    if kind == "flat":
+        make = lambda p, n, name: HarmonicWall((0.0, p), n, stiffness, name=name)  # noqa: E731
+        off = 0.0
+    elif kind == "soft":
+        off = DECK["soft_cutoff_mm"]
+        make = lambda p, n, name: SoftWall((0.0, p), n, DECK["soft_A_mJ"], off, name=name)  # noqa: E731
+    else:
+        raise ParameterError(f"lattice-compression: option wall: expected 'flat' or 'soft', got {kind!r}")
+    return make(lo - off, (0.0, 1.0), "bottom_wall"), make(hi + off, (0.0, -1.0), "top_wall")
+
+
+def check_walls(positions, bottom, top):
+    """ParameterError if a wall starts inside the lattice (an atom on the wrong side of its line)."""
+    for w in (bottom, top):
+        s = (positions[:, :2] - w.position) @ w.normal
+        if (s < -1e-9).any():
+            i = int(np.argmin(s))
+            raise ParameterError(f"lattice-compression: {w.name} starts inside the lattice: atom {i} is "
+                                 f"{-s[i]:.3g} mm past it; place the wall at or beyond the lattice's extent")
+
+
+def check_travel(u_max, gap0):
+    if u_max >= gap0:
+        raise ParameterError(f"lattice-compression: a wall travel of {u_max:g} mm would push the walls through "
+                             f"each other (initial gap {gap0:.3g} mm); compress by less than the gap")
+
+
+class Compression(DisplacementLoading):
+    """The top wall moved down by ``displacements_mm``; rows add the deck's strain and stress.
+
+    strain: 1 - Ly / Ly0 (Ly the lattice's y-extent); stress_MPa: bottom-wall force / (Lx0 h).
+    A row whose atoms crossed a wall line (soft walls let an atom through) is recorded failed.
+    """
+
+    name = "compression"
+    plots = [{"x": "strain_c", "y": ["stress_c_MPa"], "file": "stress_strain.png",
+              "ylabel": "nominal compressive stress (MPa)"},
+             {"x": "displacement_mm", "y": ["lambda_min_N_per_mm"], "file": "lowest_eigenvalue.png",
+              "ylabel": "lowest eigenvalue (N/mm)"}]
+
+    def __init__(self, atoms, bottom, top, displacements_mm, Lx0, Ly0, thickness, **kw):
+        self.bottom, self.top = bottom, top
+        self.Lx0, self.Ly0, self.h = float(Lx0), float(Ly0), float(thickness)
+        super().__init__(atoms, top, displacements_mm, direction=(0.0, -1.0), **kw)
+
+    def observe(self):
+        row = super().observe()
+        a = self.atoms
+        y = a.positions[:, 1]
+        Rb = np.asarray(a.calc.results["bottom_wall_reaction"], float)  # force the atoms push it with
+        row["strain_c"] = 1.0 - float(y.max() - y.min()) / self.Ly0
+        row["stress_c_MPa"] = -float(Rb[1]) / (self.Lx0 * self.h)
+        row["bottom_force_N"] = -float(Rb[1])
+        s_lo = float(((a.positions[:, :2] - self.bottom.position) @ self.bottom.normal).min())
+        s_hi = float(((a.positions[:, :2] - self.top.position) @ self.top.normal).min())
+        row["deepest_mm"] = -min(s_lo, s_hi)
+        return row
+
+
+def displacement_path(travel_mm, increments, Ly0):
+    """Top-wall displacements (mm): ``FINE`` equal steps up to ``FINE_STRAIN`` of Ly0 (the modulus range
+    and the straight lattice's early buckling resolved), then ``increments`` equal steps to the travel."""
+    u_fine = min(FINE_STRAIN * Ly0, 0.5 * travel_mm)
+    fine = np.linspace(0.0, u_fine, FINE + 1)[1:]
+    return np.r_[fine, np.linspace(u_fine, travel_mm, int(increments) + 1)[1:]]
+
+
+def effective_modulus(strain, stress, lo, hi):
+    """(slope MPa, points) of stress against strain over lo <= strain <= hi (at least 2 points, the
+    unloaded state (0, 0) included)."""
+    strain, stress = np.r_[0.0, np.asarray(strain)], np.r_[0.0, np.asarray(stress)]
+    m = (strain >= lo) & (strain <= hi)
+    if m.sum() < 2:
+        return None, int(m.sum())
+    return float(np.polyfit(strain[m], stress[m], 1)[0]), int(m.sum())
+
+
+def _pin(atoms):
+    """Hold the x of the bottom node nearest the lattice's middle (removes the sideways slide of the whole
+    lattice between frictionless walls; it carries no load)."""
+    p = atoms.positions[:, :2]
+    body = atoms.arrays.get("body")
+    ok = np.ones(len(p), bool) if body is None else np.asarray(body) < 0
+    y0 = p[ok, 1].min()
+    cand = np.flatnonzero(ok & (p[:, 1] < y0 + 1e-6 + 0.3))
+    i = int(cand[np.argmin(np.abs(p[cand, 0] - p[:, 0].mean()))])
+    g = Grip([i], direction=(0.0, 1.0), name="x_pin")
+    g.attach(atoms)
+    return i
+
+
+def _relax_at(prot, u, escape):
+    prot.set_value(u)
+    prot.atoms.set_positions(prot.atoms.get_positions(), apply_constraint=True)
+    return relax(prot.atoms, prot.solver, prot.fmax, prot.steps, prot.maxstep, prot.md, escape=escape)
+
+
+def _mode_amplitude(pos, ref, mode):
+    """a (mm) of the least-squares fit pos - ref = a mode, the mode scaled to a largest atom entry of 1
+    (a is then the largest atom displacement along the mode)."""
+    m = np.asarray(mode, float)
+    m = (m / np.abs(m).max()).reshape(-1)
+    return float((np.asarray(pos)[:, :2] - np.asarray(ref)[:, :2]).reshape(-1) @ m / (m @ m))
+
+
+def cross_check(prot, uc, mode, before, eps_mm=0.05, delta=0.05):
+    """Perturbed relaxations along the buckling mode just before and just past the onset ``uc`` (mm).
+
+    ``before``: (u0, positions0), (u1, positions1), two stable states before the onset, which
+    define the fundamental path's linear continuation x_lin(u). At u = uc (1 -+ delta) the state
+    x_lin(u) is pushed by ``eps_mm`` (largest atom displacement) along the mode (both signs past
+    the onset) and relaxed
+    (with saddle escape). The amplitude of each result along the mode, relative to x_lin(u),
+    is small before the onset (the push dies out and only the path's curvature remains) and
+    grows past it (the structure buckles): ``confirmed`` when the largest amplitude past is
+    above eps_mm and 5 x the largest before.
+    """
+    a = prot.atoms
+    (u0, p0), (u1, p1) = before
+    m = np.asarray(mode, float)
+    m = m / np.abs(m).max()
+    out = {"eps_mm": eps_mm, "delta": delta}
+    for tag, u in (("before", uc * (1 - delta)), ("past", uc * (1 + delta))):
+        lin = p1 + (u - u1) / (u1 - u0) * (p1 - p0) if u1 != u0 else p1
+        prot.set_value(u)
+        res = []
+        for sgn in ((1.0,) if tag == "before" else (1.0, -1.0)):  # below the onset both signs agree
+            pos = lin.copy()
+            pos[:, :2] += sgn * eps_mm * m
+            a.set_positions(pos, apply_constraint=True)
+            r = relax(a, prot.solver, prot.fmax, prot.steps, prot.maxstep, prot.md, escape=True)
+            res.append({"sign": sgn, "amplitude_mm": _mode_amplitude(a.get_positions(), lin, m),
+                        "energy_mJ": r.energy_mJ, "converged": r.converged, "status": r.status})
+        out[tag] = {"displacement_mm": u, "relaxations": res,
+                    "largest_amplitude_mm": max(abs(x["amplitude_mm"]) for x in res)}
+    b, p = out["before"]["largest_amplitude_mm"], out["past"]["largest_amplitude_mm"]
+    out["confirmed"] = bool(p > eps_mm and p > 5 * b)
+    return out
+
+
+def buckling_onset(prot, rows, start, folder):
+    """Onset of global buckling from the lowest eigenvalue of the stiffness along the path.
+
+    * a bifurcation event of the path follower (the eigenvalue crosses zero: a symmetric,
+      perfect structure) gives it directly;
+    * otherwise the lowest eigenvalue may dip towards zero and rise again (an imperfect
+      bifurcation: the mesh or the curved shape is not symmetric, so the path bends smoothly
+      into the buckled shape): the dip is located by a golden-section search of lambda_min(u)
+      between the neighbouring increments, each trial relaxed on the path from the last
+      state before it; ``ideal_displacement_mm`` is where the straight line through the
+      eigenvalues of the increments before the dip reaches zero (the perfect structure's
+      critical load). A dip counts when the smallest lambda_min of the rows is below ``DIP`` times
+      both its neighbours' (a sharp V, not the wiggles of contacts coming and going).
+    Returns None when neither happens (no global buckling in the travel).
+    """
+    lam = np.array([r.get("lambda_min_N_per_mm", np.nan) for r in rows], float)
+    u = np.array([r["displacement_mm"] for r in rows], float)
+    ev = [e for e in (prot.follower.events if prot.follower else []) if e["kind"] == "bifurcation"]
+    positions = lambda k: start if k < 0 else _frame_positions(folder, k, start)  # noqa: E731
+    if ev:
+        e = ev[0]
+        k = int(e["increment"])
+        return {"kind": "bifurcation", "displacement_mm": float(e["critical"]), "bracket_mm": e["bracket"],
+                "eigenvalues_stable_end_N_per_mm": e.get("eigenvalues_stable_end_N_per_mm"),
+                "eigenvalues_unstable_end_N_per_mm": e.get("eigenvalues_unstable_end_N_per_mm"),
+                "mode": e["mode"], "state": positions(k - 1),
+                "before": ((u[k - 2] if k >= 2 else 0.0, positions(k - 2)), (u[k - 1] if k >= 1 else 0.0,
+                                                                             positions(k - 1)))}
+    ok = np.isfinite(lam)
+    if ok.sum() < 3:
+        return None
+    i = int(np.nanargmin(lam))
+    if not (0 < i < len(lam) - 1 and lam[i] < DIP * min(lam[i - 1], lam[i + 1])):
+        return None
+    # golden-section search of lambda_min on [u[i-1], u[i+1]], trials from the state at i-1
+    p_prev = positions(i - 1)
+    a = prot.atoms
+    cache = {}
+
+    def lam_at(x):
+        if x not in cache:
+            a.set_positions(p_prev, apply_constraint=True)
+            prot.set_value(x)
+            r = relax(a, prot.solver, prot.fmax, prot.steps, prot.maxstep, prot.md, escape=False)
+            st = r.stability
+            cache[x] = (st.eigenvalues[0] if st is not None and st.eigenvalues else np.inf,
+                        None if st is None else st.mode, a.get_positions().copy())
+        return cache[x][0]
+
+    lo, hi = u[i - 1], u[i + 1]
+    g = (np.sqrt(5) - 1) / 2
+    c, d = hi - g * (hi - lo), lo + g * (hi - lo)
+    for _ in range(GOLDEN_STEPS):
+        if lam_at(c) < lam_at(d):
+            hi, d = d, c
+            c = hi - g * (hi - lo)
+        else:
+            lo, c = c, d
+            d = lo + g * (hi - lo)
+    best = min(cache, key=lambda x: cache[x][0])
+    j0 = max(0, i - 4)
+    pre = slice(j0, i)
+    ideal = None
+    if i - j0 >= 2:
+        slope, icpt = np.polyfit(u[pre], lam[pre], 1)
+        ideal = float(-icpt / slope) if slope < 0 else None
+    prot.set_value(u[-1])
+    return {"kind": "imperfect bifurcation (lowest eigenvalue dips, does not cross)",
+            "displacement_mm": float(best), "bracket_mm": [float(lo), float(hi)],
+            "lambda_min_at_onset_N_per_mm": float(cache[best][0]), "lambda_min_first_N_per_mm": float(lam[0]),
+            "ideal_displacement_mm": ideal, "mode": cache[best][1], "state": cache[best][2],
+            "before": ((u[i - 2] if i >= 2 else 0.0, positions(i - 2)), (u[i - 1], p_prev))}
+
+
+def plot_mode(path, atoms_frame, mode, title):
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    p = atoms_frame.positions[:, :2]
+    m = np.asarray(mode, float)
+    m = m / np.abs(m).max()
+    amp = 0.05 * float(np.ptp(p[:, 1]))
+    q = p + amp * m
+    fig, ax = plt.subplots(figsize=(5.5, 5.5))
+    ax.scatter(p[:, 0], p[:, 1], s=0.3, c="0.75", label="critical state")
+    sc = ax.scatter(q[:, 0], q[:, 1], s=0.6, c=np.hypot(*m.T), cmap="viridis", label=f"+ mode x {amp:.2g} mm")
+    fig.colorbar(sc, ax=ax, shrink=0.7, label="|mode| (largest = 1)")
+    ax.set_aspect("equal")
+    ax.set_title(title, fontsize=10)
+    ax.legend(loc="upper right", fontsize=8, markerscale=10)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return str(path)
+
+
+def plot_curves(path, curves, title):
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    fig, ax = plt.subplots(figsize=(6.5, 4.5))
+    for label, c in curves.items():
+        line, = ax.plot(100 * np.r_[0.0, c["strain"]], np.r_[0.0, c["stress_MPa"]], "-", lw=1.4, label=label)
+        if c.get("buckling_strain") is not None:
+            ax.plot(100 * c["buckling_strain"], c["buckling_stress_MPa"], "o", color=line.get_color(), ms=5)
+    ax.set_xlabel("nominal compressive strain (%)  [1 - Ly / Ly0]")
+    ax.set_ylabel("nominal compressive stress (MPa)  [F / (Lx0 h)]")
+    ax.set_title(title, fontsize=10)
+    ax.legend(fontsize=8)
+    ax.grid(alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return str(path)
+
+
+def compress_one(B, out, solver, backend, md, source, lc, wall, wall_stiffness, travel_mm, increments,
+                 modulus_strain, check):
+    """Actuate (or read), lock and compress one lattice; returns its record."""
+    t0 = time.perf_counter()
+    sub = out / f"B{B:g}mT-{source}-{wall}-{solver}-{backend}"
+    model, act = actuate(B, lc, solver, backend, md, sub / "actuation", source)
+    t_act = time.perf_counter() - t0
+    if act is not None:
+        fit = analysis.body_rotations(act)
+        E0 = model.modulus()
+        locked, a = lock_shape(act, model, E_scale=E_LOCKED_MPA / E0, calculator=False)
+    else:  # the authors' curved lattice: rest lengths and 2.4 GPa bonds are already in the file
+        locked, a, fit = model, model.to_atoms(), None
+    h = float(locked.info.get("thickness_mm", 1.5))
+    p = a.positions[:, :2]
+    Lx0, Ly0 = float(np.ptp(p[:, 0])), float(np.ptp(p[:, 1]))
+    bottom, top = walls_for(locked, p, wall, wall_stiffness, h)
+    check_walls(p, bottom, top)
+    check_travel(travel_mm, float(top.position[1] - bottom.position[1]))
+    a.calc = make_calc(locked, [Springs(), bottom, top], backend)
+    pin = _pin(a)
+    c0 = analysis.body_centroids(a)  # the paper's text: area = end magnets' centre distance x h
+    area_text = float(np.ptp(c0[:, 0]) * h) if len(c0) > 1 else None
+    u = displacement_path(travel_mm, increments, Ly0)
+    prot = Compression(a, bottom, top, u, Lx0, Ly0, h, solver=solver, fmax=1e-6 if solver == "exact" else 1e-5,
+                       steps=500, md=md, dynamic=solver == "md", maxstep=None)
+    start = a.get_positions().copy()
+    res = prot.run(sub / "compression", progress=bars(), plot=True)
+    t_comp = time.perf_counter() - t0 - t_act
+    rows = res.rows
+    strain = np.array([r["strain_c"] for r in rows])
+    stress = np.array([r["stress_c_MPa"] for r in rows])
+    disp = np.array([r["displacement_mm"] for r in rows])
+    E_eff, n_fit = effective_modulus(strain, stress, *modulus_strain)
+    failures = list(res.failures)
+    deep = [r for r in rows if wall == "soft" and r["deepest_mm"] > 0]
+    if deep:
+        failures.append({"increment": deep[0]["increment"], "message": f"an atom crossed a soft wall's line at "
+                         f"{deep[0]['displacement_mm']:g} mm (the soft potential gives way): the curve past it "
+                         "is not a compression; use wall='flat' or smaller increments"})
+    rec = {"B_mT": B, "source": source, "wall": wall, "atoms": len(a), "pinned_atom": pin,
+           "Lx0_mm": Lx0, "Ly0_mm": Ly0, "thickness_mm": h,
+           "area_deck_mm2": Lx0 * h,
+           "area_paper_text_mm2": area_text,
+           "magnet_rotation_inner_deg": None, "strain": strain.tolist(), "stress_MPa": stress.tolist(),
+           "displacement_mm": disp.tolist(), "effective_modulus_MPa": E_eff, "modulus_points": n_fit,
+           "modulus_strain_range": list(modulus_strain),
+           "lambda_min_N_per_mm": [r.get("lambda_min_N_per_mm") for r in rows],
+           "events": [{k: v for k, v in e.items() if k != "mode"} for e in prot.follower.events]
+           if prot.follower else [],
+           "failures": failures, "wall_time_actuation_s": t_act, "wall_time_compression_s": t_comp}
+    if fit is not None:
+        inner = np.abs(fit)[_inner(act)]
+        rec["magnet_rotation_inner_deg"] = float(inner.mean())
+    rec["buckling"] = None
+    onset = buckling_onset(prot, rows, start, sub / "compression")
+    if onset is not None:
+        uc = onset["displacement_mm"]
+        onset["strain"] = float(np.interp(uc, np.r_[0.0, disp], np.r_[0.0, strain]))
+        onset["stress_MPa"] = float(np.interp(uc, np.r_[0.0, disp], np.r_[0.0, stress]))
+        if onset.get("ideal_displacement_mm") is not None:
+            onset["ideal_strain"] = float(np.interp(onset["ideal_displacement_mm"], np.r_[0.0, disp],
+                                                    np.r_[0.0, strain]))
+        fr = frame(a)
+        fr.positions = onset.pop("state")
+        mode = onset.pop("mode")
+        if mode is not None:
+            onset["mode_png"] = plot_mode(out / f"mode-B{B:g}mT-{source}-{wall}.png", fr, mode,
+                                          f"B = {B:g} mT ({source}, {wall} walls): lowest mode at "
+                                          f"{100 * onset['strain']:.2f} % strain ({onset['kind']})")
+            if check:
+                onset["cross_check"] = cross_check(prot, uc, mode, onset.pop("before"))
+        onset.pop("before", None)
+        rec["buckling"] = onset
+    rec["wall_time_s"] = time.perf_counter() - t0
+    return rec
+
+
+def _frame_positions(folder, k, default):
+    from ase.io import read
+    try:
+        return read(folder / "trajectory.extxyz", index=k).positions
+    except Exception:  # noqa: BLE001 -- no frame: the start
+        return default
+
+
+def _inner(atoms):
+    from .lattice import _classes
+    return _classes(atoms) == "inner"
+
+
+def lattice_compression(out, quick, solver, backend, fields, source, wall, wall_stiffness, travel_mm, increments,
+                        modulus_strain, cross_check_buckling, mesh_mm, md_timestep, md_damping, md_steps):
+    md = md_settings(md_timestep, md_damping, md_steps) if solver == "md" else None
+    lo, hi = modulus_strain
+    if not lo < hi:
+        raise ParameterError(f"lattice-compression: option modulus_strain: expected two increasing strains, "
+                             f"got {modulus_strain}")
+    curves, recs = {}, []
+    for B in fields:
+        rec = compress_one(float(B), out, solver, backend, md, source, mesh_mm, wall, wall_stiffness, travel_mm,
+                           increments, (lo, hi), cross_check_buckling)
+        recs.append(rec)
+        bk = rec["buckling"] or {}
+        curves[f"{B:g} mT"] = {"strain": rec["strain"], "stress_MPa": rec["stress_MPa"],
+                               "buckling_strain": bk.get("strain"), "buckling_stress_MPa": bk.get("stress_MPa")}
+        note(f"B = {B:g} mT ({source}): modulus {rec['effective_modulus_MPa'] or float('nan'):.1f} MPa, "
+             + (f"buckles ({bk['kind']}) at {100 * bk['strain']:.2f} % strain" if bk else "no buckling")
+             + f", {rec['wall_time_s']:.1f} s")
+    png = plot_curves(out / f"stress_strain-{source}-{wall}.png", curves,
+                      f"compact 3x3, locked at 2.4 GPa, {wall} walls ({source})")
+    mod = [r["effective_modulus_MPa"] for r in recs]
+    bk = [None if r["buckling"] is None else r["buckling"]["strain"] for r in recs]
+    trend = {"modulus_falls_with_B": bool(all(m is not None for m in mod) and all(np.diff(mod) < 0)),
+             "buckling_later_with_B": bool(all(b is not None for b in bk) and all(np.diff(bk) > 0))}
+    return {"paper": {"trend": "curvier (higher B): lower effective modulus, later onset of global buckling",
+                      "published_wall_time": "about 5.5 days per curve (LAMMPS, 8e8 steps)"},
+            "deck": DECK, "parameters": {"E_locked_MPa": E_LOCKED_MPA, "wall": wall,
+                                          "wall_stiffness_N_per_mm": wall_stiffness if wall == "flat" else None,
+                                          "travel_mm": travel_mm, "increments": increments,
+                                          "modulus_strain": [lo, hi], "mesh_mm": mesh_mm, "source": source},
+            "curves": recs, "plot": png, "trend": trend,
+            "table": [{"B_mT": r["B_mT"], "modulus_MPa": r["effective_modulus_MPa"],
+                       "buckling_strain": None if r["buckling"] is None else r["buckling"]["strain"],
+                       "buckling_kind": None if r["buckling"] is None else r["buckling"]["kind"],
+                       "wall_time_s": r["wall_time_s"]} for r in recs]}

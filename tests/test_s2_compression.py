@@ -1,0 +1,70 @@
+"""S2 second stage on the quick mesh: actuate, lock, compress between walls (lattice-compression).
+
+What the quick mesh resolves: the straight lattice (0 mT) is stiffer than the curved one
+(80 mT), and it buckles (its lowest eigenvalue dips to zero) early, confirmed by perturbed
+relaxations along the mode; the curved one does not buckle that early. Bad inputs stop
+with a named error.
+"""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from magase.calculators import ExternalField, HarmonicWall, Springs, UniformField
+from magase.errors import ParameterError
+from magase.protocols import lock_shape
+from magase.scenes import SCENES
+from magase.scenes import compression
+from magase.scenes.solve import make_calc
+from magase.structures import compact_square_lattice
+
+
+@pytest.fixture(scope="module")
+def quick(tmp_path_factory):
+    out = tmp_path_factory.mktemp("compress")
+    return SCENES["lattice-compression"].run(out, quick=True, fields=(0, 80), travel_mm=1.2, increments=10,
+                                             cross_check_buckling=True), out
+
+
+def test_modulus_falls_from_0_to_80_mT(quick):
+    res, out = quick
+    c0, c80 = res["curves"]
+    assert not c0["failures"] and not c80["failures"]
+    assert c0["effective_modulus_MPa"] > 1.5 * c80["effective_modulus_MPa"] > 0
+    assert res["trend"]["modulus_falls_with_B"]
+    assert c80["magnet_rotation_inner_deg"] > 15.0 and c0["magnet_rotation_inner_deg"] == 0.0
+    assert (out / "stress_strain-builder-flat.png").exists()
+
+
+def test_straight_lattice_buckles_by_eigenvalue_and_the_check_confirms(quick):
+    res, out = quick
+    b = res["curves"][0]["buckling"]
+    assert b is not None and 0.005 < b["strain"] < 0.03
+    if b["kind"].startswith("imperfect"):  # the eigenvalue dips to (nearly) zero and rises again
+        assert b["lambda_min_at_onset_N_per_mm"] < 0.1 * b["lambda_min_first_N_per_mm"]
+    cc = b["cross_check"]
+    assert cc["confirmed"] and cc["past"]["largest_amplitude_mm"] > 5 * cc["before"]["largest_amplitude_mm"]
+    assert (out / "mode-B0mT-builder-flat.png").exists()
+    assert res["curves"][1]["buckling"] is None  # the curved lattice buckles later than this travel
+
+
+def test_lock_refuses_an_unrelaxed_state():
+    model = compact_square_lattice(lc=1.5)
+    a = model.to_atoms()
+    a.calc = make_calc(model, [Springs(), ExternalField(UniformField((0.0, 80.0, 0.0)))])
+    with pytest.raises(ParameterError, match="not relaxed"):
+        lock_shape(a, model, E_scale=800.0)
+
+
+def test_walls_inside_the_lattice_and_travel_past_the_gap_are_refused():
+    model = compact_square_lattice(lc=1.5)
+    p = model.positions
+    bottom, top = compression.walls_for(model, p, "flat", 2000.0, 1.5)
+    compression.check_walls(p, bottom, top)  # touching is fine
+    inside = HarmonicWall((0.0, p[:, 1].max() - 1.0), (0.0, -1.0), 2000.0, name="top_wall")
+    with pytest.raises(ParameterError, match="top_wall starts inside the lattice: atom"):
+        compression.check_walls(p, bottom, inside)
+    with pytest.raises(ParameterError, match="through each other"):
+        compression.check_travel(50.0, float(top.position[1] - bottom.position[1]))
+    with pytest.raises(ParameterError, match="option wall"):
+        compression.walls_for(model, p, "sticky", 2000.0, 1.5)
