@@ -69,9 +69,10 @@ from .solve import make_calc
 E_LOCKED_MPA = 2400.0  # MPa, the locked lattice (paper: Zou et al. 2023's SMP below Tg)
 DECK = {"travel_mm": 8.0, "rate_mm_per_s": 0.1, "free_travel_mm": 0.5, "soft_A_mJ": 100.0,
         "soft_cutoff_mm": 0.5, "timestep_s": 1e-7, "viscous_g_per_s": 0.01}
+GLUE_TOUCH_MM = 0.02  # mm: nodes this close to a wall at the start are glued to it (wall="glued")
 FLAT_K = 2000.0  # N/mm, U = k s^2: 2k = a soft particle's contact stiffness at first touch
 ACTUATION_STEP_MT = 20.0
-DIP = 0.5  # lambda_min below this fraction of both neighbouring increments' is a buckling onset
+DIP = 0.5  # lambda_min below this fraction of the largest before and after it is a buckling onset
 GOLDEN_STEPS = 6
 FINE, FINE_STRAIN = 6, 0.012  # six steps of 0.2 % strain first
 
@@ -102,14 +103,15 @@ def walls_for(model, positions, kind, stiffness, thickness):
     """(bottom, top) wall terms touching the lattice at its y-extent, and what they are."""
     y = positions[:, 1]
     lo, hi = float(y.min()), float(y.max())
-    if kind == "flat":
+    if kind in ("flat", "glued"):
         make = lambda p, n, name: HarmonicWall((0.0, p), n, stiffness, name=name)  # noqa: E731
         off = 0.0
     elif kind == "soft":
         off = DECK["soft_cutoff_mm"]
         make = lambda p, n, name: SoftWall((0.0, p), n, DECK["soft_A_mJ"], off, name=name)  # noqa: E731
     else:
-        raise ParameterError(f"lattice-compression: option wall: expected 'flat' or 'soft', got {kind!r}")
+        raise ParameterError(f"lattice-compression: option wall: expected 'flat', 'soft' or 'glued', "
+                             f"got {kind!r}")
     return make(lo - off, (0.0, 1.0), "bottom_wall"), make(hi + off, (0.0, -1.0), "top_wall")
 
 
@@ -193,10 +195,16 @@ def _pin(atoms):
     return i
 
 
-def _relax_at(prot, u, escape):
-    prot.set_value(u)
-    prot.atoms.set_positions(prot.atoms.get_positions(), apply_constraint=True)
-    return relax(prot.atoms, prot.solver, prot.fmax, prot.steps, prot.maxstep, prot.md, escape=escape)
+def _glue(atoms, touch_mm=GLUE_TOUCH_MM):
+    """Glued platens: hold the x of every elastic node within ``touch_mm`` of the lattice's bottom or top
+    extent at the start (they still slide along y, against the wall). Returns their indices."""
+    p = atoms.positions[:, :2]
+    body = atoms.arrays.get("body")
+    ok = np.ones(len(p), bool) if body is None else np.asarray(body) < 0
+    y = p[:, 1]
+    idx = np.flatnonzero(ok & ((y < y.min() + touch_mm) | (y > y.max() - touch_mm)))
+    Grip(idx, direction=(0.0, 1.0), name="glued_platens").attach(atoms)
+    return idx
 
 
 def _mode_amplitude(pos, ref, mode):
@@ -254,7 +262,8 @@ def buckling_onset(prot, rows, start, folder):
       state before it; ``ideal_displacement_mm`` is where the straight line through the
       eigenvalues of the increments before the dip reaches zero (the perfect structure's
       critical load). A dip counts when the smallest lambda_min of the rows is below ``DIP`` times
-      both its neighbours' (a sharp V, not the wiggles of contacts coming and going).
+      the largest before it and the largest after it (a V, not the wiggles of contacts coming and
+      going, nor a steady fall to the end of the travel).
     Returns None when neither happens (no global buckling in the travel).
     """
     lam = np.array([r.get("lambda_min_N_per_mm", np.nan) for r in rows], float)
@@ -274,7 +283,7 @@ def buckling_onset(prot, rows, start, folder):
     if ok.sum() < 3:
         return None
     i = int(np.nanargmin(lam))
-    if not (0 < i < len(lam) - 1 and lam[i] < DIP * min(lam[i - 1], lam[i + 1])):
+    if not (0 < i < len(lam) - 1 and lam[i] < DIP * np.nanmax(lam[:i]) and lam[i] < DIP * np.nanmax(lam[i + 1:])):
         return None
     # golden-section search of lambda_min on [u[i-1], u[i+1]], trials from the state at i-1
     p_prev = positions(i - 1)
@@ -282,8 +291,9 @@ def buckling_onset(prot, rows, start, folder):
     cache = {}
 
     def lam_at(x):
-        if x not in cache:
-            a.set_positions(p_prev, apply_constraint=True)
+        if x not in cache:  # start from the nearest relaxed state below x: short steps along the path
+            below = [v for v in cache if v < x]
+            a.set_positions(cache[max(below)][2] if below else p_prev, apply_constraint=True)
             prot.set_value(x)
             r = relax(a, prot.solver, prot.fmax, prot.steps, prot.maxstep, prot.md, escape=False)
             st = r.stability
@@ -378,7 +388,8 @@ def compress_one(B, out, solver, backend, md, source, lc, wall, wall_stiffness, 
     check_walls(p, bottom, top)
     check_travel(travel_mm, float(top.position[1] - bottom.position[1]))
     a.calc = make_calc(locked, [Springs(), bottom, top], backend)
-    pin = _pin(a)
+    pin = _pin(a) if wall != "glued" else None
+    glued = _glue(a) if wall == "glued" else None
     c0 = analysis.body_centroids(a)  # the paper's text: area = end magnets' centre distance x h
     area_text = float(np.ptp(c0[:, 0]) * h) if len(c0) > 1 else None
     u = displacement_path(travel_mm, increments, Ly0)
@@ -399,6 +410,7 @@ def compress_one(B, out, solver, backend, md, source, lc, wall, wall_stiffness, 
                          f"{deep[0]['displacement_mm']:g} mm (the soft potential gives way): the curve past it "
                          "is not a compression; use wall='flat' or smaller increments"})
     rec = {"B_mT": B, "source": source, "wall": wall, "atoms": len(a), "pinned_atom": pin,
+           "glued_nodes": None if glued is None else int(len(glued)),
            "Lx0_mm": Lx0, "Ly0_mm": Ly0, "thickness_mm": h,
            "area_deck_mm2": Lx0 * h,
            "area_paper_text_mm2": area_text,
@@ -427,7 +439,7 @@ def compress_one(B, out, solver, backend, md, source, lc, wall, wall_stiffness, 
         if mode is not None:
             onset["mode_png"] = plot_mode(out / f"mode-B{B:g}mT-{source}-{wall}.png", fr, mode,
                                           f"B = {B:g} mT ({source}, {wall} walls): lowest mode at "
-                                          f"{100 * onset['strain']:.2f} % strain ({onset['kind']})")
+                                          f"{100 * onset['strain']:.2f} % strain ({onset['kind'].split(' (')[0]})")
             if check:
                 onset["cross_check"] = cross_check(prot, uc, mode, onset.pop("before"))
         onset.pop("before", None)
