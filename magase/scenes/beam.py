@@ -17,6 +17,16 @@ Contact between the cases: ``contact="nodes"`` is the paper's granular rule
 ``"faces"`` stops the cases face to face (disks of radius case/2 about the
 magnet centres: exact for the parallel faces of the constrained tests), as
 the published non-granular input (no contact diameters) has them meet.
+
+Magnets: both moments along +x in the straight state (SCENES.md), as magase
+builds them. Note on the published inputs: the 100 MPa data files
+(``lammps-data/beam-w2dip-100.0MPa.lam`` and ``beam-w2dip-gran-100.0MPa.lam``)
+store the left magnet's moment at +x and the right one's at -x, but every
+published deck that reads them (e.g. ``stability-test/100MPa/folded/
+in.beam-fold-release``) first runs ``set group dipl/dipr dipole`` with both
+angles 0, i.e. both +x: the moments actually simulated are the deck's, not the
+data file's. Reading such a file with :func:`magase.io.read_lammps_data` keeps
+the file's (+x, -x); set both to +x to reproduce the deck.
 """
 from __future__ import annotations
 
