@@ -68,3 +68,21 @@ def test_walls_inside_the_lattice_and_travel_past_the_gap_are_refused():
         compression.check_travel(50.0, float(top.position[1] - bottom.position[1]))
     with pytest.raises(ParameterError, match="option wall"):
         compression.walls_for(model, p, "sticky", 2000.0, 1.5)
+
+
+def test_published_curved_lattices_are_found_or_named(tmp_path, monkeypatch):
+    from conftest import shared_file
+    shared_file("lammps-data", "compression-curved", "square-achiral-compact-3x3-B80mT-curved.lam")
+    monkeypatch.delenv("MAGASE_REFERENCE", raising=False)
+    assert compression._curved_file(80.0).name == "square-achiral-compact-3x3-B80mT-curved.lam"
+    with pytest.raises(ParameterError, match="0, 20, 40, 60, 80, 100 mT only, got 30 mT"):
+        compression._curved_file(30.0)
+    monkeypatch.setenv("MAGASE_REFERENCE", str(tmp_path))
+    with pytest.raises(ParameterError, match=r"B80mT-curved.lam is not in MAGASE_REFERENCE=.*source='builder'"):
+        SCENES["lattice-compression"].run(tmp_path / "o", quick=True, source="published-curved", fields=(80,))
+    assert not (tmp_path / "o").exists()  # nothing written
+
+
+def test_bad_modulus_range_is_refused(tmp_path):
+    with pytest.raises(ParameterError, match="modulus_strain"):
+        SCENES["lattice-compression"].run(tmp_path / "o", quick=True, modulus_strain=(0.01, 0.0))

@@ -114,8 +114,9 @@ SCENES: dict[str, Scene] = {s.name: s for s in (
               Option("source", "str", "builder", "", "'builder' (actuate the gmsh lattice, then lock) or "
                      "'published-curved' (the authors' curved lattices, compression-curved/*.lam)",
                      choices=("builder", "published-curved")),
-              Option("wall", "str", "flat", "", "walls: 'flat' (frictionless harmonic) or 'soft' (the deck's "
-                     "soft potential against a line)", choices=("flat", "soft")),
+              Option("walls", "strs", ("flat",), "", "wall models, one set of curves each: 'flat' (frictionless "
+                     "harmonic), 'soft' (the deck's soft potential against a line), 'glued' (flat, the nodes "
+                     "touching at the start held in x)", choices=("flat", "soft", "glued")),
               _positive("wall_stiffness", compression.FLAT_K, "N/mm", "flat wall: k of U = k s^2"),
               _positive("travel_mm", 7.5, "mm", "top-wall travel from first touch (deck: 8 mm, 0.5 of them "
                         "before touching)", quick=3.0),

@@ -72,6 +72,7 @@ DECK = {"travel_mm": 8.0, "rate_mm_per_s": 0.1, "free_travel_mm": 0.5, "soft_A_m
 GLUE_TOUCH_MM = 0.02  # mm: nodes this close to a wall at the start are glued to it (wall="glued")
 FLAT_K = 2000.0  # N/mm, U = k s^2: 2k = a soft particle's contact stiffness at first touch
 ACTUATION_STEP_MT = 20.0
+CURVED_FIELDS = (0.0, 20.0, 40.0, 60.0, 80.0, 100.0)  # mT: the authors' compression-curved/*.lam
 DIP = 0.5  # lambda_min below this fraction of the largest before and after it is a buckling onset
 GOLDEN_STEPS = 6
 FINE, FINE_STRAIN = 6, 0.012  # six steps of 0.2 % strain first
@@ -81,11 +82,7 @@ def actuate(B, lc, solver, backend, md, out, source="builder"):
     """(model, relaxed atoms) of the compact lattice actuated to B mT at 90 deg (0 -> B in 20 mT steps)."""
     if source == "published-curved":
         from ..io import read_lammps_data
-        from .lattice import published_input
-        model = read_lammps_data(published_input(
-            f"lammps-data/compression-curved/square-achiral-compact-3x3-B{B:g}mT-curved.lam",
-            "source='builder'"))
-        return model, None
+        return read_lammps_data(_curved_file(B)), None
     model = compact_square_lattice(lc=lc)
     a = model.to_atoms()
     a.calc = make_calc(model, [Springs(), ExternalField(UniformField((0.0, 0.0, 0.0)))], backend)
@@ -97,6 +94,16 @@ def actuate(B, lc, solver, backend, md, out, source="builder"):
         raise ParameterError(f"lattice-compression: the actuation to {B:g} mT did not relax "
                              f"({res.failures[-1].get('message', res.failures[-1])}); nothing to lock")
     return model, a
+
+
+def _curved_file(B):
+    """The authors' curved, locked lattice for field B (mT), found through published_input."""
+    from .lattice import published_input
+    if float(B) not in CURVED_FIELDS:
+        raise ParameterError(f"lattice-compression: source='published-curved' has lattices for "
+                             f"{', '.join(f'{b:g}' for b in CURVED_FIELDS)} mT only, got {B:g} mT")
+    return published_input(f"lammps-data/compression-curved/square-achiral-compact-3x3-B{B:g}mT-curved.lam",
+                           "source='builder'")
 
 
 def walls_for(model, positions, kind, stiffness, thickness):
@@ -257,11 +264,11 @@ def buckling_onset(prot, rows, start, folder):
       perfect structure) gives it directly;
     * otherwise the lowest eigenvalue may dip towards zero and rise again (an imperfect
       bifurcation: the mesh or the curved shape is not symmetric, so the path bends smoothly
-      into the buckled shape): the dip is located by a golden-section search of lambda_min(u)
-      between the neighbouring increments, each trial relaxed on the path from the last
-      state before it; ``ideal_displacement_mm`` is where the straight line through the
-      eigenvalues of the increments before the dip reaches zero (the perfect structure's
-      critical load). A dip counts when the smallest lambda_min of the rows is below ``DIP`` times
+      into the buckled shape). The onset is where the straight line through the eigenvalues
+      of the (up to four) increments before the dip reaches zero (the perfect structure's
+      critical load), when that lies between the dip's neighbouring increments; else the
+      dip's bottom by a golden-section search of lambda_min(u), each trial relaxed on the
+      path from the nearest state below it. A dip counts when the smallest lambda_min of the rows is below ``DIP`` times
       the largest before it and the largest after it (a V, not the wiggles of contacts coming and
       going, nor a steady fall to the end of the travel).
     Returns None when neither happens (no global buckling in the travel).
@@ -285,7 +292,6 @@ def buckling_onset(prot, rows, start, folder):
     i = int(np.nanargmin(lam))
     if not (0 < i < len(lam) - 1 and lam[i] < DIP * np.nanmax(lam[:i]) and lam[i] < DIP * np.nanmax(lam[i + 1:])):
         return None
-    # golden-section search of lambda_min on [u[i-1], u[i+1]], trials from the state at i-1
     p_prev = positions(i - 1)
     a = prot.atoms
     cache = {}
@@ -301,27 +307,35 @@ def buckling_onset(prot, rows, start, folder):
                         None if st is None else st.mode, a.get_positions().copy())
         return cache[x][0]
 
-    lo, hi = u[i - 1], u[i + 1]
-    g = (np.sqrt(5) - 1) / 2
-    c, d = hi - g * (hi - lo), lo + g * (hi - lo)
-    for _ in range(GOLDEN_STEPS):
-        if lam_at(c) < lam_at(d):
-            hi, d = d, c
-            c = hi - g * (hi - lo)
-        else:
-            lo, c = c, d
-            d = lo + g * (hi - lo)
-    best = min(cache, key=lambda x: cache[x][0])
+    lo, hi = float(u[i - 1]), float(u[i + 1])
+    # the fundamental path's lowest eigenvalue falls about linearly: its zero from the increments before
+    # the dip is the perfect structure's critical load; where it lies inside the dip's bracket it is the
+    # onset (one relaxation there gives the mode), else a golden-section search finds the dip's bottom
     j0 = max(0, i - 4)
-    pre = slice(j0, i)
     ideal = None
     if i - j0 >= 2:
-        slope, icpt = np.polyfit(u[pre], lam[pre], 1)
+        slope, icpt = np.polyfit(u[j0:i], lam[j0:i], 1)
         ideal = float(-icpt / slope) if slope < 0 else None
+    if ideal is not None and lo < ideal < hi:
+        best, how = ideal, "zero of the eigenvalue's linear extrapolation from the increments before the dip"
+        lam_at(best)
+    else:
+        g = (np.sqrt(5) - 1) / 2
+        c, d = hi - g * (hi - lo), lo + g * (hi - lo)
+        for _ in range(GOLDEN_STEPS):
+            if lam_at(c) < lam_at(d):
+                hi, d = d, c
+                c = hi - g * (hi - lo)
+            else:
+                lo, c = c, d
+                d = lo + g * (hi - lo)
+        best = min(cache, key=lambda x: cache[x][0])
+        how = "bottom of the dip (golden-section search)"
     prot.set_value(u[-1])
-    return {"kind": "imperfect bifurcation (lowest eigenvalue dips, does not cross)",
-            "displacement_mm": float(best), "bracket_mm": [float(lo), float(hi)],
+    return {"kind": "imperfect bifurcation (lowest eigenvalue dips to about zero, does not cross)",
+            "located_by": how, "displacement_mm": float(best), "bracket_mm": [float(u[i - 1]), float(u[i + 1])],
             "lambda_min_at_onset_N_per_mm": float(cache[best][0]), "lambda_min_first_N_per_mm": float(lam[0]),
+            "lambda_min_dip_row_N_per_mm": float(lam[i]),
             "ideal_displacement_mm": ideal, "mode": cache[best][1], "state": cache[best][2],
             "before": ((u[i - 2] if i >= 2 else 0.0, positions(i - 2)), (u[i - 1], p_prev))}
 
@@ -402,7 +416,9 @@ def compress_one(B, out, solver, backend, md, source, lc, wall, wall_stiffness, 
     strain = np.array([r["strain_c"] for r in rows])
     stress = np.array([r["stress_c_MPa"] for r in rows])
     disp = np.array([r["displacement_mm"] for r in rows])
-    E_eff, n_fit = effective_modulus(strain, stress, *modulus_strain)
+    conv = np.array([bool(r.get("converged", 1)) for r in rows])
+    # only equilibria make a modulus: rows that missed their tolerance (MD still moving) are left out
+    E_eff, n_fit = effective_modulus(strain[conv], stress[conv], *modulus_strain)
     failures = list(res.failures)
     deep = [r for r in rows if wall == "soft" and r["deepest_mm"] > 0]
     if deep:
@@ -461,38 +477,61 @@ def _inner(atoms):
     return _classes(atoms) == "inner"
 
 
-def lattice_compression(out, quick, solver, backend, fields, source, wall, wall_stiffness, travel_mm, increments,
+def lattice_compression(out, quick, solver, backend, fields, source, walls, wall_stiffness, travel_mm, increments,
                         modulus_strain, cross_check_buckling, mesh_mm, md_timestep, md_damping, md_steps):
     md = md_settings(md_timestep, md_damping, md_steps) if solver == "md" else None
-    lo, hi = modulus_strain
-    if not lo < hi:
-        raise ParameterError(f"lattice-compression: option modulus_strain: expected two increasing strains, "
-                             f"got {modulus_strain}")
-    curves, recs = {}, []
-    for B in fields:
-        rec = compress_one(float(B), out, solver, backend, md, source, mesh_mm, wall, wall_stiffness, travel_mm,
-                           increments, (lo, hi), cross_check_buckling)
-        recs.append(rec)
-        bk = rec["buckling"] or {}
-        curves[f"{B:g} mT"] = {"strain": rec["strain"], "stress_MPa": rec["stress_MPa"],
-                               "buckling_strain": bk.get("strain"), "buckling_stress_MPa": bk.get("stress_MPa")}
-        note(f"B = {B:g} mT ({source}): modulus {rec['effective_modulus_MPa'] or float('nan'):.1f} MPa, "
-             + (f"buckles ({bk['kind']}) at {100 * bk['strain']:.2f} % strain" if bk else "no buckling")
-             + f", {rec['wall_time_s']:.1f} s")
-    png = plot_curves(out / f"stress_strain-{source}-{wall}.png", curves,
-                      f"compact 3x3, locked at 2.4 GPa, {wall} walls ({source})")
-    mod = [r["effective_modulus_MPa"] for r in recs]
-    bk = [None if r["buckling"] is None else r["buckling"]["strain"] for r in recs]
-    trend = {"modulus_falls_with_B": bool(all(m is not None for m in mod) and all(np.diff(mod) < 0)),
-             "buckling_later_with_B": bool(all(b is not None for b in bk) and all(np.diff(bk) > 0))}
+    lo, hi = modulus_strain if len(modulus_strain) == 2 else (None, None)
+    if lo is None or not lo < hi:
+        raise ParameterError(f"lattice-compression: option modulus_strain: expected two increasing strains "
+                             f"(lo,hi), got {list(modulus_strain)}")
+    if source == "published-curved":  # every file needed, checked before the first curve
+        for B in fields:
+            _curved_file(B)
+    recs, by_wall = [], {}
+    for wall in walls:
+        curves = {}
+        for B in fields:
+            rec = compress_one(float(B), out, solver, backend, md, source, mesh_mm, wall, wall_stiffness,
+                               travel_mm, increments, (lo, hi), cross_check_buckling)
+            recs.append(rec)
+            bk = rec["buckling"] or {}
+            curves[f"{B:g} mT"] = {"strain": rec["strain"], "stress_MPa": rec["stress_MPa"],
+                                   "buckling_strain": bk.get("strain"), "buckling_stress_MPa": bk.get("stress_MPa")}
+            mod = rec["effective_modulus_MPa"]
+            bad = f", {len(rec['failures'])} FAILED increments (results.json: failures)" if rec["failures"] else ""
+            note(f"B = {B:g} mT ({source}, {wall} walls): modulus "
+                 + (f"{mod:.1f} MPa" if mod is not None else "not measured (no equilibrium rows in the strain range)")
+                 + (f", buckles ({bk['kind'].split(' (')[0]}) at {100 * bk['strain']:.2f} % strain" if bk
+                    else ", no buckling in the travel") + f", {rec['wall_time_s']:.1f} s" + bad)
+        by_wall[wall] = curves
+    plots = {w: plot_curves(out / f"stress_strain-{source}-{w}.png", c,
+                            f"compact 3x3, locked at 2.4 GPa, {w} walls ({source})") for w, c in by_wall.items()}
+    if len(by_wall) > 1:
+        plots["walls"] = plot_curves(out / f"stress_strain-{source}-walls.png",
+                                     {f"{k}, {w}": v for w, c in by_wall.items() for k, v in c.items()},
+                                     f"compact 3x3, locked: wall models compared ({source})")
+    trend = {}
+    for w in walls:
+        rw = [r for r in recs if r["wall"] == w]
+        mod = [r["effective_modulus_MPa"] for r in rw]
+        bk = [None if r["buckling"] is None else r["buckling"]["strain"] for r in rw]
+        trend[w] = {"modulus_falls_with_B": bool(all(m is not None for m in mod) and np.all(np.diff(mod) < 0)),
+                    "buckling_later_with_B": bool(all(b is not None for b in bk) and np.all(np.diff(bk) > 0))}
+    rate = None
+    if md is not None:  # mm/s: each increment's displacement over md_steps steps
+        steps = np.diff(np.r_[0.0, displacement_path(travel_mm, increments, recs[0]["Ly0_mm"])])
+        rate = [float(1e3 * steps.min() / (md.steps * md.timestep)), float(1e3 * steps.max() / (md.steps * md.timestep))]
     return {"paper": {"trend": "curvier (higher B): lower effective modulus, later onset of global buckling",
                       "published_wall_time": "about 5.5 days per curve (LAMMPS, 8e8 steps)"},
-            "deck": DECK, "parameters": {"E_locked_MPa": E_LOCKED_MPA, "wall": wall,
-                                          "wall_stiffness_N_per_mm": wall_stiffness if wall == "flat" else None,
-                                          "travel_mm": travel_mm, "increments": increments,
-                                          "modulus_strain": [lo, hi], "mesh_mm": mesh_mm, "source": source},
-            "curves": recs, "plot": png, "trend": trend,
-            "table": [{"B_mT": r["B_mT"], "modulus_MPa": r["effective_modulus_MPa"],
+            "deck": DECK, "parameters": {"E_locked_MPa": E_LOCKED_MPA, "walls": list(walls),
+                                          "wall_stiffness_N_per_mm": wall_stiffness, "travel_mm": travel_mm,
+                                          "increments": increments, "modulus_strain": [lo, hi],
+                                          "mesh_mm": mesh_mm, "source": source,
+                                          "md_wall_rate_mm_per_s_range": rate},
+            "curves": recs, "plots": plots, "trend": trend,
+            "table": [{"B_mT": r["B_mT"], "wall": r["wall"], "modulus_MPa": r["effective_modulus_MPa"],
                        "buckling_strain": None if r["buckling"] is None else r["buckling"]["strain"],
                        "buckling_kind": None if r["buckling"] is None else r["buckling"]["kind"],
+                       "cross_check_confirmed": None if r["buckling"] is None or "cross_check" not in r["buckling"]
+                       else r["buckling"]["cross_check"]["confirmed"],
                        "wall_time_s": r["wall_time_s"]} for r in recs]}
