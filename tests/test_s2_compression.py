@@ -31,7 +31,7 @@ def test_modulus_falls_from_0_to_80_mT(quick):
     c0, c80 = res["curves"]
     assert not c0["failures"] and not c80["failures"]
     assert c0["effective_modulus_MPa"] > 1.5 * c80["effective_modulus_MPa"] > 0
-    assert res["trend"]["modulus_falls_with_B"]
+    assert res["trend"]["flat"]["modulus_falls_with_B"]
     assert c80["magnet_rotation_inner_deg"] > 15.0 and c0["magnet_rotation_inner_deg"] == 0.0
     assert (out / "stress_strain-builder-flat.png").exists()
 
@@ -86,3 +86,26 @@ def test_published_curved_lattices_are_found_or_named(tmp_path, monkeypatch):
 def test_bad_modulus_range_is_refused(tmp_path):
     with pytest.raises(ParameterError, match="modulus_strain"):
         SCENES["lattice-compression"].run(tmp_path / "o", quick=True, modulus_strain=(0.01, 0.0))
+
+
+def test_lammps_backend_gives_the_same_curve(tmp_path):
+    pytest.importorskip("lammps")
+    kw = dict(quick=True, fields=(0,), travel_mm=0.3, increments=1, mesh_mm=1.5, cross_check_buckling=False)
+    ref = SCENES["lattice-compression"].run(tmp_path / "n", **kw)["curves"][0]
+    lmp = SCENES["lattice-compression"].run(tmp_path / "l", backend="lammps", **kw)["curves"][0]
+    assert not ref["failures"] and not lmp["failures"]
+    np.testing.assert_allclose(lmp["stress_MPa"], ref["stress_MPa"], rtol=1e-6)
+    assert lmp["effective_modulus_MPa"] == pytest.approx(ref["effective_modulus_MPa"], rel=1e-6)
+
+
+def test_md_solver_runs_and_says_when_it_is_not_at_equilibrium(tmp_path):
+    res = SCENES["lattice-compression"].run(tmp_path, quick=True, solver="md", fields=(0,), travel_mm=0.2,
+                                            increments=1, mesh_mm=1.5, md_steps=200)
+    c = res["curves"][0]
+    assert len(c["stress_MPa"]) == 7 and np.all(np.isfinite(c["stress_MPa"]))
+    # 200 steps of 1e-4 ms per increment is far too fast to settle: every row is recorded as failed,
+    # and no modulus is made from them
+    assert len(c["failures"]) == 7 and "not at equilibrium" in c["failures"][0]["message"]
+    assert c["effective_modulus_MPa"] is None
+    lo, hi = res["parameters"]["md_wall_rate_mm_per_s_range"]
+    assert 0 < lo <= hi
