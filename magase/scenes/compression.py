@@ -368,7 +368,8 @@ def plot_curves(path, curves, title):
     import matplotlib.pyplot as plt
     fig, ax = plt.subplots(figsize=(6.5, 4.5))
     for label, c in curves.items():
-        line, = ax.plot(100 * np.r_[0.0, c["strain"]], np.r_[0.0, c["stress_MPa"]], "-", lw=1.4, label=label)
+        ls = "--" if label.endswith(", soft") else (":" if label.endswith(", glued") else "-")
+        line, = ax.plot(100 * np.r_[0.0, c["strain"]], np.r_[0.0, c["stress_MPa"]], ls, lw=1.4, label=label)
         if c.get("buckling_strain") is not None:
             ax.plot(100 * c["buckling_strain"], c["buckling_stress_MPa"], "o", color=line.get_color(), ms=5)
     ax.set_xlabel("nominal compressive strain (%)  [1 - Ly / Ly0]")
