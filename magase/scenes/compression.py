@@ -21,11 +21,12 @@ template/in.compress``) does, and what is kept here:
   cutoff 0.05 cm = 0.5 mm, spacing 0.5 mm) at y = +-23.5 mm, the lattice's
   extent being +-22.5 mm (B = 0): 0.5 mm of free travel before they touch.
   Here the walls start touching the lattice (quasi-statically the free travel
-  changes nothing); ``wall="flat"`` (default) is a frictionless harmonic wall
+  changes nothing); ``walls=("flat",)`` (default) is a frictionless harmonic wall
   (U = k s^2 past the wall line, k = 2000 N/mm: the stiffness 2k equals a soft
   particle's contact stiffness A (pi / cutoff)^2 = 3950 N/mm at first touch);
-  ``wall="soft"`` is :class:`SoftWall`, the same soft potential against a line
-  (the particle rows made flat: no corrugation, so no slip jumps).
+  ``"soft"`` is :class:`SoftWall`, the same soft potential against a line
+  (the particle rows made flat: no corrugation, so no slip jumps); ``"glued"``
+  is the flat wall with the nodes touching it at the start held in x.
 * rate: the deck moves the top wall at 0.1 mm/s for 80 s (8 mm); the bottom
   wall is held and its force is the load. Quasi-statically the rate does not
   enter (``--solver md`` runs damped dynamics at the deck's rate).
