@@ -28,7 +28,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from . import beam, lattice
+from . import beam, chain, lattice
 from .common import Scene
 from .options import Option
 
@@ -103,6 +103,29 @@ SCENES: dict[str, Scene] = {s.name: s for s in (
               _positive("mesh_mm", 0.25, "mm", "mesh size of the four lattices", quick=0.75),
               _positive("compact_mesh_mm", 0.25, "mm", "mesh size of the compact lattice", quick=0.5),
               *_md())),
+    Scene("chain-tensile", "S4 phase-transforming chain: pre-stretch, settle, pull to 40 % strain and back "
+          "for each Q; phases per cell, snaps, stress-strain and phase map",
+          chain.tensile, (
+              Option("Q", "floats", chain.QS, "", "orientation parameters Q to run", choices=None,
+                     lo=-1.0, hi=1.0),
+              Option("arrangement", "str", "published", "", "magnet arrangement: 'published' (the authors') "
+                     "or 'builder' (phase_chain's Q_ARRANGEMENTS)", choices=("published", "builder")),
+              Option("cells", "int", 10, "", "unit cells", lo=1, quick=3),
+              _positive("lc_mm", 0.2, "mm", "mesh size (published 0.2)", quick=0.5),
+              Option("coarse_lc_mm", "float", 0.0, "mm", "settle on this coarser mesh first and carry the "
+                     "state over (0: settle directly)", lo=0.0),
+              _positive("step_mm", 1.0, "mm", "pin displacement increment", quick=1.0),
+              _positive("strain_max", 0.4, "", "largest strain (end magnets, as the deck)"),
+              Option("cutoff_mm", "float", 0.0, "mm", "dipole cutoff (0: all pairs; the decks use 24)", lo=0.0),
+              Option("taper_mm", "float", 0.0, "mm", "width of the smooth dipole cutoff's taper below the "
+                     "cutoff (0: a hard cutoff)", lo=0.0),
+              _positive("bracket_tol_mm", 0.05, "mm", "how finely snaps and bifurcations are bracketed",
+                        quick=0.1),
+              *_md()),
+          checks=((lambda v: all(q in chain.QS for q in v["Q"]),
+                   "option Q: expected values among 1, 0.5, 0, -0.5, -1 (the published arrangements)"),
+                  (lambda v: v["taper_mm"] == 0 or 0 < v["taper_mm"] < v["cutoff_mm"],
+                   "option taper_mm: a taper needs a cutoff_mm larger than it"))),
 )}
 
 __all__ = ["SCENES", "Scene", "Option"]

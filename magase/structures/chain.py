@@ -40,6 +40,29 @@ Q      theta_up  theta_down  moments (up / down sublattice)
 
 Q is not unique (Q is invariant under theta -> -theta and up <-> down); any
 other pair can be given as ``angles=(theta_up, theta_down)``.
+
+The authors' arrangements (``arrangement="published"``, :data:`PUBLISHED_ARRANGEMENTS`)
+differ from these: they are the moments of
+``published-inputs/python-examples/phase_transforming_chain.py``
+(``m_dip_per_block[1..4]``), whose blocks are the mesh's element blocks of a
+unit cell in the order of ``meta-chain-w13-r17-lc02.msh``: upper-left,
+lower-left, lower-right, upper-right square (``Magnet 2, 3, 4, 1``; checked
+against the mesh by tests/test_s4_chain.py). Their theta_up / theta_down are the
+angles from +y of the magnets in the upper / lower *row* of squares of a
+cell, Q = cos(theta_up) cos(theta_down) (:func:`arrangement_Q`):
+
+=====  ==================================================================
+Q      moments (angle from +x, deg): UR, UL, LL, LR
+=====  ==================================================================
+ 1      90, 90, 90, 90 (all along +y)
+ 0.5    45, 135, 45, 135
+ 0      no moments at all (magnets of zero moment)
+-0.5    45, 135, 225, 315 (each along the diagonal away from the cell centre)
+-1      90, 90, 270, 270 (upper row +y, lower row -y)
+=====  ==================================================================
+
+:func:`prestretch` enlarges the magnets to their true diameter, stretching
+the elastomer around them (the published deck does it with a soft potential).
 """
 from __future__ import annotations
 
@@ -54,6 +77,71 @@ from ._gmsh import check_count, check_positive, require
 
 Q_ARRANGEMENTS = {1.0: (0.0, 0.0), 0.5: (0.0, 60.0), 0.0: (0.0, 90.0), -0.5: (0.0, 120.0),
                   -1.0: (0.0, 180.0)}
+
+
+# group -> in-plane angle (deg from +x) of its moment, or None for no moment (published Q = 0);
+# source: published-inputs/python-examples/phase_transforming_chain.py, blocks 1..4 = Magnet 2, 3, 4, 1
+PUBLISHED_ARRANGEMENTS = {
+    1.0: {"Magnet 1": 90.0, "Magnet 2": 90.0, "Magnet 3": 90.0, "Magnet 4": 90.0},
+    0.5: {"Magnet 1": 45.0, "Magnet 2": 135.0, "Magnet 3": 45.0, "Magnet 4": 135.0},
+    0.0: {"Magnet 1": None, "Magnet 2": None, "Magnet 3": None, "Magnet 4": None},
+    -0.5: {"Magnet 1": 45.0, "Magnet 2": 135.0, "Magnet 3": 225.0, "Magnet 4": 315.0},
+    -1.0: {"Magnet 1": 90.0, "Magnet 2": 90.0, "Magnet 3": 270.0, "Magnet 4": 270.0},
+}
+ROWS = {"upper": ("Magnet 1", "Magnet 2"), "lower": ("Magnet 3", "Magnet 4")}
+
+
+def arrangement_Q(angles):
+    """Q = cos(theta_up) cos(theta_down) of a per-group arrangement (deg from +x, None = no moment),
+    theta measured from +y, one angle per row (ValueError if a row's two cosines differ)."""
+    cos = {}
+    for row, groups in ROWS.items():
+        c = [0.0 if angles[g] is None else math.cos(math.radians(angles[g] - 90.0)) for g in groups]
+        if abs(c[0] - c[1]) > 1e-9:
+            raise ValueError(f"the {row} row's magnets have different cos(theta): {c}")
+        cos[row] = c[0]
+    return cos["upper"] * cos["lower"]
+
+
+def published_arrangement(Q):
+    """The authors' arrangement for Q (one of 1, 0.5, 0, -0.5, -1), as {group: angle or None}."""
+    key = _q_key(Q, PUBLISHED_ARRANGEMENTS, "arrangement='published'")
+    return dict(PUBLISHED_ARRANGEMENTS[key])
+
+
+def _q_key(Q, table, what):
+    try:
+        q = float(Q)
+    except (TypeError, ValueError):
+        q = math.nan
+    key = min(table, key=lambda k: abs(k - q)) if math.isfinite(q) else None
+    require(key is not None and abs(key - q) < 1e-9,
+            f"Q: expected one of {sorted(table)} ({what}), got {Q!r}")
+    return key
+
+
+def prestretch(model, diameter=None):
+    """A copy of the chain ``model`` whose magnets are enlarged to ``diameter`` (mm; default the
+    model's ``magnet_diameter_mm``): every magnet body's nodes move radially away from its
+    centre by diameter / hole diameter, rest lengths unchanged, so the bonds from the hole's
+    rim into the elastomer are stretched. Relaxing the result is the pre-stretch."""
+    info = model.info
+    d = float(info["magnet_diameter_mm"] if diameter is None else diameter)
+    hole = 2.0 * float(info["magnet_hole_radius_mm"])
+    check_positive(diameter=d)
+    require(d >= hole, f"prestretch: diameter {d} mm is smaller than the hole ({hole} mm)")
+    new = model.copy()
+    s = d / hole
+    groups = info["up_groups"] + info["down_groups"]
+    for k, name in enumerate(model.body_names):
+        if name.split("#")[0] not in groups:
+            continue
+        idx = np.flatnonzero(model.body == k)
+        w = model.masses[idx]
+        c = (w[:, None] * model.positions[idx]).sum(0) / w.sum()
+        new.positions[idx] = c + s * (model.positions[idx] - c)
+    new.info = dict(info, prestretched_diameter_mm=d, prestretch_scale=s)
+    return new
 
 
 def chain_directions(theta_up, theta_down):
@@ -76,7 +164,7 @@ def phase_chain(*, Q=1.0, angles=None, cells=10, L=6.0, w_over_L=0.13, a_over_b=
                 magnet_hole_radius=1.45, magnet_diameter=3.10, max_prestretch=0.15,
                 thickness=3.18, E=1.68, density=1.25e-3, Br=1.25, magnet_density=7.5e-3,
                 pin_radius=1.0875, pin_offset=4.44, end_length=None, rigid_density=7.5e-3,
-                lc=0.2, msh=None):
+                lc=0.2, msh=None, arrangement="builder"):
     """Build the S4 chain and return its :class:`magase.model.Model`.
 
     Q: orientation parameter, one of 1, 0.5, 0, -0.5, -1 (module docstring);
@@ -97,6 +185,8 @@ def phase_chain(*, Q=1.0, angles=None, cells=10, L=6.0, w_over_L=0.13, a_over_b=
     end_length: length of each end block beyond y = -L (mm, default 2L - b, published).
     lc: mesh size (mm, default 0.2, the published size).
     msh: path to write the .msh (gmsh 4.1, mm), or None.
+    arrangement: "builder" (Q_ARRANGEMENTS or ``angles``) or "published" (the authors'
+        moments for Q, :data:`PUBLISHED_ARRANGEMENTS`; ``angles`` must then be None).
     """
     check_count(cells=cells)
     check_positive(L=L, a_over_b=a_over_b, magnet_hole_radius=magnet_hole_radius,
@@ -114,12 +204,18 @@ def phase_chain(*, Q=1.0, angles=None, cells=10, L=6.0, w_over_L=0.13, a_over_b=
     require(stretch <= max_prestretch,
             f"magnet_diameter {magnet_diameter} mm stretches its hole of radius {magnet_hole_radius} mm "
             f"by {stretch:.1%}, more than max_prestretch = {max_prestretch:.1%}")
-    if angles is None:
-        key = min(Q_ARRANGEMENTS, key=lambda q: abs(q - float(Q)))
-        require(abs(key - float(Q)) < 1e-9,
-                f"Q: expected one of {sorted(Q_ARRANGEMENTS)} or angles=(theta_up, theta_down), got {Q!r}")
-        angles = Q_ARRANGEMENTS[key]
-    up, down = chain_directions(*angles)
+    require(arrangement in ("builder", "published"),
+            f"arrangement: expected 'builder' or 'published', got {arrangement!r}")
+    per_group = None
+    if arrangement == "published":
+        require(angles is None, "angles: give either angles or arrangement='published', not both")
+        per_group = published_arrangement(Q)
+        q_value = arrangement_Q(per_group)
+    elif angles is None:
+        angles = Q_ARRANGEMENTS[_q_key(Q, Q_ARRANGEMENTS, "or angles=(theta_up, theta_down)")]
+    if per_group is None:
+        up, down = chain_directions(*angles)
+        q_value = math.cos(math.radians(angles[0])) * math.cos(math.radians(angles[1]))
 
     w = w_over_L * L
     b = (L - w) / (1 + a_over_b)
@@ -176,16 +272,24 @@ def phase_chain(*, Q=1.0, angles=None, cells=10, L=6.0, w_over_L=0.13, a_over_b=
     vol = math.pi * magnet_diameter**2 * thickness / 4
     materials = {"Elastic": Elastic(E=float(E), thickness=float(thickness), density=float(density))}
     for g in magnet_groups:
-        d = up if g in ("Magnet 1", "Magnet 3") else down
+        if per_group is None:
+            d, Mg = (up if g in ("Magnet 1", "Magnet 3") else down), M
+        else:
+            t = per_group[g]
+            d = (0.0, 1.0, 0.0) if t is None else (math.cos(math.radians(t)), math.sin(math.radians(t)), 0.0)
+            Mg = 0.0 if t is None else M
         for name in split[g]:
-            materials[name] = Magnet(body=name, thickness=float(thickness), magnetization=M,
+            materials[name] = Magnet(body=name, thickness=float(thickness), magnetization=Mg,
                                      volume=vol, direction=d, density=float(magnet_density))
     for name in split["Pins"]:
         materials[name] = Rigid(body=name, thickness=float(thickness), density=float(rigid_density))
-    info = {"structure": "phase_chain", "Q": math.cos(math.radians(angles[0])) * math.cos(math.radians(angles[1])),
-            "theta_up_deg": angles[0], "theta_down_deg": angles[1], "cells": cells, "L_mm": L,
+    info = {"structure": "phase_chain", "Q": q_value, "arrangement": arrangement,
+            "moment_angles_deg": per_group if per_group is not None else None,
+            "theta_up_deg": None if angles is None else angles[0],
+            "theta_down_deg": None if angles is None else angles[1], "cells": cells, "L_mm": L,
             "w_mm": w, "a_mm": a, "b_mm": b, "end_length_mm": end, "prestretch": stretch,
-            "magnet_diameter_mm": magnet_diameter, "thickness_mm": thickness, "E_MPa": E, "lc_mm": lc,
+            "magnet_diameter_mm": magnet_diameter, "magnet_hole_radius_mm": magnet_hole_radius,
+            "thickness_mm": thickness, "E_MPa": E, "lc_mm": lc,
             "up_groups": ["Magnet 1", "Magnet 3"], "down_groups": ["Magnet 2", "Magnet 4"],
             "pins": split["Pins"]}
     return _gmsh.to_model(mesh, materials, info)

@@ -1,0 +1,181 @@
+"""S4: the phase-transforming chain pulled to 40 % strain and back (paper Sec. 3.4, Figs. 8-10).
+
+``chain-tensile``, for each Q:
+
+1. the chain (:mod:`.chain_setup`): the authors' magnet arrangement
+   (``arrangement="published"``) or the builder's, magnets pre-stretched
+   into their holes, settled with the lower pin held and the upper pin free
+   along the chain (the deck's relax stage); the state and what it leaves
+   (spring energy, rim strain) are reported;
+2. the upper pin held by a grip and moved along the chain, displacement
+   increments of ``step_mm`` up to 40 % strain and back to the settled
+   length, every increment relaxed (exact Newton) with its stability checked;
+   snaps (energy release at fixed displacement) and bifurcations are bracketed
+   by :class:`~magase.protocols.branches.PathFollower` (the increments are
+   refined to ``bracket_tol_mm`` there) and recorded with their energy drop;
+3. observables as the deck: strain = d / L0 - 1 with d the distance along the
+   chain between the lowest and highest magnet centres and L0 = 113.8 mm (the
+   deck's 11.38 cm); the deck records only the pin force, and the stress is the
+   paper's nominal stress, force / (chain width 2 L x thickness);
+4. per increment and unit cell, the phase (:mod:`.chain_phases`).
+
+Quasi-static: the deck's damped dynamics at 0.1-1 mm/s is replaced by
+equilibria at each displacement (``--solver md`` runs damped MD instead).
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .._progress import bars, note
+from ..protocols import DisplacementLoading
+from ..solvers.hessian import calculator_terms
+from . import chain_phases as phases
+from .chain_setup import (DECK_L0_MM, chain_atoms, chain_model, chain_terms, contact_stiffness, grip_upper,
+                          prestress, settle)
+from .common import describe_terms, frame, md_settings, side_by_side, write_json
+
+QS = (1.0, 0.5, 0.0, -0.5, -1.0)
+PAPER = {"Q1_plateau_stress_kPa": 15.0, "experiment_Q1_plateau_stress_kPa": 12.5,
+         "experiment_stress_at_strain_0.4_kPa": 90.0,
+         "note": "paper: Q = 1 closed -> dual -> open with a plateau near 15 kPa (experiment about 12.5 kPa); "
+                 "Q = 0.5 also transforms; at strain 0.4 the simulated stresses exceed the experiment's "
+                 "(about 90 kPa)"}
+
+
+def _qname(Q):
+    return {1.0: "Q1", 0.5: "Q0.5", 0.0: "Q0", -0.5: "Q-0.5", -1.0: "Q-1"}[float(Q)]
+
+
+def build(Q, arrangement, cells, lc, cutoff, taper, backend, prestretched=True):
+    model = chain_model(Q, arrangement, cells, lc, prestretched)
+    terms = chain_terms(model, contact_stiffness(Q), cutoff, taper)
+    return chain_atoms(model, terms, backend)
+
+
+def area_mm2(model):
+    """Nominal cross-section (mm^2): the chain's width 2 L times its thickness."""
+    return 2.0 * float(model.info["L_mm"]) * float(model.info["thickness_mm"])
+
+
+def deck_L0(cells):
+    """The deck's L0 (113.8 mm, 10 cells: 19 square sides between the end magnets) scaled to ``cells``."""
+    return DECK_L0_MM * (2 * int(cells) - 1) / 19.0
+
+
+def observer(chain, area, L0):
+    """Row observables: deck strain, nominal stress (kPa), end distance, phases per cell."""
+    def obs(atoms):
+        d = chain.end_distance()
+        row = {"strain_deck": d / L0 - 1.0, "end_distance_mm": d,
+               "contact_max_overlap_mm": float(atoms.calc.results.get("contact_max_overlap", 0.0))}
+        c, th = chain.magnet_centres()
+        row.update(phases.row_observables(chain, c, th))
+        return row
+    return obs
+
+
+def run_one(out, Q, arrangement, cells, lc, coarse_lc, step_mm, strain_max, cutoff, taper, bracket_tol_mm,
+            solver, backend, md, fmax):
+    """Settle and pull one chain; returns its results dict (also written to out/results.json)."""
+    out.mkdir(parents=True, exist_ok=True)
+    chain = build(Q, arrangement, cells, lc, cutoff, taper, backend)
+    note(f"{_qname(Q)}: {len(chain.atoms)} atoms, {len(chain.model.bonds)} bonds, "
+         f"{arrangement} arrangement, Q = {chain.model.info['Q']:.3g}")
+    coarse = None
+    if coarse_lc and coarse_lc > lc:
+        coarse = lambda: build(Q, arrangement, cells, coarse_lc, cutoff, taper, "numba")  # noqa: E731
+    start = frame(chain.atoms)
+    rel, stages = settle(chain, coarse, fmax=fmax)
+    if not rel.converged:
+        raise RuntimeError(f"chain-tensile {_qname(Q)}: the settle failed: {rel.message}")
+    settled = frame(chain.atoms)
+    d0 = chain.end_distance()
+    L0 = deck_L0(cells)
+    pre = prestress(chain)
+    note(f"{_qname(Q)}: settled in " + ", ".join(f"{s['stage']} {s.get('steps', '')} steps "
+                                                  f"{s.get('relax_s', s.get('wall_s', 0.0)):.1f} s" for s in stages)
+         + f"; end magnets {d0:.2f} mm apart (strain {d0 / L0 - 1:+.4f})")
+    grip = grip_upper(chain)
+    area = area_mm2(chain.model)
+    kw = dict(direction=(0.0, 1.0), length0=d0, area=area, solver=solver, fmax=fmax, steps=500, md=md,
+              dynamic=solver == "md", observables=[observer(chain, area, L0)], bracket_tol=bracket_tol_mm)
+    rows, events, failures, wall, legs = [], [], [], 0.0, []
+
+    def leg(name, values, kind):
+        nonlocal wall
+        offset = float(grip.displacement[1])  # a leg's displacements are relative to where the grip is
+        proto = DisplacementLoading(chain.atoms, grip, np.asarray(values) - offset, name=f"chain-{name}", **kw)
+        res = proto.run(out / name, progress=bars(), plot=True)
+        for r in res.rows:
+            r["displacement_mm"] += offset
+            r["stress_kPa"] = r["stress_MPa"] * 1e3
+            r["loading"] = kind
+            r["leg"] = name
+        rows.extend(res.rows)
+        events.extend({**e, "leg": name} for e in (proto.follower.events if proto.follower else []))
+        failures.extend({**f, "leg": name} for f in res.failures)
+        wall += res.wall_s
+        legs.append({"leg": name, "increments": len(values), "wall_time_s": res.wall_s, "complete": res.complete})
+        return res
+
+    # load: the end blocks stretch too, so the pin moves farther than the magnets; legs are added,
+    # each sized by the last leg's strain per mm, until the end magnets reach strain_max
+    u_now, k = 0.0, 0
+    target = (1.0 + strain_max) * L0 - d0  # pin travel if only the cells stretched
+    while k < 6:
+        k += 1
+        n = max(1, math.ceil(target / step_mm))
+        vals = u_now + np.linspace(0.0, target, n + 1)[1:]
+        e0 = rows[-1]["strain_deck"] if rows else d0 / L0 - 1.0
+        leg(f"load{k}", vals, "load")
+        u_now = float(vals[-1])
+        e1 = rows[-1]["strain_deck"]
+        if e1 >= strain_max - 1e-9 or failures:
+            break
+        rate = (e1 - e0) / target  # strain per mm of pin travel in this leg
+        target = (strain_max - e1) / rate * 1.02 if rate > 0 else target
+    n = max(1, math.ceil(u_now / step_mm))
+    leg("unload", np.linspace(u_now, 0.0, n + 1)[1:], "unload")
+    u_max = u_now
+    summary = phases.summarize(rows, events, cells)
+    last_up = [r for r in rows if r["loading"] == "load"][-1]
+    result = {"Q": float(Q), "Q_of_arrangement": chain.model.info["Q"], "arrangement": arrangement,
+              "moment_angles_deg": chain.model.info.get("moment_angles_deg"),
+              "atoms": len(chain.atoms), "bonds": int(len(chain.model.bonds)), "cells": cells, "lc_mm": lc,
+              "terms": describe_terms(calculator_terms(chain.atoms.calc)),
+              "settle": {"stages": stages, "end_distance_mm": d0, "strain_deck": d0 / L0 - 1.0, "L0_mm": L0,
+                         "pin_distance_mm": chain.pin_distance(), "prestress": pre},
+              "loading": {"u_max_mm": u_max, "legs": legs, "step_mm": step_mm,
+                          "strain_deck_max": last_up["strain_deck"], "stress_at_max_kPa": last_up["stress_kPa"],
+                          "area_mm2": area, "wall_time_s": wall, "failures": failures,
+                          "converged": not failures},
+              **summary,
+              "rows": [{k: r[k] for k in ("increment", "displacement_mm", "strain_deck", "stress_kPa", "phases",
+                                          "energy_mJ", "status", "steps", "relax_s", "loading", "leg",
+                                          "contact_max_overlap_mm")
+                        if k in r} | {"lambda_min_N_per_mm": r.get("lambda_min_N_per_mm")} for r in rows]}
+    frames = [start, settled, frame(chain.atoms)]
+    side_by_side(out / "prestretch.png", frames[:2], ["as meshed (magnets enlarged)", "settled"], chain.model,
+                 suptitle=f"{_qname(Q)} pre-stretch")
+    write_json(out / "chain.json", result)
+    return result
+
+
+def tensile(out, quick, solver, backend, Q, arrangement, cells, lc_mm, coarse_lc_mm, step_mm, strain_max,
+            cutoff_mm, taper_mm, bracket_tol_mm, md_timestep, md_damping, md_steps):
+    md = md_settings(md_timestep, md_damping, md_steps) if solver == "md" else None
+    cutoff = None if cutoff_mm == 0 else cutoff_mm
+    taper = None if taper_mm == 0 else taper_mm
+    runs = {}
+    for q in Q:
+        res = run_one(out / _qname(q), q, arrangement, cells, lc_mm, coarse_lc_mm, step_mm, strain_max,
+                         cutoff, taper, bracket_tol_mm, solver, backend, md, fmax=1e-5)
+        runs[_qname(q)] = res
+        note(f"{_qname(q)}: transitions {res['transitions_summary']}; {len(res['snaps'])} snaps; "
+             f"{res['loading']['wall_time_s']:.0f} s")
+    phases.plot_all(out, runs)
+    return {"paper": PAPER, "arrangement": arrangement, "dipole_cutoff_mm": cutoff, "taper_mm": taper,
+            "runs": {k: {kk: vv for kk, vv in v.items() if kk != "rows"} for k, v in runs.items()},
+            "plots": ["stress_strain.png", "phase_map.png"]}

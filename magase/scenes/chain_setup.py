@@ -1,0 +1,152 @@
+"""S4 chain set-up: the model with its magnets pre-stretched, pins, terms, and the settle.
+
+* :func:`chain_model`: :func:`magase.structures.phase_chain` (published or
+  builder arrangement) with :func:`~magase.structures.chain.prestretch`: the
+  magnets enlarged from the hole's 2.90 mm to their 3.10 mm, the elastomer's
+  rest lengths unchanged (the deck pushes the hole's rim out with a soft
+  potential, then locks the magnets rigid; here the rigid shapes are
+  enlarged and the elastomer relaxes around them).
+* :func:`chain_atoms`: the atoms with the lower pin held and the upper pin
+  free along the chain (as the deck's relax stage), springs + dipoles +
+  frictionless contact between boundary nodes (the deck's normal stiffness).
+* :func:`settle`: relax the pre-stretched chain. The settle moves the chain
+  far from its meshed shape (the squares rotate under the magnets' torques),
+  which on the published mesh took Newton about 200 steps; it is done on a
+  coarse mesh first (``coarse_lc``) and carried over
+  (:func:`magase.solvers.prolong.prolong`), leaving the fine mesh a short
+  correction.
+"""
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from .. import units
+from ..calculators import Contact, Dipoles, Springs
+from ..errors import ParameterError
+from ..grips import Grip
+from ..solvers import relax
+from ..solvers.prolong import prolong
+from ..structures import phase_chain
+from ..structures.chain import prestretch
+from .solve import make_calc
+
+# the decks' granular normal stiffness kn (dyn/cm): 1e8 for Q = 1, -0.5, -1, 1e7 for Q = 0, 0.5
+DECK_KN_DYN_PER_CM = {1.0: 1e8, 0.5: 1e7, 0.0: 1e7, -0.5: 1e8, -1.0: 1e8}
+DECK_L0_MM = 113.8  # the decks' end-magnet distance L0 (11.38 cm) in strain = d / L0 - 1
+DECK_CUTOFF_MM = 24.0  # the decks' dipole cutoff (2.4 cm; Q = 0 has none: no moments)
+GROUPS = ("Magnet 1", "Magnet 2", "Magnet 3", "Magnet 4")  # UR, UL, LL, LR
+
+
+@dataclass
+class Chain:
+    """A chain ready to load. magnets: (cells, 4) FixRigid body indices, columns UR, UL, LL, LR."""
+    model: object
+    atoms: object
+    fix: object
+    lower: int
+    upper: int
+    magnets: np.ndarray
+    cells: int
+
+    def magnet_centres(self):
+        c, th = self.fix.poses(self.atoms)
+        return c[self.magnets], th[self.magnets]
+
+    def end_distance(self):
+        """Distance (mm) along y between the lowest and the highest magnet centre (the deck's d)."""
+        c, _ = self.magnet_centres()
+        return float(c[..., 1].max() - c[..., 1].min())
+
+    def pin_distance(self):
+        c, _ = self.fix.poses(self.atoms)
+        return float(c[self.upper, 1] - c[self.lower, 1])
+
+
+def contact_stiffness(Q):
+    """The deck's contact stiffness for Q, in N/mm."""
+    return float(units.to_internal(DECK_KN_DYN_PER_CM[float(Q)], "dyn/cm"))
+
+
+def chain_model(Q, arrangement="published", cells=10, lc=0.2, prestretched=True):
+    model = phase_chain(Q=Q, arrangement=arrangement, cells=cells, lc=lc)
+    return prestretch(model) if prestretched else model
+
+
+def chain_terms(model, contact_N_per_mm, cutoff=None, taper=None):
+    dip = Dipoles(cutoff) if taper is None else Dipoles(cutoff, taper=taper)
+    return [Springs(), dip, Contact(float(contact_N_per_mm))]
+
+
+def chain_atoms(model, terms, backend="numba"):
+    """Atoms of ``model`` with the lower pin held, the upper pin on the chain's axis (y only)."""
+    atoms = model.to_atoms()
+    from ..analysis import rigid_fix
+    fix = rigid_fix(atoms)
+    pins = model.info.get("pins")
+    if not pins or len(pins) != 2:
+        raise ParameterError(f"chain: expected two pins (rigid bodies) in model.info['pins'], got {pins!r}")
+    for p in pins:
+        if p not in fix.names:
+            raise ParameterError(f"chain: pin {p!r} is not a rigid body of the model; bodies: {fix.names[:4]}...")
+    lo, hi = fix.index_of(pins[0]), fix.index_of(pins[1])
+    fix.set_dof(lo, "fixed")
+    fix.set_dof(hi, "y")
+    cells = int(model.info["cells"])
+    mags = np.array([[fix.index_of(f"{g}#{k + 1}") for g in GROUPS] for k in range(cells)], np.int64)
+    atoms.calc = make_calc(model, terms, backend)
+    return Chain(model, atoms, fix, lo, hi, mags, cells)
+
+
+def grip_upper(chain):
+    """Hold the upper pin where it is (a Grip the loading moves along y); returns the grip."""
+    b = chain.fix.bodies
+    idx = b.order[b.starts[chain.upper]:b.starts[chain.upper + 1]]
+    chain.fix.set_dof(chain.upper, "free")  # the grip holds it (a "fixed" body would stay put)
+    return Grip(idx, name="upper pin").attach(chain.atoms)
+
+
+def settle(chain, build_coarse=None, fmax=1e-5, steps=500, progress=None):
+    """Relax the pre-stretched chain (upper pin free along y); returns a record of the stages.
+
+    build_coarse : None (relax the chain as it is) or a callable returning a coarse Chain of the
+        same structure, relaxed first and carried over (module docstring).
+    """
+    stages = []
+    if build_coarse is not None:
+        t0 = time.perf_counter()
+        coarse = build_coarse()
+        r = relax(coarse.atoms, "exact", fmax=fmax, steps=steps, progress=progress)
+        stages.append({"stage": "coarse", "atoms": len(coarse.atoms), "status": r.status, "steps": r.steps,
+                       "relax_s": r.wall_s, "wall_s": time.perf_counter() - t0, "energy_mJ": r.energy_mJ})
+        if not r.converged:
+            raise ParameterError(f"chain settle: the coarse relaxation failed: {r.message}")
+        t0 = time.perf_counter()
+        prolong(coarse.model, coarse.atoms, chain.model, chain.atoms)
+        stages.append({"stage": "prolong", "wall_s": time.perf_counter() - t0})
+    r = relax(chain.atoms, "exact", fmax=fmax, steps=steps, progress=progress)
+    stages.append({"stage": "fine" if build_coarse else "settle", "atoms": len(chain.atoms), "status": r.status,
+                   "steps": r.steps, "relax_s": r.wall_s, "energy_mJ": r.energy_mJ,
+                   "lambda_min_N_per_mm": r.eigenvalues[0] if r.eigenvalues else None})
+    return r, stages
+
+
+def prestress(chain):
+    """What the pre-stretch leaves in the settled chain: spring energy (mJ), bond strains, and
+    the hoop stress estimate E * strain (kPa) of the bonds on the magnets' rims."""
+    m = chain.model
+    p = chain.atoms.positions[:, :2]
+    b = m.bonds
+    strain = np.linalg.norm(p[b[:, 0]] - p[b[:, 1]], axis=1) / m.bond_r0 - 1.0
+    body = m.body
+    rim = (body[b[:, 0]] >= 0) ^ (body[b[:, 1]] >= 0)  # bonds from a body's rim into the elastomer
+    mags = set(chain.magnets.ravel().tolist())
+    rim &= np.isin(np.maximum(body[b[:, 0]], body[b[:, 1]]), list(mags))
+    E = float(m.info["E_MPa"])
+    el = chain.atoms.calc.results.get("term_energies", {}).get("springs")
+    return {"spring_energy_mJ": None if el is None else float(el),
+            "bond_strain_max": float(np.abs(strain).max()), "bond_strain_rms": float(np.sqrt((strain ** 2).mean())),
+            "rim_bond_strain_mean": float(strain[rim].mean()) if rim.any() else None,
+            "rim_stress_kPa_estimate": float(E * strain[rim].mean() * 1e3) if rim.any() else None}
