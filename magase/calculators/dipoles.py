@@ -11,6 +11,16 @@ Planar scenes keep the in-plane force and the torque about z; moments may
 point out of plane (S3). An optional cutoff truncates pairs with r > rc
 (LAMMPS ``lj/cut/dipole/cut`` style: the energy jumps by a term ~ m^2 / rc^3
 there; choose rc where that is negligible).
+
+A *smooth* cutoff (``Dipoles(cutoff, taper=w)``) multiplies each pair's energy
+by the switch S(r) = 1 - 10 x^3 + 15 x^4 - 6 x^5, x = (r - r_on) / w,
+r_on = rc - w (S = 1 below r_on, 0 beyond rc): S, S' and S'' vanish
+continuously at both ends, so energy, forces and their derivatives are
+continuous everywhere (what Newton needs where magnets sit at a lattice
+distance equal to the cutoff, as the S4 chain's 24 mm). Forces are the exact
+gradient, f_i = S f_i(plain) - U S'(r) rhat, torques S t_i. Below r_on the
+interaction is the plain one. The LAMMPS backend has no such switch for
+``lj/cut/dipole/cut`` and refuses a tapered cutoff.
 """
 from __future__ import annotations
 
@@ -79,24 +89,93 @@ def dipole_energy_forces_checked(pos, mu, idx, rc2, forces, torques, bad):
     return e
 
 
+@numba.njit(cache=True)
+def dipole_energy_forces_tapered(pos, mu, idx, r_on, rc, forces, torques, bad):
+    """As :func:`dipole_energy_forces_checked` with every pair scaled by the smooth switch S(r)
+    (module docstring) between r_on and rc (mm); returns the energy (mJ)."""
+    e = 0.0
+    n = idx.shape[0]
+    w = rc - r_on
+    rc2 = rc * rc
+    for a in range(n):
+        i = idx[a]
+        for b in range(a + 1, n):
+            j = idx[b]
+            dx = pos[i, 0] - pos[j, 0]
+            dy = pos[i, 1] - pos[j, 1]
+            r2 = dx * dx + dy * dy
+            if r2 == 0.0:
+                if bad[0] < 0:
+                    bad[0] = i
+                    bad[1] = j
+                continue
+            if r2 >= rc2:
+                continue
+            r = np.sqrt(r2)
+            sw, dsw = 1.0, 0.0
+            if r > r_on:
+                x = (r - r_on) / w
+                sw = 1.0 - x * x * x * (10.0 - 15.0 * x + 6.0 * x * x)
+                dsw = -30.0 * x * x * (1.0 - x) * (1.0 - x) / w
+            ux = dx / r
+            uy = dy / r
+            mix, miy, miz = mu[i, 0], mu[i, 1], mu[i, 2]
+            mjx, mjy, mjz = mu[j, 0], mu[j, 1], mu[j, 2]
+            mimj = mix * mjx + miy * mjy + miz * mjz
+            miu = mix * ux + miy * uy
+            mju = mjx * ux + mjy * uy
+            c3 = MU0_4PI / (r2 * r)
+            u = c3 * (mimj - 3.0 * miu * mju)
+            e += sw * u
+            c4 = 3.0 * c3 / r
+            fx = sw * c4 * (mimj * ux + miu * mjx + mju * mix - 5.0 * miu * mju * ux) - u * dsw * ux
+            fy = sw * c4 * (mimj * uy + miu * mjy + mju * miy - 5.0 * miu * mju * uy) - u * dsw * uy
+            forces[i, 0] += fx
+            forces[i, 1] += fy
+            forces[j, 0] -= fx
+            forces[j, 1] -= fy
+            bjx = c3 * (3.0 * mju * ux - mjx)
+            bjy = c3 * (3.0 * mju * uy - mjy)
+            bix = c3 * (3.0 * miu * ux - mix)
+            biy = c3 * (3.0 * miu * uy - miy)
+            torques[i] += sw * (mix * bjy - miy * bjx)
+            torques[j] += sw * (mjx * biy - mjy * bix)
+    return e
+
+
 class Dipoles(Term):
     """Point-dipole interaction between all magnets.
 
     cutoff: mm, or None for all pairs (the default: magnets are few).
+    taper: mm, or None (a hard cutoff, as LAMMPS): width of the smooth switch that takes each
+        pair's energy to zero between cutoff - taper and cutoff (module docstring).
     """
 
     name = "dipoles"
 
-    def __init__(self, cutoff=None):
+    def __init__(self, cutoff=None, taper=None):
         if cutoff is not None and not (np.isfinite(cutoff) and cutoff > 0):
             raise ParameterError(f"dipole cutoff must be a positive distance in mm or None, got {cutoff!r}")
+        if taper is not None:
+            if cutoff is None:
+                raise ParameterError(f"dipoles: taper {taper!r} mm needs a cutoff (mm); got cutoff=None")
+            if not (np.isfinite(taper) and 0 < taper < cutoff):
+                raise ParameterError(f"dipoles: taper must be a width in mm with 0 < taper < cutoff "
+                                     f"({cutoff} mm), got {taper!r}")
+            taper = float(taper)
         self.cutoff = cutoff
+        self.taper = taper
 
     def compute(self, state: State) -> float:
         rc2 = np.inf if self.cutoff is None else float(self.cutoff) ** 2
         bad = np.full(2, -1, np.int64)
-        e = dipole_energy_forces_checked(state.positions, state.dipoles, state.magnets, rc2,
-                                         state.forces, state.torques, bad)
+        if self.taper is None:
+            e = dipole_energy_forces_checked(state.positions, state.dipoles, state.magnets, rc2,
+                                             state.forces, state.torques, bad)
+        else:
+            rc = float(self.cutoff)
+            e = dipole_energy_forces_tapered(state.positions, state.dipoles, state.magnets, rc - self.taper, rc,
+                                             state.forces, state.torques, bad)
         if bad[0] >= 0:
             i, j = sorted(bad.tolist())
             x, y = state.positions[i]
@@ -105,12 +184,15 @@ class Dipoles(Term):
         return e
 
     def parameters(self):
-        return {"cutoff": self.cutoff}
+        return {"cutoff": self.cutoff} if self.taper is None else {"cutoff": self.cutoff, "taper": self.taper}
 
     hessian_kind = "magnets"
 
     def describe(self):
-        return self.name if self.cutoff is None else f"{self.name} (cutoff {self.cutoff:g} mm)"
+        if self.cutoff is None:
+            return self.name
+        smooth = "" if self.taper is None else f", smooth over the last {self.taper:g} mm"
+        return f"{self.name} (cutoff {self.cutoff:g} mm{smooth})"
 
     def stiffness(self, state):
         """Per magnet: sum over the others of 12 mu0/4pi |m_i| |m_j| / r^5 x 2 (the curvature of a
@@ -127,4 +209,5 @@ class Dipoles(Term):
         return out
 
     def __repr__(self):
-        return f"Dipoles(cutoff={self.cutoff})"
+        return f"Dipoles(cutoff={self.cutoff})" if self.taper is None else \
+            f"Dipoles(cutoff={self.cutoff}, taper={self.taper})"

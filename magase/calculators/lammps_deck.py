@@ -115,6 +115,9 @@ def spec_from_terms(terms) -> LammpsSpec:
         if isinstance(t, Springs):
             spec.springs = t.name
         elif isinstance(t, Dipoles):
+            if getattr(t, "taper", None) is not None:
+                raise ParameterError(f"{t.name}: the LAMMPS backend's lj/cut/dipole/cut has a hard cutoff only; "
+                                     f"got a smooth one (taper {t.taper} mm): use taper=None or the numba backend")
             spec.dipoles, spec.dipole_cutoff = t.name, t.cutoff
         elif isinstance(t, ExternalField):
             spec.field = t.name

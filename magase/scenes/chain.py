@@ -77,7 +77,7 @@ def observer(chain, area, L0):
 
 
 def run_one(out, Q, arrangement, cells, lc, coarse_lc, step_mm, strain_max, cutoff, taper, bracket_tol_mm,
-            solver, backend, md, fmax):
+            solver, backend, md, fmax, plots=True):
     """Settle and pull one chain; returns its results dict (also written to out/results.json)."""
     out.mkdir(parents=True, exist_ok=True)
     chain = build(Q, arrangement, cells, lc, cutoff, taper, backend)
@@ -97,6 +97,8 @@ def run_one(out, Q, arrangement, cells, lc, coarse_lc, step_mm, strain_max, cuto
     note(f"{_qname(Q)}: settled in " + ", ".join(f"{s['stage']} {s.get('steps', '')} steps "
                                                   f"{s.get('relax_s', s.get('wall_s', 0.0)):.1f} s" for s in stages)
          + f"; end magnets {d0:.2f} mm apart (strain {d0 / L0 - 1:+.4f})")
+    c, th = chain.magnet_centres()
+    settled_obs = phases.row_observables(chain, c, th)
     grip = grip_upper(chain)
     area = area_mm2(chain.model)
     kw = dict(direction=(0.0, 1.0), length0=d0, area=area, solver=solver, fmax=fmax, steps=500, md=md,
@@ -107,7 +109,7 @@ def run_one(out, Q, arrangement, cells, lc, coarse_lc, step_mm, strain_max, cuto
         nonlocal wall
         offset = float(grip.displacement[1])  # a leg's displacements are relative to where the grip is
         proto = DisplacementLoading(chain.atoms, grip, np.asarray(values) - offset, name=f"chain-{name}", **kw)
-        res = proto.run(out / name, progress=bars(), plot=True)
+        res = proto.run(out / name, progress=bars(), plot=plots)
         for r in res.rows:
             r["displacement_mm"] += offset
             r["stress_kPa"] = r["stress_MPa"] * 1e3
@@ -135,7 +137,7 @@ def run_one(out, Q, arrangement, cells, lc, coarse_lc, step_mm, strain_max, cuto
         if e1 >= strain_max - 1e-9 or failures:
             break
         rate = (e1 - e0) / target  # strain per mm of pin travel in this leg
-        target = (strain_max - e1) / rate * 1.02 if rate > 0 else target
+        target = (strain_max - e1) / rate * 1.05 if rate > 0 else target
     n = max(1, math.ceil(u_now / step_mm))
     leg("unload", np.linspace(u_now, 0.0, n + 1)[1:], "unload")
     u_max = u_now
@@ -146,7 +148,9 @@ def run_one(out, Q, arrangement, cells, lc, coarse_lc, step_mm, strain_max, cuto
               "atoms": len(chain.atoms), "bonds": int(len(chain.model.bonds)), "cells": cells, "lc_mm": lc,
               "terms": describe_terms(calculator_terms(chain.atoms.calc)),
               "settle": {"stages": stages, "end_distance_mm": d0, "strain_deck": d0 / L0 - 1.0, "L0_mm": L0,
-                         "pin_distance_mm": chain.pin_distance(), "prestress": pre},
+                         "pin_distance_mm": chain.pin_distance(), "prestress": pre,
+                         "phases": settled_obs["phases"],
+                         "phi_deg": {k: v for k, v in settled_obs.items() if k.startswith("phi_")}},
               "loading": {"u_max_mm": u_max, "legs": legs, "step_mm": step_mm,
                           "strain_deck_max": last_up["strain_deck"], "stress_at_max_kPa": last_up["stress_kPa"],
                           "area_mm2": area, "wall_time_s": wall, "failures": failures,
@@ -157,8 +161,9 @@ def run_one(out, Q, arrangement, cells, lc, coarse_lc, step_mm, strain_max, cuto
                                           "contact_max_overlap_mm")
                         if k in r} | {"lambda_min_N_per_mm": r.get("lambda_min_N_per_mm")} for r in rows]}
     frames = [start, settled, frame(chain.atoms)]
-    side_by_side(out / "prestretch.png", frames[:2], ["as meshed (magnets enlarged)", "settled"], chain.model,
-                 suptitle=f"{_qname(Q)} pre-stretch")
+    if plots:
+        side_by_side(out / "prestretch.png", frames[:2], ["as meshed (magnets enlarged)", "settled"], chain.model,
+                     suptitle=f"{_qname(Q)} pre-stretch")
     write_json(out / "chain.json", result)
     return result
 

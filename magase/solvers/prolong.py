@@ -66,7 +66,7 @@ def prolong(coarse_model, coarse_atoms, fine_model, fine_atoms):
     """Set ``fine_atoms``' positions from the deformed ``coarse_atoms`` (module docstring).
 
     The rest frames are the models' ``positions``; bodies are matched by name. Constraints of
-    the fine atoms are applied (bodies re-fitted rigidly, grips in place). Returns the fine
+    the fine atoms are not applied (each body is placed rigidly from its pose). Returns the fine
     positions (N, 3).
     """
     from ..analysis import rigid_fix
@@ -84,15 +84,16 @@ def prolong(coarse_model, coarse_atoms, fine_model, fine_atoms):
     pos[elastic, :2] = ref_f[elastic] + interpolate_displacement(ref_c, disp_c, el_c, ref_f[elastic])
     # bodies: rest-frame centroid and angle of the coarse body, applied to the fine reference shape
     c_now, th_now = cfix.poses(coarse_atoms)
+    rest = coarse_atoms.copy()  # the poses at rest, as FixRigid measures them (same weights)
+    rest.positions[:, :2] = ref_c
+    c_rest, th_rest = cfix.poses(rest)
     fb = ffix.bodies
     for k, name in enumerate(ffix.names):
         kc = cfix.names.index(name)
         idx = fb.order[fb.starts[k]:fb.starts[k + 1]]
-        cidx = np.flatnonzero(coarse_model.body == kc)
-        w = coarse_model.masses[cidx]
-        c_ref = (w[:, None] * ref_c[cidx]).sum(0) / w.sum()
-        th = float(th_now[kc])
+        c_ref = c_rest[kc]
+        th = float(th_now[kc] - th_rest[kc])
         R = np.array([[np.cos(th), -np.sin(th)], [np.sin(th), np.cos(th)]])
         pos[idx, :2] = c_now[kc] + (ref_f[idx] - c_ref) @ R.T
-    fine_atoms.set_positions(pos, apply_constraint=True)
+    fine_atoms.set_positions(pos, apply_constraint=False)  # each body placed rigidly already
     return fine_atoms.get_positions()

@@ -123,7 +123,7 @@ def _q_key(Q, table, what):
 def prestretch(model, diameter=None):
     """A copy of the chain ``model`` whose magnets are enlarged to ``diameter`` (mm; default the
     model's ``magnet_diameter_mm``): every magnet body's nodes move radially away from its
-    centre by diameter / hole diameter, rest lengths unchanged, so the bonds from the hole's
+    centre (its magnet site) by diameter / hole diameter, rest lengths unchanged, so the bonds from the hole's
     rim into the elastomer are stretched. Relaxing the result is the pre-stretch."""
     info = model.info
     d = float(info["magnet_diameter_mm"] if diameter is None else diameter)
@@ -137,8 +137,9 @@ def prestretch(model, diameter=None):
         if name.split("#")[0] not in groups:
             continue
         idx = np.flatnonzero(model.body == k)
+        site = idx[model.mesh_node[idx] < 0]  # the magnet site, at the hole's centre
         w = model.masses[idx]
-        c = (w[:, None] * model.positions[idx]).sum(0) / w.sum()
+        c = model.positions[site[0]] if len(site) else (w[:, None] * model.positions[idx]).sum(0) / w.sum()
         new.positions[idx] = c + s * (model.positions[idx] - c)
     new.info = dict(info, prestretched_diameter_mm=d, prestretch_scale=s)
     return new
