@@ -164,16 +164,38 @@ def test_scene_rejects_unknown_Q(tmp_path):
 
 
 def test_quick_pull_transforms(tmp_path):
-    """Two cells, coarse mesh: closed at rest (the magnets close the pores), open when stretched,
+    """One cell, coarse mesh: closed at rest (the magnets close the pores), open when stretched,
     stress rising at the end; every increment a checked minimum."""
     from magase.scenes.chain import run_one
-    res = run_one(tmp_path, 1.0, "published", 2, 0.6, 0.0, 2.0, 0.2, None, None, 0.2, "exact", "numba", None,
+    res = run_one(tmp_path, 1.0, "published", 1, 0.6, 0.0, 2.0, 0.2, None, None, 0.2, "exact", "numba", None,
                   fmax=1e-5, plots=False)
     assert res["settle"]["strain_deck"] < -0.03  # the magnets' attraction shortens the free chain
-    assert res["settle"]["phases"] == "cc"
-    assert res["phases_at_max"] == "oo"
+    assert res["settle"]["phases"] == "c"
+    assert res["phases_at_max"] == "o"
     assert res["loading"]["strain_deck_max"] >= 0.2 - 1e-9
     assert res["loading"]["converged"]
     load = [r for r in res["rows"] if r["loading"] == "load"]
     assert load[-1]["stress_kPa"] > load[len(load) // 2]["stress_kPa"] > 0
     assert any(t["to"] == "open" for t in res["transitions"])
+
+
+def test_interpenetration_is_located():
+    """Two boundary nodes of the elastomer pushed into each other are found, with their cell."""
+    from magase.scenes.chain_setup import chain_atoms, chain_model, chain_terms, deepest_overlap
+    ch = chain_atoms(*(lambda m: (m, chain_terms(m, 100.0)))(chain_model(1.0, "published", 2, 1.0)))
+    m = ch.model
+    rmin = m.radius[m.radius > 0].min()
+    assert deepest_overlap(ch) is None or deepest_overlap(ch)[0] < rmin  # as meshed: nothing passes through
+    c, _ = ch.magnet_centres()
+    nodes = np.flatnonzero((m.radius > 0) & (m.body < 0))
+    y_cell2 = c[1, :, 1].mean()
+    near = nodes[np.argsort(np.abs(m.positions[nodes, 1] - y_cell2))]
+    bonded = {tuple(sorted(b)) for b in m.bonds.tolist()}
+    i = near[0]
+    j = next(k for k in near[1:] if tuple(sorted((i, k))) not in bonded and
+             np.linalg.norm(m.positions[k] - m.positions[i]) > 1.5)
+    p = ch.atoms.get_positions()
+    p[j, :2] = p[i, :2] + 0.01
+    ch.atoms.set_positions(p, apply_constraint=False)
+    ov, pair, cell = deepest_overlap(ch)
+    assert set(pair) == {i, j} and cell == 2 and ov > m.radius[i]

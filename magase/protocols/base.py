@@ -247,6 +247,8 @@ class Protocol:
             row["stability"] = rel.stability.verdict
         if getattr(rel, "fallback", ""):
             row["fallback"] = rel.fallback
+        if getattr(rel, "release_mJ", None) is not None:  # energy released at fixed load (PathFollower)
+            row["release_mJ"] = rel.release_mJ
         row.update(self.observe())
         for fn in self.extra_observables:
             row.update(fn(a))

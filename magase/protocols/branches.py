@@ -137,6 +137,7 @@ class PathFollower:
         self._predict(value)
         rel = self._relax(escape=False)
         release = e_start - rel.energy_mJ
+        rel.release_mJ = float(release)  # recorded in the protocol's row (release_mJ)
         dv = 0.0 if self.prev is None else float(value - self.prev[0])
         smooth = True
         if rel.status == "saddle" and self.prev is not None:

@@ -32,8 +32,8 @@ from .._progress import bars, note
 from ..protocols import DisplacementLoading
 from ..solvers.hessian import calculator_terms
 from . import chain_phases as phases
-from .chain_setup import (DECK_L0_MM, chain_atoms, chain_model, chain_terms, contact_stiffness, grip_upper,
-                          prestress, settle)
+from .chain_setup import (DECK_L0_MM, chain_atoms, chain_model, chain_terms, contact_stiffness,
+                          deepest_overlap, grip_upper, prestress, settle)
 from .common import describe_terms, frame, md_settings, side_by_side, write_json
 
 QS = (1.0, 0.5, 0.0, -0.5, -1.0)
@@ -65,11 +65,19 @@ def deck_L0(cells):
 
 
 def observer(chain, area, L0):
-    """Row observables: deck strain, nominal stress (kPa), end distance, phases per cell."""
+    """Row observables: deck strain, nominal stress (kPa), end distance, phases per cell, and where
+    boundary nodes pass more than a contact radius into each other (the chain interpenetrates)."""
+    r = chain.model.radius
+    through = float(r[r > 0].min()) if (r > 0).any() else np.inf
+
     def obs(atoms):
         d = chain.end_distance()
-        row = {"strain_deck": d / L0 - 1.0, "end_distance_mm": d,
-               "contact_max_overlap_mm": float(atoms.calc.results.get("contact_max_overlap", 0.0))}
+        ov = float(atoms.calc.results.get("contact_max_overlap", 0.0))
+        row = {"strain_deck": d / L0 - 1.0, "end_distance_mm": d, "contact_max_overlap_mm": ov}
+        if ov > through:  # contact no longer holds: find where
+            deep = deepest_overlap(chain)
+            if deep is not None and deep[0] > through:
+                row["interpenetration_cell"], row["interpenetration_mm"] = deep[2], deep[0]
         c, th = chain.magnet_centres()
         row.update(phases.row_observables(chain, c, th))
         return row
@@ -103,7 +111,13 @@ def run_one(out, Q, arrangement, cells, lc, coarse_lc, step_mm, strain_max, cuto
     area = area_mm2(chain.model)
     kw = dict(direction=(0.0, 1.0), length0=d0, area=area, solver=solver, fmax=fmax, steps=500, md=md,
               dynamic=solver == "md", observables=[observer(chain, area, L0)], bracket_tol=bracket_tol_mm)
-    rows, events, failures, wall, legs = [], [], [], 0.0, []
+    R0 = float(grip.get_reaction(chain.atoms) @ np.array([0.0, 1.0]))
+    rows = [{"increment": -1, "displacement_mm": 0.0, "strain_deck": d0 / L0 - 1.0, "reaction_N": R0,
+             "stress_kPa": R0 / area * 1e3, "energy_mJ": float(chain.atoms.get_potential_energy()),
+             "phases": settled_obs["phases"], "loading": "settled", "leg": "settle", "status": rel.status,
+             "steps": rel.steps, "relax_s": rel.wall_s,
+             "lambda_min_N_per_mm": rel.eigenvalues[0] if rel.eigenvalues else None}]
+    events, failures, wall, legs = [], [], 0.0, []
 
     def leg(name, values, kind):
         nonlocal wall
@@ -130,7 +144,7 @@ def run_one(out, Q, arrangement, cells, lc, coarse_lc, step_mm, strain_max, cuto
         k += 1
         n = max(1, math.ceil(target / step_mm))
         vals = u_now + np.linspace(0.0, target, n + 1)[1:]
-        e0 = rows[-1]["strain_deck"] if rows else d0 / L0 - 1.0
+        e0 = rows[-1]["strain_deck"]
         leg(f"load{k}", vals, "load")
         u_now = float(vals[-1])
         e1 = rows[-1]["strain_deck"]
@@ -141,6 +155,13 @@ def run_one(out, Q, arrangement, cells, lc, coarse_lc, step_mm, strain_max, cuto
     n = max(1, math.ceil(u_now / step_mm))
     leg("unload", np.linspace(u_now, 0.0, n + 1)[1:], "unload")
     u_max = u_now
+    for r in rows:  # a recorded failure, with the cell and the strain, never a silent state
+        if "interpenetration_cell" in r:
+            failures.append({"kind": "interpenetration", "cell": r["interpenetration_cell"],
+                             "strain_deck": r["strain_deck"], "overlap_mm": r["interpenetration_mm"],
+                             "leg": r["leg"], "message": f"cells interpenetrate: boundary nodes of cell "
+                             f"{r['interpenetration_cell']} overlap by {r['interpenetration_mm']:.3g} mm "
+                             f"(more than a contact radius) at strain {r['strain_deck']:.4f}"})
     summary = phases.summarize(rows, events, cells)
     last_up = [r for r in rows if r["loading"] == "load"][-1]
     result = {"Q": float(Q), "Q_of_arrangement": chain.model.info["Q"], "arrangement": arrangement,
@@ -158,7 +179,8 @@ def run_one(out, Q, arrangement, cells, lc, coarse_lc, step_mm, strain_max, cuto
               **summary,
               "rows": [{k: r[k] for k in ("increment", "displacement_mm", "strain_deck", "stress_kPa", "phases",
                                           "energy_mJ", "status", "steps", "relax_s", "loading", "leg",
-                                          "contact_max_overlap_mm")
+                                          "contact_max_overlap_mm", "reaction_N", "released_mJ", "release_mJ",
+                                          "interpenetration_cell")
                         if k in r} | {"lambda_min_N_per_mm": r.get("lambda_min_N_per_mm")} for r in rows]}
     frames = [start, settled, frame(chain.atoms)]
     if plots:

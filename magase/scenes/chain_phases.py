@@ -10,7 +10,8 @@ pores (the chain shortens), phi < 0 opens them (it lengthens).
 Rule (per unit cell, from the mean phi of each of its two rows of squares):
 a row is *closed* when its phi > PHI_OPEN_DEG, else *open*; the cell is
 ``closed`` if both rows are closed, ``open`` if both are open and ``dual`` if
-one of each. The threshold is the meshed shape plus a margin: the settled
+one of each. The chain as a whole is closed or open when all its cells are,
+and dual otherwise. The threshold is the meshed shape plus a margin: the settled
 chains sit at phi of several degrees (the magnets' torques and attraction
 close the pores) and the open ones at phi <= 0.
 """
@@ -62,6 +63,39 @@ def transitions(rows, cells):
     return out
 
 
+SNAP_WORK_FRACTION = 0.1  # released energy above this fraction of the increment's work: a snap (trapezoid errors of smooth 1-2 mm steps measured up to 2.3 %)
+
+
+def energy_balance(rows):
+    """Energy released (mJ) by each increment: the grip's work (trapezoid of reaction x displacement)
+    minus the change of the stored energy. On a smooth branch it is the trapezoid rule's error
+    (third order in the step); a jump to another branch (a snap) dissipates a finite amount."""
+    out = [0.0]
+    for a, b in zip(rows[:-1], rows[1:]):
+        work = 0.5 * (a["reaction_N"] + b["reaction_N"]) * (b["displacement_mm"] - a["displacement_mm"])
+        out.append(float(work - (b["energy_mJ"] - a["energy_mJ"])))
+    return out
+
+
+def snaps_by_energy(rows):
+    """Increments whose released energy exceeds SNAP_WORK_FRACTION of the work done in them (and the
+    round-off of the energies): the snaps, with their energy drop (mJ) and strain bracket."""
+    rel = energy_balance(rows)
+    snaps = []
+    for i in range(1, len(rows)):
+        a, b = rows[i - 1], rows[i]
+        work = abs(0.5 * (a["reaction_N"] + b["reaction_N"]) * (b["displacement_mm"] - a["displacement_mm"]))
+        floor = 1e-9 * max(abs(a["energy_mJ"]), abs(b["energy_mJ"]), 1.0)
+        if rel[i] > max(SNAP_WORK_FRACTION * work, floor):
+            snaps.append({"increment": i, "loading": b.get("loading"), "energy_release_mJ": rel[i],
+                          "work_mJ": work, "strain_deck": [a["strain_deck"], b["strain_deck"]],
+                          "displacement_mm": [a["displacement_mm"], b["displacement_mm"]],
+                          "stress_kPa": [a["stress_kPa"], b["stress_kPa"]],
+                          "phases": [a["phases"], b["phases"]],
+                          "lambda_min_before_N_per_mm": a.get("lambda_min_N_per_mm")})
+    return snaps
+
+
 def summarize(rows, events, cells):
     """Transitions, snaps (with energy drop), plateau and hysteresis numbers from the rows."""
     tr = transitions(rows, cells)
@@ -69,18 +103,23 @@ def summarize(rows, events, cells):
     for t in tr:
         key = f"{t['loading']}: {t['from']}->{t['to']}"
         by.setdefault(key, []).append(round(float(np.mean(t["strain_deck"])), 4))
-    snaps = [{k: v for k, v in e.items() if k != "mode"} for e in events if e.get("kind") == "snap"]
+    for r, e in zip(rows, energy_balance(rows)):
+        r["released_mJ"] = e
+    snaps = snaps_by_energy(rows)
+    follower_snaps = [{k: v for k, v in e.items() if k != "mode"} for e in events if e.get("kind") == "snap"]
     bif = [{k: v for k, v in e.items() if k not in ("mode",)} for e in events if e.get("kind") == "bifurcation"]
-    load = [r for r in rows if r.get("loading") == "load"]
+    load = [r for r in rows if r.get("loading") in ("settled", "load")]
     unload = [r for r in rows if r.get("loading") == "unload"]
     out = {"transitions": tr, "transitions_summary": {k: v for k, v in by.items()},
-           "snaps": snaps, "bifurcations": bif,
+           "snaps": snaps, "follower_snaps": follower_snaps, "bifurcations": bif,
            "phases_first": rows[0]["phases"] if rows else None,
            "phases_at_max": load[-1]["phases"] if load else None,
            "phases_last": rows[-1]["phases"] if rows else None}
-    dual = [r["stress_kPa"] for r in load if "d" in r["phases"] and r["strain_deck"] > 0]
-    if dual:
-        out["plateau_stress_kPa_median_while_transforming"] = float(np.median(dual))
+    mixed = [r["stress_kPa"] for r in load if r.get("loading") == "load" and len(set(r["phases"])) > 1 or
+             "d" in r["phases"] and r.get("loading") == "load"]
+    if mixed:  # the chain dual: closed and open cells (or dual cells) side by side, on loading
+        out["plateau_stress_kPa_median_while_transforming"] = float(np.median(mixed))
+        out["plateau_stress_kPa_range_while_transforming"] = [float(min(mixed)), float(max(mixed))]
     if load and unload:
         # hysteresis: the loop's area in stress-strain (kPa, loading minus unloading)
         e = np.array([r["strain_deck"] for r in load + unload])
@@ -99,10 +138,12 @@ def plot_all(out, runs):
     fig, ax = plt.subplots(figsize=(6.5, 4.5))
     for k, (name, r) in enumerate(runs.items()):
         col = f"C{k}"
-        for leg, ls in (("load", "-"), ("unload", "--")):
-            rr = [x for x in r["rows"] if x.get("loading") == leg]
+        for leg, ls in ((("settled", "load"), "-"), (("unload",), "--")):
+            rr = [x for x in r["rows"] if x.get("loading") in leg]
             ax.plot([x["strain_deck"] for x in rr], [x["stress_kPa"] for x in rr], ls, color=col,
-                    label=f"{name} {leg}", lw=1.2)
+                    label=f"{name} {leg[-1]}", lw=1.2)
+        sn = r.get("snaps", [])
+        ax.plot([x["strain_deck"][1] for x in sn], [x["stress_kPa"][1] for x in sn], "x", color=col, ms=5)
     ax.axhline(15.0, color="grey", lw=0.6, ls=":")
     ax.set_xlabel("strain (end magnets, L0 = 113.8 mm)")
     ax.set_ylabel("nominal stress (kPa)")

@@ -150,3 +150,33 @@ def prestress(chain):
             "bond_strain_max": float(np.abs(strain).max()), "bond_strain_rms": float(np.sqrt((strain ** 2).mean())),
             "rim_bond_strain_mean": float(strain[rim].mean()) if rim.any() else None,
             "rim_stress_kPa_estimate": float(E * strain[rim].mean() * 1e3) if rim.any() else None}
+
+
+def deepest_overlap(chain):
+    """The deepest contact overlap between boundary nodes that are not bonded: (overlap mm,
+    (i, j), cell index from 1 by the pair's position along the chain), or None if no pair overlaps."""
+    from scipy.spatial import cKDTree
+    m = chain.model
+    nodes = np.flatnonzero(m.radius > 0)
+    if len(nodes) < 2:
+        return None
+    p = chain.atoms.positions[nodes, :2]
+    r = m.radius[nodes]
+    pairs = cKDTree(p).query_pairs(2.0 * float(r.max()), output_type="ndarray")
+    if len(pairs) == 0:
+        return None
+    bonded = {(int(a), int(b)) for a, b in np.sort(m.bonds, axis=1)}
+    gi, gj = nodes[pairs[:, 0]], nodes[pairs[:, 1]]
+    same_body = (m.body[gi] >= 0) & (m.body[gi] == m.body[gj])  # as Contact: bonded or one body never touch
+    keep = np.array([(min(a, b), max(a, b)) not in bonded for a, b in zip(gi, gj)]) & ~same_body
+    if not keep.any():
+        return None
+    pairs, gi, gj = pairs[keep], gi[keep], gj[keep]
+    ov = r[pairs[:, 0]] + r[pairs[:, 1]] - np.linalg.norm(p[pairs[:, 0]] - p[pairs[:, 1]], axis=1)
+    k = int(np.argmax(ov))
+    if ov[k] <= 0:
+        return None
+    y = 0.5 * (p[pairs[k, 0], 1] + p[pairs[k, 1], 1])
+    c, _ = chain.magnet_centres()
+    cell_y = c[..., 1].mean(1)  # each cell's mean magnet height
+    return float(ov[k]), (int(gi[k]), int(gj[k])), int(np.argmin(np.abs(cell_y - y))) + 1
