@@ -28,7 +28,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from . import beam, chain, lattice
+from . import beam, chain, chain_cutoff, lattice
 from .common import Scene
 from .options import Option
 
@@ -126,6 +126,23 @@ SCENES: dict[str, Scene] = {s.name: s for s in (
                    "option Q: expected values among 1, 0.5, 0, -0.5, -1 (the published arrangements)"),
                   (lambda v: v["taper_mm"] == 0 or 0 < v["taper_mm"] < v["cutoff_mm"],
                    "option taper_mm: a taper needs a cutoff_mm larger than it"))),
+    Scene("chain-cutoff", "S4 cutoff study (Fig. 10): the Q = 1 tensile curve with dipole cutoffs against all "
+          "pairs; largest stress difference and wall time per cutoff",
+          chain_cutoff.study, (
+              Option("cutoffs_mm", "floats", (20.0, 24.0, 40.0), "mm", "dipole cutoffs (all pairs always runs)",
+                     lo=0.0, lo_open=True),
+              Option("taper_mm", "float", 0.0, "mm", "smooth cutoff: taper width below each cutoff (0: the "
+                     "published hard cutoff)", lo=0.0),
+              Option("Q", "float", 1.0, "", "orientation parameter", lo=-1.0, hi=1.0),
+              Option("arrangement", "str", "published", "", "magnet arrangement", choices=("published", "builder")),
+              Option("cells", "int", 10, "", "unit cells", lo=1, quick=3),
+              _positive("lc_mm", 0.2, "mm", "mesh size (published 0.2)", quick=0.5),
+              _positive("step_mm", 1.0, "mm", "pin displacement increment", quick=1.0),
+              _positive("strain_max", 0.4, "", "largest strain (end magnets, as the deck)"),
+              _positive("bracket_tol_mm", 0.05, "mm", "how finely bifurcations are bracketed", quick=0.1),
+              *_md()),
+          checks=((lambda v: v["Q"] in chain.QS, "option Q: expected one of 1, 0.5, 0, -0.5, -1"),
+                  (lambda v: v["taper_mm"] < min(v["cutoffs_mm"]), "option taper_mm: must be below every cutoff"))),
 )}
 
 __all__ = ["SCENES", "Scene", "Option"]
