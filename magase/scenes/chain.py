@@ -48,8 +48,10 @@ def _qname(Q):
     return {1.0: "Q1", 0.5: "Q0.5", 0.0: "Q0", -0.5: "Q-0.5", -1.0: "Q-1"}[float(Q)]
 
 
-def build(Q, arrangement, cells, lc, cutoff, taper, backend, prestretched=True):
+def build(Q, arrangement, cells, lc, cutoff, taper, backend, prestretched=True, mass_scale=1.0):
     model = chain_model(Q, arrangement, cells, lc, prestretched)
+    if mass_scale != 1.0:  # the decks' scaled density (rho_factor 1e4) for damped MD
+        model.masses = model.masses * float(mass_scale)
     terms = chain_terms(model, contact_stiffness(Q), cutoff, taper)
     return chain_atoms(model, terms, backend)
 
@@ -85,10 +87,10 @@ def observer(chain, area, L0):
 
 
 def run_one(out, Q, arrangement, cells, lc, coarse_lc, step_mm, strain_max, cutoff, taper, bracket_tol_mm,
-            solver, backend, md, fmax, plots=True):
+            solver, backend, md, fmax, plots=True, mass_scale=1.0):
     """Settle and pull one chain; returns its results dict (also written to out/results.json)."""
     out.mkdir(parents=True, exist_ok=True)
-    chain = build(Q, arrangement, cells, lc, cutoff, taper, backend)
+    chain = build(Q, arrangement, cells, lc, cutoff, taper, backend, mass_scale=mass_scale)
     note(f"{_qname(Q)}: {len(chain.atoms)} atoms, {len(chain.model.bonds)} bonds, "
          f"{arrangement} arrangement, Q = {chain.model.info['Q']:.3g}")
     coarse = None
@@ -191,14 +193,15 @@ def run_one(out, Q, arrangement, cells, lc, coarse_lc, step_mm, strain_max, cuto
 
 
 def tensile(out, quick, solver, backend, Q, arrangement, cells, lc_mm, coarse_lc_mm, step_mm, strain_max,
-            cutoff_mm, taper_mm, bracket_tol_mm, md_timestep, md_damping, md_steps):
+            cutoff_mm, taper_mm, bracket_tol_mm, md_timestep, md_damping, md_steps, md_density_scale=1e4):
     md = md_settings(md_timestep, md_damping, md_steps) if solver == "md" else None
     cutoff = None if cutoff_mm == 0 else cutoff_mm
     taper = None if taper_mm == 0 else taper_mm
     runs = {}
     for q in Q:
         res = run_one(out / _qname(q), q, arrangement, cells, lc_mm, coarse_lc_mm, step_mm, strain_max,
-                         cutoff, taper, bracket_tol_mm, solver, backend, md, fmax=1e-5)
+                         cutoff, taper, bracket_tol_mm, solver, backend, md, fmax=1e-5,
+                         mass_scale=md_density_scale if solver == "md" else 1.0)
         runs[_qname(q)] = res
         note(f"{_qname(q)}: transitions {res['transitions_summary']}; {len(res['snaps'])} snaps; "
              f"{res['loading']['wall_time_s']:.0f} s")
