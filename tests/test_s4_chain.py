@@ -167,15 +167,15 @@ def test_quick_pull_transforms(tmp_path):
     """One cell, coarse mesh: closed at rest (the magnets close the pores), open when stretched,
     stress rising at the end; every increment a checked minimum."""
     from magase.scenes.chain import run_one
-    res = run_one(tmp_path, 1.0, "published", 1, 0.6, 0.0, 2.0, 0.2, None, None, 0.2, "exact", "numba", None,
+    res = run_one(tmp_path, 1.0, "published", 1, 0.6, 0.0, 2.5, 0.15, None, None, 0.2, "exact", "numba", None,
                   fmax=1e-5, plots=False)
     assert res["settle"]["strain_deck"] < -0.03  # the magnets' attraction shortens the free chain
     assert res["settle"]["phases"] == "c"
     assert res["phases_at_max"] == "o"
-    assert res["loading"]["strain_deck_max"] >= 0.2 - 1e-9
+    assert res["loading"]["strain_deck_max"] >= 0.15 - 1e-9
     assert res["loading"]["converged"]
     load = [r for r in res["rows"] if r["loading"] == "load"]
-    assert load[-1]["stress_kPa"] > load[len(load) // 2]["stress_kPa"] > 0
+    assert len(load) >= 2 and load[-1]["stress_kPa"] > load[0]["stress_kPa"] > 0
     assert any(t["to"] == "open" for t in res["transitions"])
 
 

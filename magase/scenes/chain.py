@@ -150,7 +150,7 @@ def run_one(out, Q, arrangement, cells, lc, coarse_lc, step_mm, strain_max, cuto
         leg(f"load{k}", vals, "load")
         u_now = float(vals[-1])
         e1 = rows[-1]["strain_deck"]
-        if e1 >= strain_max - 1e-9 or failures:
+        if e1 >= strain_max - 1e-9 or (failures and solver != "md"):  # MD increments need not be equilibria
             break
         rate = (e1 - e0) / target  # strain per mm of pin travel in this leg
         target = (strain_max - e1) / rate * 1.05 if rate > 0 else target
