@@ -6,6 +6,11 @@ relaxation settles the pre-stretched elastomer around the magnets. Each incremen
 status, Newton steps, wall time, the pin's reaction and the lowest eigenvalues.
 
     python benchmarks/bench_chain_pull.py [--cells 10] [--step 0.1] [--strain 0.05] [--Q 1]
+                                          [--published] [--free-pin]
+
+--published uses the scene's chain (magase.scenes.chain_setup: the authors' arrangement, magnets
+pre-stretched into their holes, the decks' contact stiffness); --free-pin settles with the upper
+pin free along the chain, as the deck and `magase run chain-tensile` do.
 """
 from __future__ import annotations
 
@@ -22,8 +27,12 @@ from magase.solvers import relax
 from magase.structures import phase_chain
 
 
-def chain_atoms(cells, Q=1.0, lc=0.2, cutoff=None, contact_N_per_mm=100.0):
-    model = phase_chain(Q=Q, cells=cells, lc=lc)
+def chain_atoms(cells, Q=1.0, lc=0.2, cutoff=None, contact_N_per_mm=100.0, published=False):
+    if published:
+        from magase.scenes.chain_setup import chain_model, contact_stiffness
+        model, contact_N_per_mm = chain_model(Q, "published", cells, lc), contact_stiffness(Q)
+    else:
+        model = phase_chain(Q=Q, cells=cells, lc=lc)
     atoms = model.to_atoms()
     fix = next(c for c in atoms.constraints if isinstance(c, FixRigid))
     lo, hi = fix.index_of("Pins#1"), fix.index_of("Pins#2")
@@ -45,12 +54,18 @@ def main(argv=None):
     ap.add_argument("--lc", type=float, default=0.2, help="mesh size, mm (published 0.2)")
     ap.add_argument("--loop", action="store_true", help="plain relax() per increment instead of the protocol")
     ap.add_argument("--out", default=None, help="protocol output folder (default: none written)")
+    ap.add_argument("--published", action="store_true", help="the scene's pre-stretched published chain")
+    ap.add_argument("--free-pin", action="store_true", help="settle with the upper pin free along y")
     a = ap.parse_args(argv)
     t0 = time.perf_counter()
-    model, atoms, grip, L0 = chain_atoms(a.cells, a.Q, a.lc)
+    model, atoms, grip, L0 = chain_atoms(a.cells, a.Q, a.lc, published=a.published)
+    if a.free_pin:  # the grip slides along y with the pin during the settle, then holds it
+        grip.direction, grip.rigid = np.array([0.0, 1.0]), True
     print(f"{a.cells} cells, {len(atoms)} atoms, {len(model.bonds)} bonds, pins {L0:.3f} mm apart; "
           f"built in {time.perf_counter() - t0:.1f} s", flush=True)
-    r = relax(atoms, "exact", fmax=a.fmax, steps=400)
+    r = relax(atoms, "exact", fmax=a.fmax, steps=800)
+    if a.free_pin:
+        grip.direction, grip.rigid, grip.reference = None, False, atoms.positions[grip.index, :2].copy()
     print(f"settle: {r.status}, {r.steps} steps, {r.wall_s:.1f} s, lowest eigenvalues "
           f"{np.round(r.eigenvalues, 8).tolist()} N/mm", flush=True)
     n = int(round(a.strain * L0 / a.step))
