@@ -93,6 +93,12 @@ class Coordinates:
                     if got != counts[k]:
                         raise ParameterError(f"{name}: holds {got} of the {counts[k]} atoms of rigid body "
                                              f"{names[k]!r}; a grip must hold a whole body or none of it")
+                    moves = kind != "fixed" or np.any(np.asarray(getattr(con, "displacement", 0.0)) != 0)
+                    if moves and (self.fix.tmask[k] != 2 or self.fix.rmask[k] != 1):
+                        # FixRigid would undo the grip's move: the body stays put, silently
+                        raise ParameterError(f"{name}: moves rigid body {names[k]!r}, whose FixRigid dof restricts "
+                                             "it; the two constraints fight and the body would not move: set "
+                                             f"its dof to 'free' (fix.set_dof({names[k]!r}, 'free'))")
                 if kind == "fixed":
                     body_held[ks] = True
                 elif kind == "line":
