@@ -1,4 +1,5 @@
-"""Command line: ``magase list``, ``magase run SCENE``, ``magase plot DIR``, ``magase plot-model``.
+"""Command line: ``magase list``, ``magase run SCENE``, ``magase study accuracy SCENE``, ``magase plot DIR``,
+``magase plot-model``.
 
     magase run beam-relax --out out/beam      # S1 beam, bent by hand, relaxes; writes beam.extxyz
     ase gui out/beam/beam.extxyz
@@ -243,6 +244,12 @@ def _top_parser(scenes):
                    add_help=False)
     plot = sub.add_parser("plot", help="draw the PNG plots of an output folder (and its subfolders)")
     plot.add_argument("dir")
+    study = sub.add_parser("study", help="magase study accuracy SCENE [--quick] [--out DIR]: error against "
+                           "wall time for each fidelity knob, a chart and results.json")
+    study.add_argument("kind", choices=["accuracy"])
+    study.add_argument("scene")
+    study.add_argument("--quick", action="store_true", help="the knobs' quick values (for CI)")
+    study.add_argument("--out", default=None, help="output folder (default out/study-SCENE)")
     sub.add_parser("plot-model", add_help=False,
                    help="picture of a model: magase plot-model NAME|model.npz|frame.extxyz OUT.png")
     return ap
@@ -260,7 +267,22 @@ def _main(argv):
         for k, s in scenes.items():
             print(f"{k:24s} {s.description}")
         return 0
+    if args.cmd == "study":
+        return _study(args)
     return _plot(args.dir)
+
+
+def _study(args):
+    from .study import STUDIES
+    if args.scene not in STUDIES:
+        raise UsageError(f"no accuracy study for {args.scene!r}; studies: {', '.join(STUDIES)}")
+    st = STUDIES[args.scene]
+    out = Path(args.out or f"out/study-{args.scene}")
+    res = st.run(out, quick=args.quick, progress=lambda m: print(m, file=sys.stderr))
+    print(f"{st.scene}: reference {res['reference']:.6g} {st.unit} ({res['reference_how']}); default "
+          f"{res['default']} error {res['default_error']:.3g} (tolerance {st.tolerance:g}: "
+          f"{'within' if res['default_within_tolerance'] else 'NOT within'}); chart {res['chart']}")
+    return 0
 
 
 def _one_line(exc):

@@ -1,0 +1,52 @@
+"""Accuracy studies: Richardson extrapolation, the Pareto front, and a quick study end to end."""
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from magase.cli import main
+from magase.study.accuracy import AccuracyStudy, Knob, pareto, richardson
+
+
+def test_richardson_recovers_a_known_limit_and_order():
+    h = [0.8, 0.5, 0.3]
+    v = [2.0 + 3.0 * x**2 for x in h]
+    lim, p = richardson(h, v)
+    assert lim == pytest.approx(2.0, rel=1e-9) and p == pytest.approx(2.0, rel=1e-6)
+
+
+def test_richardson_refuses_a_sequence_that_does_not_converge():
+    assert richardson([0.25, 0.18, 0.13], [24.45, 25.13, 26.39])[0] is None  # the compact lattice's meshes
+    lim, why = richardson([0.8, 0.5, 0.3], [1.0, 1.2, 1.1])
+    assert lim is None and "oscillates" in why
+
+
+def test_pareto_front():
+    rows = [{"wall_s": 1, "error": 0.1}, {"wall_s": 2, "error": 0.01}, {"wall_s": 3, "error": 0.05},
+            {"wall_s": 0.5, "error": 0.2}]
+    assert pareto(rows) == [0, 1, 3]
+
+
+def test_a_study_of_a_closed_form(tmp_path):
+    """Key number 1 + h^2 with a cost ~ 1/h^2: the default's error and the cheapest within tolerance."""
+    def measure(s):
+        h = s["h"]
+        return 1.0 + h**2 + (1e-3 if s["method"] == "sloppy" else 0.0), {"wall_s": 1.0 / h**2}
+    st = AccuracyStudy("toy", "x", "", [Knob("h", [0.4, 0.2, 0.1], refinement=True), Knob("method", ["sloppy", "exact"])],
+                       {"h": 0.2, "method": "exact"}, measure, tolerance=0.05, tolerance_why="test")
+    res = st.run(tmp_path)
+    assert res["reference"] == pytest.approx(1.0, rel=1e-9) and "Richardson" in res["reference_how"]
+    assert res["default_error"] == pytest.approx(0.04, rel=1e-6) and res["default_within_tolerance"]
+    assert res["cheapest_within_tolerance"]["value"] == 0.2
+    assert (tmp_path / "accuracy-toy.png").stat().st_size > 0
+
+
+def test_cli_study_quick(tmp_path, capsys):
+    assert main(["study", "accuracy", "lattice-compact", "--quick", "--out", str(tmp_path)]) == 0
+    res = json.loads((tmp_path / "results.json").read_text())
+    assert {r["knob"] for r in res["variants"]} == {"lc_mm", "solver", "fmax_N"}
+    assert all(r["converged"] for r in res["variants"] if r["value"] != 1e-3)
+    coarse = [r["key"] for r in res["variants"] if r["knob"] == "lc_mm"]
+    assert coarse[0] < coarse[1] < coarse[2]  # refining softens the lattice: the magnets turn further
+    assert main(["study", "accuracy", "no-such-scene"]) == 2
