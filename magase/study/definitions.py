@@ -15,6 +15,7 @@ import numpy as np
 from .accuracy import AccuracyStudy, Knob
 
 _MODELS = {}
+STEPS = 3000  # budget per relaxation: a solver that needs more is charted as not converged
 
 
 def _compact(lc):
@@ -35,7 +36,7 @@ def compact_rotation(s):
     t0 = time.perf_counter()
     atoms = model.to_atoms()
     atoms.calc = MagnetoMechanical(model, terms=[Springs()], field=ExternalField(UniformField.polar(s["B_mT"], 90.0)))
-    r = relax(atoms, s["solver"], fmax=float(s["fmax_N"]), steps=20000)
+    r = relax(atoms, s["solver"], fmax=float(s["fmax_N"]), steps=STEPS)
     solve = time.perf_counter() - t0
     rot = np.sort(np.abs(analysis.body_rotations(atoms)))
     return float(rot[:4].mean()), {"atoms": model.n_atoms, "converged": bool(r.converged), "status": r.status,
