@@ -22,13 +22,14 @@ beam-stability           S1 folding tests at 1, 10, 100, 1000 MPa; 2 mm opened f
 beam-unfold              S1 Fig. 3: energy by term against the gap, 100 MPa
 beam-critical-modulus    S1 critical modulus by bisection (constrained folding test)
 lattice-actuation        S2 four lattices at 80 mT; compact 3 x 3 rotation vs field
+cell-buckling            S3 cellular solid under a coil: current up and down, buckling / unbuckling
 =======================  ==========================================================
 """
 from __future__ import annotations
 
 import numpy as np
 
-from . import beam, lattice
+from . import beam, cell, lattice
 from .common import Scene
 from .options import Option
 
@@ -103,6 +104,32 @@ SCENES: dict[str, Scene] = {s.name: s for s in (
               _positive("mesh_mm", 0.25, "mm", "mesh size of the four lattices", quick=0.75),
               _positive("compact_mesh_mm", 0.25, "mm", "mesh size of the compact lattice", quick=0.5),
               *_md())),
+    Scene("cell-buckling", "S3 cellular solid under a coil: current raised in steps until it buckles, then "
+          "lowered until it unbuckles; jumps bracketed, hysteresis of the holes' ellipticity, snapshots",
+          cell.buckling, (
+              Option("source", "str", "builder", "", "model: 'builder' (gmsh) or 'published' (the authors' "
+                     "data file)", choices=("builder", "published")),
+              _positive("lc_mm", 0.25, "mm", "builder mesh size", quick=0.5),
+              Option("hole_rims", "str", "halved", "", "builder: 'halved' (every boundary bond at half "
+                     "stiffness) or 'published' (inner holes' rims at full stiffness, as the authors' file)",
+                     choices=("halved", "published")),
+              _positive("current_max_A", 3.0, "A", "top current of the sweep"),
+              _positive("current_step_A", 0.1, "A", "current increment"),
+              _positive("bracket_A", 0.01, "A", "width to which each jump is bisected"),
+              Option("source_z_mm", "float", cell.SOURCE_Z_MM, "mm", "coil (point dipole) height; below "
+                     "the plane is < 0"),
+              _positive("moment_per_A", cell.MOMENT_PER_A, "A m^2/A", "coil moment per ampere (along +z)"),
+              _positive("contact_N_per_mm", cell.CONTACT_N_PER_MM, "N/mm", "contact stiffness between "
+                        "elastomer boundary nodes"),
+              Option("held", "str", "centre", "", "magnet held fixed: 'centre', 'none' or a body name"),
+              Option("md_timestep", "float", 1e-3, "ms", "MD time step (the deck's 1 ms at 1e6 x density)",
+                     lo=0.0, lo_open=True, solver="md"),
+              Option("md_damping", "float", 1.0, "ms", "MD damping time (the deck's Langevin 1 s at 1e6 x "
+                     "density)", lo=0.0, lo_open=True, solver="md"),
+              Option("md_steps", "int", 20000, "", "MD steps per increment", lo=1, solver="md")),
+          checks=((lambda v: v["current_step_A"] < v["current_max_A"],
+                   "current_step_A must be below current_max_A"),
+                  (lambda v: v["bracket_A"] < v["current_step_A"], "bracket_A must be below current_step_A"))),
 )}
 
 __all__ = ["SCENES", "Scene", "Option"]

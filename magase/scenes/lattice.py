@@ -37,17 +37,18 @@ PAPER_ROTATION = {0: 0.0, 20: 6.9, 40: 13.5, 80: 25.2}
 PUBLISHED_INPUT = "lammps-data/square-achiral-compact-3x3.lam"  # under the authors' reference folder
 
 
-def published_input():
-    """Path of the authors' compact 3 x 3 input: under $MAGASE_REFERENCE if set, else under
-    ../shared/reference beside the clone (ParameterError naming both places if absent)."""
+def published_input(relpath=PUBLISHED_INPUT, option="compact_source", fallback="'builder'"):
+    """Path of one of the authors' files (default: the compact 3 x 3 input), ``relpath`` under
+    $MAGASE_REFERENCE if set, else under ../shared/reference beside the clone (ParameterError
+    naming both places, the scene ``option`` that asked for it and its ``fallback``, if absent)."""
     env = os.environ.get("MAGASE_REFERENCE")
     roots = [Path(env)] if env else [Path(__file__).resolve().parents[2].parent / "shared" / "reference"]
     for root in roots:
-        if (root / PUBLISHED_INPUT).is_file():
-            return root / PUBLISHED_INPUT
+        if (root / relpath).is_file():
+            return root / relpath
     where = f"MAGASE_REFERENCE={env}" if env else f"{roots[0]} (../shared/reference beside the clone)"
-    raise ParameterError(f"compact_source='published': the authors' input {PUBLISHED_INPUT} is not in {where}; "
-                         "set MAGASE_REFERENCE to the folder holding lammps-data/, or use compact_source='builder'")
+    raise ParameterError(f"{option}='published': the authors' input {relpath} is not in {where}; "
+                         f"set MAGASE_REFERENCE to the folder holding lammps-data/, or use {option}={fallback}")
 
 
 # mm: a free lattice may turn as a whole, a soft mode Newton takes in few steps
