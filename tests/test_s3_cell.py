@@ -123,3 +123,13 @@ def test_bad_input_named(tmp_path, opts, match):
     with pytest.raises(ParameterError, match=match):
         SCENES["cell-buckling"].run(tmp_path / "x", quick=True, lc_mm=1.0, **opts)
     assert not (tmp_path / "x").exists()
+
+
+def test_bifurcation_bracket_is_not_pushed_past_the_jump(quick_sweep):
+    """A bisection trial that jumps to the collapsed branch is past the instability, not stable:
+    the stable end of the bracket is on the unbuckled branch with lambda_min -> 0+."""
+    res, _ = quick_sweep
+    ev = next(e for e in res["up"]["events"] if e["increment"] == res["buckling"]["increment"])
+    lam0 = res["up"]["rows"][0]["lambda_min_N_per_mm"]
+    stable_end = ev.get("eigenvalues_stable_end_N_per_mm") or ev.get("eigenvalues_before_N_per_mm")
+    assert 0 < stable_end[0] < 0.1 * lam0

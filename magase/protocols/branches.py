@@ -206,7 +206,10 @@ class PathFollower:
         """rel, saddle: the relaxation that ended at a saddle at ``value`` and its state."""
         a = self.p.atoms
         v0 = self.prev[0]
-        lo, hi, rel_hi = self._bisect(v0, float(value), lambda r, rl, m: r.status == "saddle")
+        # past the bifurcation: the trial is a saddle, or it left the branch (a jump of its own, which
+        # ends at a minimum of another branch: counting it as stable would push the bracket past it)
+        lo, hi, rel_hi = self._bisect(v0, float(value),
+                                      lambda r, rl, m: r.status == "saddle" or self._snapped(rl, m - v0))
         stab_hi = (rel_hi or rel).stability
         stab_lo = None
         if rel_hi is not None or lo != v0:

@@ -1,0 +1,71 @@
+"""S3 buckling current against mesh size, for both rim-stiffness rules of the builder.
+
+For each mesh size lc and rule (``halved``: every boundary bond at half stiffness;
+``published``: the inner holes' rims at full stiffness, as the authors' data file),
+the current is raised in ``--step`` A increments from 0 (exact Newton, centre magnet
+held, the decks' coil and contact), relaxing after each, until the structure jumps
+(twist of the outer magnets > 5 deg). Reported per row: atoms, the jump bracket
+[last unbuckled, first buckled] (A), the critical current from the lowest
+eigenvalue of the last two unbuckled states extrapolated linearly to zero (A),
+lambda_min at 0 A (N/mm), and the wall time. The jumped state is relaxed with a
+step budget only (``--jump-steps``): it only has to show the jump.
+
+    python benchmarks/bench_cell_convergence.py --lc 0.5,0.25,0.177,0.125 --step 0.1
+"""
+from __future__ import annotations
+
+import argparse
+import time
+
+import numpy as np
+
+from magase import analysis
+from magase.calculators import Contact, ExternalField, MagnetoMechanical, Springs
+from magase.calculators.fields import DipoleSource
+from magase.scenes import cell
+from magase.solvers import relax
+
+
+def up_until_jump(model, step, top=6.0, jump_steps=40):
+    a = model.to_atoms()
+    coil = DipoleSource((*cell.structure_centre(model), cell.SOURCE_Z_MM), (0, 0, cell.MOMENT_PER_A), 0.0)
+    a.calc = MagnetoMechanical(model, terms=[Springs(), ExternalField(coil),
+                                             Contact(cell.CONTACT_N_PER_MM, groups={"e": cell.contact_group(model)})])
+    analysis.rigid_fix(a).set_dof(cell.centre_magnet(model), "fixed")
+    lams = []
+    for I in np.round(np.arange(0.0, top + 1e-9, step), 10):
+        coil.current = float(I)
+        r = relax(a, "exact", fmax=1e-6, steps=jump_steps, maxstep=3.0, escape=False)
+        tw = cell.state_twist(a.positions, model)
+        if cell.classify(tw) == "buckled" or r.status == "saddle":
+            (i1, l1), (i2, l2) = lams[-2], lams[-1]
+            return {"bracket": (i2, float(I)), "eigen": i2 + l2 * (i2 - i1) / (l1 - l2), "lambda0": lams[0][1]}
+        lams.append((float(I), r.stability.eigenvalues[0]))
+        if r.status != "minimum":
+            raise RuntimeError(f"{I} A: {r.status} {r.message}")
+    return {"bracket": (top, None), "eigen": None, "lambda0": lams[0][1]}
+
+
+def main():
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--lc", default="0.5,0.25,0.177,0.125")
+    ap.add_argument("--rules", default="halved,published")
+    ap.add_argument("--step", type=float, default=0.1)
+    ap.add_argument("--jump-steps", type=int, default=40)
+    args = ap.parse_args()
+    print("| lc (mm) | rim rule | atoms | jump bracket (A) | eigenvalue I_c (A) | lambda_min at 0 A (N/mm) | wall (s) |")
+    print("|---|---|---|---|---|---|---|")
+    for lc in map(float, args.lc.split(",")):
+        for rule in args.rules.split(","):
+            t0 = time.perf_counter()
+            model = cell.cell_model("builder", lc, rule)
+            r = up_until_jump(model, args.step, jump_steps=args.jump_steps)
+            lo, hi = r["bracket"]
+            br = f"{lo:.2f}-{hi:.2f}" if hi is not None else f"no jump up to {lo:g}"
+            eig = f"{r['eigen']:.3f}" if r["eigen"] is not None else "-"
+            print(f"| {lc:g} | {rule} | {model.n_atoms} | {br} | {eig} | {r['lambda0']:.3e} | "
+                  f"{time.perf_counter() - t0:.0f} |", flush=True)
+
+
+if __name__ == "__main__":
+    main()
