@@ -130,6 +130,7 @@ def test_bifurcation_bracket_is_not_pushed_past_the_jump(quick_sweep):
     the stable end of the bracket is on the unbuckled branch with lambda_min -> 0+."""
     res, _ = quick_sweep
     ev = next(e for e in res["up"]["events"] if e["increment"] == res["buckling"]["increment"])
-    lam0 = res["up"]["rows"][0]["lambda_min_N_per_mm"]
+    k = res["buckling"]["increment"]
+    lam_before = res["up"]["rows"][k - 1]["lambda_min_N_per_mm"]  # the last unbuckled increment
     stable_end = ev.get("eigenvalues_stable_end_N_per_mm") or ev.get("eigenvalues_before_N_per_mm")
-    assert 0 < stable_end[0] < 0.1 * lam0
+    assert 0 < stable_end[0] < 0.5 * lam_before
