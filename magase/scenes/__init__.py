@@ -122,6 +122,12 @@ SCENES: dict[str, Scene] = {s.name: s for s in (
               _positive("contact_N_per_mm", cell.CONTACT_N_PER_MM, "N/mm", "contact stiffness between "
                         "elastomer boundary nodes"),
               Option("held", "str", "centre", "", "magnet held fixed: 'centre', 'none' or a body name"),
+              Option("stack", "int", 1, "", "sub-magnets through the 15 mm thickness, each at its own height "
+                     "in the coil's field (1: the paper's planar model; the magnets: 5)", lo=1),
+              Option("stack_base", "str", "mid", "", "where the model's plane cuts the stacks: 'mid' (their "
+                     "mid-height) or 'bottom' (their lower face, towards the coil)", choices=("mid", "bottom")),
+              Option("magnet_dipoles", "bool", False, "", "magnet-magnet interaction between the nine magnets "
+                     "(the paper leaves it out)"),
               Option("md_timestep", "float", 1e-3, "ms", "MD time step (the deck's 1 ms at 1e6 x density)",
                      lo=0.0, lo_open=True, solver="md"),
               Option("md_damping", "float", 1.0, "ms", "MD damping time (the deck's Langevin 1 s at 1e6 x "

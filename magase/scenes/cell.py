@@ -32,7 +32,9 @@ import numpy as np
 
 from .. import analysis, units
 from ..calculators import Contact, ExternalField, Springs
+from ..calculators import Dipoles
 from ..calculators.fields import DipoleSource
+from ..calculators.stacks import StackedDipoles, StackedField, stack_heights
 from ..errors import ParameterError
 from ..protocols import CurrentRamp
 from ..protocols.base import read_trajectory
@@ -52,6 +54,7 @@ MOMENT_PER_A = DECK["moment_per_A_emu"] * units.factor("emu")  # A m^2 per A
 CONTACT_N_PER_MM = DECK["kn_dyn_per_cm"] * units.factor("dyn/cm")
 BUCKLED_TWIST_DEG = 5.0  # |twist| (deg) above which a state counts as buckled
 MAXSTEP_MM = 3.0  # exact Newton: the collapse moves the outer magnets ~10 mm; 0.5 mm steps crawl there
+MAGNET_THICKNESS_MM = 15.0  # five 3 mm disks (SCENES.md S3)
 CELL_MM, HOLE_R_MM, N_CELLS = 10.0, 4.75, 3  # the published geometry (gmsh_cellular_structure.py)
 
 
@@ -102,11 +105,12 @@ def magnet_body(model, held):
     return b
 
 
-def check_source(model, position):
-    """ParameterError naming the first magnet that sits on the coil (where its field is singular)."""
+def check_source(model, position, heights=(0.0,)):
+    """ParameterError naming the first magnet (or sub-magnet at one of ``heights``, mm) that sits on
+    the coil, where its field is singular."""
     p = np.zeros((len(model.magnets), 3))
     p[:, :2] = model.positions[model.magnets]
-    d = np.linalg.norm(p - np.asarray(position, float), axis=1)
+    d = np.min([np.linalg.norm(p + (0.0, 0.0, z) - np.asarray(position, float), axis=1) for z in heights], axis=0)
     bad = np.flatnonzero(d < 1e-9)
     if bad.size:
         b = int(model.body[model.magnets[bad[0]]])
@@ -246,16 +250,27 @@ def eigen_critical(rows, k):
 
 
 # ------------------------------------------------------------------ the scene
+def magnet_terms(coil, stack=1, stack_base="mid", magnet_dipoles=False):
+    """The coil's field term and, if asked, the magnet-magnet term: planar point dipoles for
+    ``stack`` = 1 (the paper), else ``stack`` sub-magnets through the 15 mm thickness."""
+    if stack == 1:
+        terms = [ExternalField(coil)]
+        return terms + [Dipoles()] if magnet_dipoles else terms
+    h = stack_heights(MAGNET_THICKNESS_MM, int(stack), stack_base)
+    return [StackedField(coil, h)] + ([StackedDipoles(h)] if magnet_dipoles else [])
+
+
 def buckling(out, quick, solver, backend, source, lc_mm, hole_rims, current_max_A, current_step_A, bracket_A,
-             source_z_mm, moment_per_A, contact_N_per_mm, held, md_timestep, md_damping, md_steps):
+             source_z_mm, moment_per_A, contact_N_per_mm, held, stack, stack_base, magnet_dipoles,
+             md_timestep, md_damping, md_steps):
     md = md_settings(md_timestep, md_damping, md_steps) if solver == "md" else None
     model = cell_model(source, lc_mm, hole_rims)
     pos = (*structure_centre(model), float(source_z_mm))
-    check_source(model, pos)
+    check_source(model, pos, [0.0] if stack == 1 else stack_heights(MAGNET_THICKNESS_MM, int(stack), stack_base))
     hold = None if held == "none" else magnet_body(model, held)
     rims = rim_nodes(model)
     coil = DipoleSource(pos, (0.0, 0.0, float(moment_per_A)), 0.0)
-    terms = [Springs(), ExternalField(coil), Contact(float(contact_N_per_mm), groups={"ela": contact_group(model)})]
+    terms = [Springs(), *magnet_terms(coil, stack, stack_base, magnet_dipoles), Contact(float(contact_N_per_mm), groups={"ela": contact_group(model)})]
     atoms = model.to_atoms()
     atoms.calc = make_calc(model, terms, backend)
     if hold is not None:
@@ -287,6 +302,9 @@ def buckling(out, quick, solver, backend, source, lc_mm, hole_rims, current_max_
                       "terms": describe_terms(calculator_terms(atoms.calc)),
                       "held": None if hold is None else model.body_names[hold]},
             "coil": {"position_mm": list(pos), "moment_per_A_Am2": float(moment_per_A)},
+            "magnets": {"sub_magnets": int(stack), "heights_mm": None if stack == 1 else
+                        stack_heights(MAGNET_THICKNESS_MM, int(stack), stack_base).tolist(),
+                        "magnet_magnet": bool(magnet_dipoles)},
             "buckling": j_up, "unbuckling": j_dn,
             "buckling_current_A": j_up.get("critical_A") if j_up["found"] else j_up["text"],
             "unbuckling_current_A": j_dn.get("critical_A") if j_dn["found"] else j_dn["text"],
