@@ -134,3 +134,24 @@ def test_bifurcation_bracket_is_not_pushed_past_the_jump(quick_sweep):
     lam_before = res["up"]["rows"][k - 1]["lambda_min_N_per_mm"]  # the last unbuckled increment
     stable_end = ev.get("eigenvalues_stable_end_N_per_mm") or ev.get("eigenvalues_before_N_per_mm")
     assert 0 < stable_end[0] < 0.5 * lam_before
+
+
+def test_lammps_backend_gives_the_same_sweep(tmp_path):
+    pytest.importorskip("lammps")
+    kw = dict(quick=True, lc_mm=1.0, current_max_A=1.0, current_step_A=0.5, bracket_A=0.25)
+    a = SCENES["cell-buckling"].run(tmp_path / "numba", **kw)
+    b = SCENES["cell-buckling"].run(tmp_path / "lammps", backend="lammps", **kw)
+    for way in ("up", "down"):
+        ea = [r["energy_mJ"] for r in a[way]["rows"]]
+        eb = [r["energy_mJ"] for r in b[way]["rows"]]
+        assert np.allclose(ea, eb, rtol=1e-7, atol=1e-9)
+        sa = [r["spread_mm"] for r in a[way]["rows"]]
+        sb = [r["spread_mm"] for r in b[way]["rows"]]
+        assert np.allclose(sa, sb, atol=1e-7)
+
+
+def test_md_solver_runs_the_sweep_dynamically(tmp_path):
+    res = SCENES["cell-buckling"].run(tmp_path, quick=True, solver="md", lc_mm=1.0, current_max_A=1.0,
+                                      current_step_A=0.5, bracket_A=0.25, md_steps=200)
+    assert res["solver"] == "md" and res["up"]["rows"][-1]["current_A"] == 1.0
+    assert res["up"]["events"] == []  # dynamics: no bisection, the classifier alone
