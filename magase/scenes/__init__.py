@@ -132,7 +132,9 @@ SCENES: dict[str, Scene] = {s.name: s for s in (
                      lo=0.0, lo_open=True, solver="md"),
               Option("md_damping", "float", 1.0, "ms", "MD damping time (the deck's Langevin 1 s at 1e6 x "
                      "density)", lo=0.0, lo_open=True, solver="md"),
-              Option("md_steps", "int", 20000, "", "MD steps per increment", lo=1, solver="md")),
+              Option("md_steps", "int", 20000, "", "MD steps per increment (the deck: 1e6 steps per 0.01 A; "
+                     "the soft mode's relaxation time near buckling is far longer than 20 ms)", lo=1,
+                     solver="md")),
           checks=((lambda v: v["current_step_A"] < v["current_max_A"],
                    "current_step_A must be below current_max_A"),
                   (lambda v: v["bracket_A"] < v["current_step_A"], "bracket_A must be below current_step_A"))),
