@@ -155,3 +155,11 @@ def test_md_solver_runs_the_sweep_dynamically(tmp_path):
                                       current_step_A=0.5, bracket_A=0.25, md_steps=200)
     assert res["solver"] == "md" and res["up"]["rows"][-1]["current_A"] == 1.0
     assert res["up"]["events"] == []  # dynamics: no bisection, the classifier alone
+
+
+def test_eigenvalue_extrapolation_of_a_linear_and_a_square_root_fall():
+    rows = [{"current_A": i, "lambda_min_N_per_mm": 3.0 - i} for i in (0.0, 1.0, 2.0)]
+    assert cell.eigen_critical(rows, 3)["bifurcation_A"] == pytest.approx(3.0)
+    rows = [{"current_A": i, "lambda_min_N_per_mm": np.sqrt(3.0 - i)} for i in (0.0, 1.0, 2.0)]
+    assert cell.eigen_critical(rows, 3)["limit_point_A"] == pytest.approx(3.0)
+    assert cell.eigen_critical(rows[:1], 1) is None

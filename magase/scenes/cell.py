@@ -289,7 +289,8 @@ def buckling(out, quick, solver, backend, source, lc_mm, hole_rims, current_max_
     res_up = json.loads((out / f"up-{tag}" / "results.json").read_text())
     res_dn = json.loads((out / f"down-{tag}" / "results.json").read_text())
     j_up, j_dn = _jump(res_up, r_up.rows, "up"), _jump(res_dn, r_dn.rows, "down")
-    eig = eigen_critical(r_up.rows, j_up["increment"]) if j_up["found"] else None
+    # with no jump in the sweep, the extrapolation says how far above its top the instability lies
+    eig = eigen_critical(r_up.rows, j_up["increment"] if j_up["found"] else len(r_up.rows))
     hyst = _hysteresis(out / "hysteresis.png", r_up.rows, r_dn.rows, j_up, j_dn)
     snaps = _snapshots(out, model, out / f"up-{tag}", out / f"down-{tag}", r_up.rows, r_dn.rows, j_up, j_dn)
     note(f"buckles: {j_up['text']}; unbuckles: {j_dn['text']}")
