@@ -11,6 +11,8 @@ lambda_min at 0 A (N/mm), and the wall time. The jumped state is relaxed with a
 step budget only (``--jump-steps``): it only has to show the jump.
 
     python benchmarks/bench_cell_convergence.py --lc 0.5,0.25,0.177,0.125 --step 0.1
+    python benchmarks/bench_cell_convergence.py --source published --lc 0.25 --rules file --top 10 \
+        --step 0.2 --stack 5 --stack-base bottom --dipoles      # S3 item (a)+(b) on the authors' file
 """
 from __future__ import annotations
 
@@ -20,16 +22,16 @@ import time
 import numpy as np
 
 from magase import analysis
-from magase.calculators import Contact, ExternalField, MagnetoMechanical, Springs
+from magase.calculators import Contact, MagnetoMechanical, Springs
 from magase.calculators.fields import DipoleSource
 from magase.scenes import cell
 from magase.solvers import relax
 
 
-def up_until_jump(model, step, top=6.0, jump_steps=40):
+def up_until_jump(model, step, top=6.0, jump_steps=40, stack=1, stack_base="mid", magnet_dipoles=False):
     a = model.to_atoms()
     coil = DipoleSource((*cell.structure_centre(model), cell.SOURCE_Z_MM), (0, 0, cell.MOMENT_PER_A), 0.0)
-    a.calc = MagnetoMechanical(model, terms=[Springs(), ExternalField(coil),
+    a.calc = MagnetoMechanical(model, terms=[Springs(), *cell.magnet_terms(coil, stack, stack_base, magnet_dipoles),
                                              Contact(cell.CONTACT_N_PER_MM, groups={"e": cell.contact_group(model)})])
     analysis.rigid_fix(a).set_dof(cell.centre_magnet(model), "fixed")
     lams = []
@@ -52,14 +54,19 @@ def main():
     ap.add_argument("--rules", default="halved,published")
     ap.add_argument("--step", type=float, default=0.1)
     ap.add_argument("--jump-steps", type=int, default=40)
+    ap.add_argument("--top", type=float, default=6.0, help="highest current tried (A)")
+    ap.add_argument("--source", default="builder", choices=("builder", "published"))
+    ap.add_argument("--stack", type=int, default=1, help="sub-magnets through the thickness (1: planar)")
+    ap.add_argument("--stack-base", default="mid", choices=("mid", "bottom"))
+    ap.add_argument("--dipoles", action="store_true", help="magnet-magnet interaction")
     args = ap.parse_args()
     print("| lc (mm) | rim rule | atoms | jump bracket (A) | eigenvalue I_c (A) | lambda_min at 0 A (N/mm) | wall (s) |")
     print("|---|---|---|---|---|---|---|")
     for lc in map(float, args.lc.split(",")):
         for rule in args.rules.split(","):
             t0 = time.perf_counter()
-            model = cell.cell_model("builder", lc, rule)
-            r = up_until_jump(model, args.step, jump_steps=args.jump_steps)
+            model = cell.cell_model(args.source, lc, rule)
+            r = up_until_jump(model, args.step, args.top, args.jump_steps, args.stack, args.stack_base, args.dipoles)
             lo, hi = r["bracket"]
             br = f"{lo:.2f}-{hi:.2f}" if hi is not None else f"no jump up to {lo:g}"
             eig = f"{r['eigen']:.3f}" if r["eigen"] is not None else "-"
