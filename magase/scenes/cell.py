@@ -17,6 +17,11 @@ buckling current is that bracket on the way up, the unbuckling current the
 one on the way down; a sweep that never jumps is recorded as "no buckling up
 to X A", never as a number.
 
+Beyond the paper: ``stack`` sub-magnets through the 15 mm thickness, each in
+the coil's field at its own height (``stack_base``: the plane at the stacks'
+mid-height or at their lower face), and ``magnet_dipoles`` (the magnets'
+mutual repulsion), :mod:`magase.calculators.stacks`.
+
 Order parameter: the twist, the mean change (deg) of the outer magnets' polar
 angle about the centre magnet (:func:`twist_deg`): 0 at rest and on the
 symmetric branch, of one sign or the other for the two mirror-image collapsed
