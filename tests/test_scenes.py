@@ -19,7 +19,8 @@ from magase.solvers import Coordinates, HessianAssembler
 
 
 def test_registry():
-    assert set(SCENES) == {"beam-stability", "beam-unfold", "beam-critical-modulus", "lattice-actuation"}
+    assert set(SCENES) == {"beam-stability", "beam-unfold", "beam-critical-modulus", "lattice-actuation",
+                           "cell-buckling"}
     for s in SCENES.values():
         assert s.name and s.description and callable(s.run)
     with pytest.raises(ValueError, match="unknown option"):
