@@ -23,13 +23,14 @@ beam-unfold              S1 Fig. 3: energy by term against the gap, 100 MPa
 beam-critical-modulus    S1 critical modulus by bisection (constrained folding test)
 lattice-actuation        S2 four lattices at 80 mT; compact 3 x 3 rotation vs field
 lattice-compression      S2 Fig. 5: actuate, lock, compress: modulus, buckling strain
+cell-buckling            S3 cellular solid under a coil: current up and down, buckling / unbuckling
 =======================  ==========================================================
 """
 from __future__ import annotations
 
 import numpy as np
 
-from . import beam, chain, chain_cutoff, compression, lattice, magnets
+from . import beam, cell, chain, chain_cutoff, compression, lattice, magnets
 from .common import Scene
 from .options import Option
 
@@ -171,6 +172,40 @@ SCENES: dict[str, Scene] = {s.name: s for s in (
               *_md()),
           checks=((lambda v: v["Q"] in chain.QS, "option Q: expected one of 1, 0.5, 0, -0.5, -1"),
                   (lambda v: v["taper_mm"] < min(v["cutoffs_mm"]), "option taper_mm: must be below every cutoff"))),
+    Scene("cell-buckling", "S3 cellular solid under a coil: current raised in steps until it buckles, then "
+          "lowered until it unbuckles; jumps bracketed, hysteresis of the holes' ellipticity, snapshots",
+          cell.buckling, (
+              Option("source", "str", "builder", "", "model: 'builder' (gmsh) or 'published' (the authors' "
+                     "data file)", choices=("builder", "published")),
+              _positive("lc_mm", 0.25, "mm", "builder mesh size", quick=0.5),
+              Option("hole_rims", "str", "halved", "", "builder: 'halved' (every boundary bond at half "
+                     "stiffness) or 'published' (inner holes' rims at full stiffness, as the authors' file)",
+                     choices=("halved", "published")),
+              _positive("current_max_A", 3.0, "A", "top current of the sweep"),
+              _positive("current_step_A", 0.1, "A", "current increment"),
+              _positive("bracket_A", 0.01, "A", "width to which each jump is bisected"),
+              Option("source_z_mm", "float", cell.SOURCE_Z_MM, "mm", "coil (point dipole) height; below "
+                     "the plane is < 0"),
+              _positive("moment_per_A", cell.MOMENT_PER_A, "A m^2/A", "coil moment per ampere (along +z)"),
+              _positive("contact_N_per_mm", cell.CONTACT_N_PER_MM, "N/mm", "contact stiffness between "
+                        "elastomer boundary nodes"),
+              Option("held", "str", "centre", "", "magnet held fixed: 'centre', 'none' or a body name"),
+              Option("stack", "int", 1, "", "sub-magnets through the 15 mm thickness, each at its own height "
+                     "in the coil's field (1: the paper's planar model; the magnets: 5)", lo=1),
+              Option("stack_base", "str", "mid", "", "where the model's plane cuts the stacks: 'mid' (their "
+                     "mid-height) or 'bottom' (their lower face, towards the coil)", choices=("mid", "bottom")),
+              Option("magnet_dipoles", "bool", False, "", "magnet-magnet interaction between the nine magnets "
+                     "(the paper leaves it out)"),
+              Option("md_timestep", "float", 1e-3, "ms", "MD time step (the deck's 1 ms at 1e6 x density)",
+                     lo=0.0, lo_open=True, solver="md"),
+              Option("md_damping", "float", 1.0, "ms", "MD damping time (the deck's Langevin 1 s at 1e6 x "
+                     "density)", lo=0.0, lo_open=True, solver="md"),
+              Option("md_steps", "int", 20000, "", "MD steps per increment (the deck: 1e6 steps per 0.01 A; "
+                     "the soft mode's relaxation time near buckling is far longer than 20 ms)", lo=1,
+                     solver="md")),
+          checks=((lambda v: v["current_step_A"] < v["current_max_A"],
+                   "current_step_A must be below current_max_A"),
+                  (lambda v: v["bracket_A"] < v["current_step_A"], "bracket_A must be below current_step_A"))),
 )}
 
 __all__ = ["SCENES", "Scene", "Option"]
