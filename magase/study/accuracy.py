@@ -176,9 +176,12 @@ def chart(path, res):
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    rows = res["variants"]
+    import textwrap
+    # the reference variant itself (error 0 by definition, its own error unknown) is named, not plotted
+    rows = [r for r in res["variants"] if not (r["error"] == 0 and "Richardson" not in res["reference_how"])]
+    ref_rows = [r for r in res["variants"] if r not in rows]
     floor = 1e-6
-    fig, ax = plt.subplots(figsize=(7, 5))
+    fig, ax = plt.subplots(figsize=(7, 5.4))
     knobs = list(dict.fromkeys(r["knob"] for r in rows))
     for kname, mk in zip(knobs, "osD^v<>p"):
         rr = [r for r in rows if r["knob"] == kname]
@@ -187,6 +190,8 @@ def chart(path, res):
             ax.annotate(str(r["value"]), (r["wall_s"], max(r["error"], floor)), fontsize=7,
                         xytext=(3, 3), textcoords="offset points")
     front = sorted((r for r in rows if r["pareto"]), key=lambda r: r["wall_s"])
+    if not rows:
+        rows = res["variants"]
     ax.plot([r["wall_s"] for r in front], [max(r["error"], floor) for r in front], "k--", lw=0.8,
             label="Pareto front")
     d = next(r for r in rows if r["default"])
@@ -196,8 +201,10 @@ def chart(path, res):
     ax.set_yscale("log")
     ax.set_xlabel("wall time (s)")
     ax.set_ylabel(f"relative error of {res['key']}")
-    ax.set_title(f"{res['scene']}: reference {res['reference']:.5g} {res['unit']}\n{res['reference_how']}",
-                 fontsize=8)
+    note = "" if not ref_rows else f" (the variant {ref_rows[0]['knob']} = {ref_rows[0]['value']}, " \
+                                    f"{ref_rows[0]['wall_s']:.3g} s, not plotted)"
+    ax.set_title("\n".join(textwrap.wrap(f"{res['scene']}: reference {res['reference']:.5g} {res['unit']}{note}: "
+                                          f"{res['reference_how']}", 95)), fontsize=7)
     ax.legend(fontsize=7)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
