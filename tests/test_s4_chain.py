@@ -167,7 +167,8 @@ def test_quick_pull_transforms(tmp_path):
     """One cell, coarse mesh: closed at rest (the magnets close the pores), open when stretched,
     stress rising at the end; every increment a checked minimum."""
     from magase.scenes.chain import run_one
-    res = run_one(tmp_path, 1.0, "published", 1, 0.6, 0.0, 2.5, 0.15, None, None, 0.2, "exact", "numba", None,
+    # 0.5 mm steps: one 1.3 mm step turned two hinge triangles inside out (status "inverted")
+    res = run_one(tmp_path, 1.0, "published", 1, 0.6, 0.0, 0.5, 0.15, None, None, 0.2, "exact", "numba", None,
                   fmax=1e-5, plots=False)
     assert res["settle"]["strain_deck"] < -0.03  # the magnets' attraction shortens the free chain
     assert res["settle"]["phases"] == "c"
