@@ -200,3 +200,14 @@ def test_interpenetration_is_located():
     ch.atoms.set_positions(p, apply_constraint=False)
     ov, pair, cell = deepest_overlap(ch)
     assert set(pair) == {i, j} and cell == 2 and ov > m.radius[i]
+
+
+def test_chain_takes_a_finite_magnet_model():
+    from magase.magnets.term import FiniteMagnets
+    from magase.scenes.chain_setup import chain_terms
+    from magase.structures import phase_chain
+    model = phase_chain(cells=1, lc=1.0)
+    terms = chain_terms(model, 100.0, magnets="tabulated")
+    assert isinstance(terms[1], FiniteMagnets) and terms[1].name == "dipoles"
+    with pytest.raises(ParameterError, match="taper"):
+        chain_terms(model, 100.0, cutoff=24.0, taper=2.0, magnets="tabulated")

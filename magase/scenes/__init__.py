@@ -150,7 +150,7 @@ SCENES: dict[str, Scene] = {s.name: s for s in (
                         quick=0.1),
               *_md(),
               Option("md_density_scale", "float", 1e4, "", "density factor for MD (the decks' rho_factor 1e4)",
-                     lo=0.0, lo_open=True, solver="md")),
+                     lo=0.0, lo_open=True, solver="md"), magnets.model_option()),
           checks=((lambda v: all(q in chain.QS for q in v["Q"]),
                    "option Q: expected values among 1, 0.5, 0, -0.5, -1 (the published arrangements)"),
                   (lambda v: v["taper_mm"] == 0 or 0 < v["taper_mm"] < v["cutoff_mm"],

@@ -48,11 +48,11 @@ def _qname(Q):
     return {1.0: "Q1", 0.5: "Q0.5", 0.0: "Q0", -0.5: "Q-0.5", -1.0: "Q-1"}[float(Q)]
 
 
-def build(Q, arrangement, cells, lc, cutoff, taper, backend, prestretched=True, mass_scale=1.0):
+def build(Q, arrangement, cells, lc, cutoff, taper, backend, prestretched=True, mass_scale=1.0, magnets="point"):
     model = chain_model(Q, arrangement, cells, lc, prestretched)
     if mass_scale != 1.0:  # the decks' scaled density (rho_factor 1e4) for damped MD
         model.masses = model.masses * float(mass_scale)
-    terms = chain_terms(model, contact_stiffness(Q), cutoff, taper)
+    terms = chain_terms(model, contact_stiffness(Q), cutoff, taper, magnets)
     return chain_atoms(model, terms, backend)
 
 
@@ -87,15 +87,15 @@ def observer(chain, area, L0):
 
 
 def run_one(out, Q, arrangement, cells, lc, coarse_lc, step_mm, strain_max, cutoff, taper, bracket_tol_mm,
-            solver, backend, md, fmax, plots=True, mass_scale=1.0):
+            solver, backend, md, fmax, plots=True, mass_scale=1.0, magnets="point"):
     """Settle and pull one chain; returns its results dict (also written to out/results.json)."""
     out.mkdir(parents=True, exist_ok=True)
-    chain = build(Q, arrangement, cells, lc, cutoff, taper, backend, mass_scale=mass_scale)
+    chain = build(Q, arrangement, cells, lc, cutoff, taper, backend, mass_scale=mass_scale, magnets=magnets)
     note(f"{_qname(Q)}: {len(chain.atoms)} atoms, {len(chain.model.bonds)} bonds, "
          f"{arrangement} arrangement, Q = {chain.model.info['Q']:.3g}")
     coarse = None
     if coarse_lc and coarse_lc > lc:
-        coarse = lambda: build(Q, arrangement, cells, coarse_lc, cutoff, taper, "numba")  # noqa: E731
+        coarse = lambda: build(Q, arrangement, cells, coarse_lc, cutoff, taper, "numba", magnets=magnets)  # noqa: E731
     start = frame(chain.atoms)
     rel, stages = settle(chain, coarse, fmax=fmax)
     if not rel.converged:
@@ -193,7 +193,8 @@ def run_one(out, Q, arrangement, cells, lc, coarse_lc, step_mm, strain_max, cuto
 
 
 def tensile(out, quick, solver, backend, Q, arrangement, cells, lc_mm, coarse_lc_mm, step_mm, strain_max,
-            cutoff_mm, taper_mm, bracket_tol_mm, md_timestep, md_damping, md_steps, md_density_scale=1e4):
+            cutoff_mm, taper_mm, bracket_tol_mm, md_timestep, md_damping, md_steps, md_density_scale=1e4,
+            magnets="point"):
     md = md_settings(md_timestep, md_damping, md_steps) if solver == "md" else None
     cutoff = None if cutoff_mm == 0 else cutoff_mm
     taper = None if taper_mm == 0 else taper_mm
@@ -201,11 +202,12 @@ def tensile(out, quick, solver, backend, Q, arrangement, cells, lc_mm, coarse_lc
     for q in Q:
         res = run_one(out / _qname(q), q, arrangement, cells, lc_mm, coarse_lc_mm, step_mm, strain_max,
                          cutoff, taper, bracket_tol_mm, solver, backend, md, fmax=1e-5,
-                         mass_scale=md_density_scale if solver == "md" else 1.0)
+                         mass_scale=md_density_scale if solver == "md" else 1.0, magnets=magnets)
         runs[_qname(q)] = res
         note(f"{_qname(q)}: transitions {res['transitions_summary']}; {len(res['snaps'])} snaps; "
              f"{res['loading']['wall_time_s']:.0f} s")
     phases.plot_all(out, runs)
     return {"paper": PAPER, "arrangement": arrangement, "dipole_cutoff_mm": cutoff, "taper_mm": taper,
+            "magnets": magnets,
             "runs": {k: {kk: vv for kk, vv in v.items() if kk != "rows"} for k, v in runs.items()},
             "plots": ["stress_strain.png", "phase_map.png"]}

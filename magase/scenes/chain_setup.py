@@ -75,8 +75,16 @@ def chain_model(Q, arrangement="published", cells=10, lc=0.2, prestretched=True)
     return prestretch(model) if prestretched else model
 
 
-def chain_terms(model, contact_N_per_mm, cutoff=None, taper=None):
-    dip = Dipoles(cutoff) if taper is None else Dipoles(cutoff, taper=taper)
+def chain_terms(model, contact_N_per_mm, cutoff=None, taper=None, magnets="point"):
+    """Springs, the magnets' term and contact. magnets: "point" (Dipoles, optional taper) or a finite
+    model of :mod:`magase.magnets` (the 3.10 x 3.18 mm cylinders; no taper)."""
+    if magnets != "point":
+        if taper is not None:
+            raise ParameterError(f"magnets={magnets!r}: the smooth cutoff (taper_mm) is for point dipoles only")
+        from ..magnets.presets import disk_magnets_term
+        dip = disk_magnets_term(model, magnets, cutoff=cutoff)
+    else:
+        dip = Dipoles(cutoff) if taper is None else Dipoles(cutoff, taper=taper)
     return [Springs(), dip, Contact(float(contact_N_per_mm))]
 
 
