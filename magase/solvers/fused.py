@@ -35,7 +35,7 @@ from ..calculators.neighbors import cell_list_pairs, moved_too_far
 from ..calculators.springs import Springs, spring_energy_forces
 from ..constraints import FixPlanar, FixRigid
 from ..errors import ParameterError
-from ..rigid import _increments, _place, _poses, _project, _torque_forces, turn_moments
+from ..rigid import _increments, _place, _poses, _project, _torque_forces
 
 
 @numba.njit(cache=True)
@@ -50,28 +50,22 @@ def _fused_steps(nsteps, dt, damp, pos, mom, masses, f,
     n = pos.shape[0]
     K = starts.shape[0] - 1
     new = np.empty((n, 3))
-    ang = np.empty(n)
     tau = np.zeros(n)
     e = 0.0
-    keep = mom.copy()
     tab_atoms, tab_reach, tab_stiff = _contact_table(pairs, c_idx, c_rad, c_setid, c_kmat)
     for step in range(nsteps):
-        # half kick (with the friction half step) and drift
+        # half kick (with the friction half step) and drift; the half-kicked momenta are not kept:
+        # the step's momenta are those of the constrained move (below), as in ViscousVerlet
         far = False
         for i in range(n):
             for a in range(2):
-                keep[i, a] = mom[i, a]
-                mom[i, a] = mom[i, a] * damp + 0.5 * dt * f[i, a]
-                new[i, a] = pos[i, a] + dt * mom[i, a] / masses[i]
+                ph = mom[i, a] * damp + 0.5 * dt * f[i, a]
+                new[i, a] = pos[i, a] + dt * ph / masses[i]
                 d = new[i, a] - pos[i, a]
                 if not (abs(d) <= max_move):  # NaN too
                     far = True
-            mom[i, 2] = mom[i, 2] * damp
             new[i, 2] = pos[i, 2]  # FixPlanar
-        if far:
-            for i in range(n):
-                mom[i, 0] = keep[i, 0]
-                mom[i, 1] = keep[i, 1]
+        if far:  # nothing has been written yet: the state is the step before's
             return e, step, pairs
         # FixRigid.adjust_positions: the rigid increment of each body, applied exactly
         if K > 0:
@@ -96,15 +90,19 @@ def _fused_steps(nsteps, dt, damp, pos, mom, masses, f,
             _place(new, order, starts, ref, c0, th0)
             for a in range(order.shape[0]):
                 new[order[a], 2] = pos[order[a], 2]
-            if moved:  # the moments follow their bodies (RigidBodies.sync_moments)
+            if moved:  # the moments follow their bodies (RigidBodies.sync_moments: turn_moments' law)
                 _, th = _poses(new, order, starts, ref, w)
-                out = mu.copy()
-                turn_moments(mu, order, body_of, th, synced, out, ang)
                 for a in range(order.shape[0]):
                     i = order[a]
-                    mu[i, 0] = out[i, 0]
-                    mu[i, 1] = out[i, 1]
-                    synced[i] = ang[i]
+                    t = th[body_of[a]]
+                    mx, my, mz = mu[i, 0], mu[i, 1], mu[i, 2]
+                    if mx != 0.0 or my != 0.0 or mz != 0.0:
+                        dd = t - synced[i]
+                        cs = np.cos(dd)
+                        sn = np.sin(dd)
+                        mu[i, 0] = cs * mx - sn * my
+                        mu[i, 1] = sn * mx + cs * my
+                    synced[i] = t
         # momenta from the constrained move; positions updated
         for i in range(n):
             for a in range(3):
