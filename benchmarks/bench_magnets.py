@@ -20,7 +20,7 @@ import numpy as np
 from magase.calculators import Dipoles
 from magase.calculators.base import State
 from magase.magnets import Cylinder
-from magase.magnets.pair import cost_per_pair
+from magase.magnets.pair import cost_per_pair, per_pair_time
 
 MODELS = (("point", {}), ("tabulated", {"table": {"nodes": 40, "components": (0, 1)}}),
           ("distributed", {"mesh_size": 2.0, "layers": 5}), ("distributed", {"mesh_size": 5.0, "layers": 1}),
@@ -35,13 +35,7 @@ def dipoles_per_pair(n=40, budget=0.5):
     t = Dipoles()
     st = State(positions=pos, dipoles=mu, velocities=None, forces=np.zeros((n, 2)), torques=np.zeros(n),
                magnets=np.arange(n))
-    t.compute(st)
-    ts, end = [], time.perf_counter() + budget
-    while time.perf_counter() < end or len(ts) < 3:
-        t0 = time.perf_counter()
-        t.compute(st)
-        ts.append(time.perf_counter() - t0)
-    return float(np.median(ts)) / (n * (n - 1) / 2)
+    return per_pair_time(t, st, n, budget)
 
 
 def main():

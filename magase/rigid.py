@@ -171,7 +171,7 @@ def turn_moments(mu, order, body_of, th, synced, out, ang):
     """Every body atom's moment turned by (its body's angle - synced) into ``out``; ang = that angle.
 
     ``out`` must hold a copy of ``mu`` already (np.copyto is a memcpy; a 2D slice
-    assignment here measured 7x slower). Returns the indices of the atoms whose
+    assignment here measured 7x slower), or be ``mu`` itself (each row is read before it is written). Returns the indices of the atoms whose
     moment is nonzero (the magnets).
     """
     rows = np.empty(order.shape[0], np.int64)

@@ -325,7 +325,7 @@ def test_bad_inputs_raise_named_errors():
 # ---------------------------------------------------------------- with the core model
 def _two_frames(side=5.0, hole=1.6, gap=1.2, magnet_d=1.2, lc=0.7):
     """Two soft square frames (a hole each, a disk magnet each) side by side along x."""
-    gmsh = pytest.importorskip("gmsh")
+    gmsh = pytest.importorskip("gmsh", reason="gmsh (a core dependency) is not importable")
     from magase import Mesh
 
     gmsh.initialize(interruptible=False)

@@ -89,7 +89,7 @@ def test_bad_modulus_range_is_refused(tmp_path):
 
 
 def test_lammps_backend_gives_the_same_curve(tmp_path):
-    pytest.importorskip("lammps")
+    pytest.importorskip("lammps", reason="the LAMMPS backend needs the lammps extra: pip install -e \".[lammps]\"")
     kw = dict(quick=True, fields=(0,), travel_mm=0.3, increments=1, mesh_mm=1.5, cross_check_buckling=False)
     ref = SCENES["lattice-compression"].run(tmp_path / "n", **kw)["curves"][0]
     lmp = SCENES["lattice-compression"].run(tmp_path / "l", backend="lammps", **kw)["curves"][0]

@@ -137,7 +137,7 @@ def test_bifurcation_bracket_is_not_pushed_past_the_jump(quick_sweep):
 
 
 def test_lammps_backend_gives_the_same_sweep(tmp_path):
-    pytest.importorskip("lammps")
+    pytest.importorskip("lammps", reason="the LAMMPS backend needs the lammps extra: pip install -e \".[lammps]\"")
     kw = dict(quick=True, lc_mm=1.0, current_max_A=1.0, current_step_A=0.5, bracket_A=0.25)
     a = SCENES["cell-buckling"].run(tmp_path / "numba", **kw)
     b = SCENES["cell-buckling"].run(tmp_path / "lammps", backend="lammps", **kw)

@@ -95,7 +95,7 @@ def test_lattice_actuation_quick(tmp_path):
 
 
 def test_lammps_backend_critical_modulus(tmp_path):
-    pytest.importorskip("lammps")
+    pytest.importorskip("lammps", reason="the LAMMPS backend needs the lammps extra: pip install -e \".[lammps]\"")
     res = SCENES["beam-critical-modulus"].run(tmp_path, quick=True, backend="lammps", lo_MPa=250.0, hi_MPa=378.0)
     lo, hi = res["critical_modulus_MPa"]
     assert lo - 1.0 <= res["linear_estimate"]["critical_modulus_MPa"] <= hi + 1.0

@@ -43,6 +43,31 @@ def dipole_energy_forces(pos, mu, idx, rc2, forces, torques):
     return dipole_energy_forces_checked(pos, mu, idx, rc2, forces, torques, bad)
 
 
+@numba.njit(cache=True, inline="always")  # numba-level inlining: the pair loops stay as fast as one body
+def _pair(dx, dy, r2, mu, i, j):
+    """One point-dipole pair (eqs. 2-4), j -> i = (dx, dy) at distance^2 r2 > 0: (energy mJ, force on i
+    (fx, fy) N, z-torque on i, z-torque on j, N mm, unit vector (ux, uy))."""
+    r = np.sqrt(r2)
+    ux = dx / r
+    uy = dy / r
+    mix, miy, miz = mu[i, 0], mu[i, 1], mu[i, 2]
+    mjx, mjy, mjz = mu[j, 0], mu[j, 1], mu[j, 2]
+    mimj = mix * mjx + miy * mjy + miz * mjz
+    miu = mix * ux + miy * uy
+    mju = mjx * ux + mjy * uy
+    c3 = MU0_4PI / (r2 * r)
+    u = c3 * (mimj - 3.0 * miu * mju)
+    c4 = 3.0 * c3 / r
+    fx = c4 * (mimj * ux + miu * mjx + mju * mix - 5.0 * miu * mju * ux)
+    fy = c4 * (mimj * uy + miu * mjy + mju * miy - 5.0 * miu * mju * uy)
+    # field of j at i and of i at j (rhat flips sign, enters twice)
+    bjx = c3 * (3.0 * mju * ux - mjx)
+    bjy = c3 * (3.0 * mju * uy - mjy)
+    bix = c3 * (3.0 * miu * ux - mix)
+    biy = c3 * (3.0 * miu * uy - miy)
+    return u, fx, fy, mix * bjy - miy * bjx, mjx * biy - mjy * bix, ux, uy
+
+
 @numba.njit(cache=True)
 def dipole_energy_forces_checked(pos, mu, idx, rc2, forces, torques, bad):
     """As :func:`dipole_energy_forces`; the first pair of coincident magnets goes into ``bad`` (2,)."""
@@ -62,30 +87,14 @@ def dipole_energy_forces_checked(pos, mu, idx, rc2, forces, torques, bad):
                 continue
             if r2 > rc2:
                 continue
-            r = np.sqrt(r2)
-            ux = dx / r
-            uy = dy / r
-            mix, miy, miz = mu[i, 0], mu[i, 1], mu[i, 2]
-            mjx, mjy, mjz = mu[j, 0], mu[j, 1], mu[j, 2]
-            mimj = mix * mjx + miy * mjy + miz * mjz
-            miu = mix * ux + miy * uy
-            mju = mjx * ux + mjy * uy
-            c3 = MU0_4PI / (r2 * r)
-            e += c3 * (mimj - 3.0 * miu * mju)
-            c4 = 3.0 * c3 / r
-            fx = c4 * (mimj * ux + miu * mjx + mju * mix - 5.0 * miu * mju * ux)
-            fy = c4 * (mimj * uy + miu * mjy + mju * miy - 5.0 * miu * mju * uy)
+            u, fx, fy, ti, tj, _, _ = _pair(dx, dy, r2, mu, i, j)
+            e += u
             forces[i, 0] += fx
             forces[i, 1] += fy
             forces[j, 0] -= fx
             forces[j, 1] -= fy
-            # field of j at i and of i at j (rhat flips sign, enters twice)
-            bjx = c3 * (3.0 * mju * ux - mjx)
-            bjy = c3 * (3.0 * mju * uy - mjy)
-            bix = c3 * (3.0 * miu * ux - mix)
-            biy = c3 * (3.0 * miu * uy - miy)
-            torques[i] += mix * bjy - miy * bjx
-            torques[j] += mjx * biy - mjy * bix
+            torques[i] += ti
+            torques[j] += tj
     return e
 
 
@@ -111,35 +120,22 @@ def dipole_energy_forces_tapered(pos, mu, idx, r_on, rc, forces, torques, bad):
                 continue
             if r2 >= rc2:
                 continue
-            r = np.sqrt(r2)
             sw, dsw = 1.0, 0.0
+            r = np.sqrt(r2)
             if r > r_on:
                 x = (r - r_on) / w
                 sw = 1.0 - x * x * x * (10.0 - 15.0 * x + 6.0 * x * x)
                 dsw = -30.0 * x * x * (1.0 - x) * (1.0 - x) / w
-            ux = dx / r
-            uy = dy / r
-            mix, miy, miz = mu[i, 0], mu[i, 1], mu[i, 2]
-            mjx, mjy, mjz = mu[j, 0], mu[j, 1], mu[j, 2]
-            mimj = mix * mjx + miy * mjy + miz * mjz
-            miu = mix * ux + miy * uy
-            mju = mjx * ux + mjy * uy
-            c3 = MU0_4PI / (r2 * r)
-            u = c3 * (mimj - 3.0 * miu * mju)
+            u, fx, fy, ti, tj, ux, uy = _pair(dx, dy, r2, mu, i, j)
             e += sw * u
-            c4 = 3.0 * c3 / r
-            fx = sw * c4 * (mimj * ux + miu * mjx + mju * mix - 5.0 * miu * mju * ux) - u * dsw * ux
-            fy = sw * c4 * (mimj * uy + miu * mjy + mju * miy - 5.0 * miu * mju * uy) - u * dsw * uy
+            fx = sw * fx - u * dsw * ux
+            fy = sw * fy - u * dsw * uy
             forces[i, 0] += fx
             forces[i, 1] += fy
             forces[j, 0] -= fx
             forces[j, 1] -= fy
-            bjx = c3 * (3.0 * mju * ux - mjx)
-            bjy = c3 * (3.0 * mju * uy - mjy)
-            bix = c3 * (3.0 * miu * ux - mix)
-            biy = c3 * (3.0 * miu * uy - miy)
-            torques[i] += sw * (mix * bjy - miy * bjx)
-            torques[j] += sw * (mjx * biy - mjy * bix)
+            torques[i] += sw * ti
+            torques[j] += sw * tj
     return e
 
 

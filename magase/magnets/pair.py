@@ -43,7 +43,6 @@ def cost_per_pair(shape, model, n=None, spacing=1.5, budget=0.5, seed=0, **optio
     """Wall time (s) per pair of one evaluation of ``model``: n identical magnets (default COST_MAGNETS)
     on a square grid ``spacing`` diameters apart, random in-plane moments, all pairs; the median of
     repeats for about ``budget`` seconds (at least 3)."""
-    import time
     n = n or COST_MAGNETS[model]
     k = int(np.ceil(np.sqrt(n)))
     step = spacing * shape.reach * 2.0
@@ -56,6 +55,13 @@ def cost_per_pair(shape, model, n=None, spacing=1.5, budget=0.5, seed=0, **optio
     term.setup(np.arange(n), [shape] * n, mu)
     state = State(positions=pos, dipoles=mu, velocities=None, forces=np.zeros((n, 2)), torques=np.zeros(n),
                   magnets=np.arange(n))
+    return per_pair_time(term, state, n, budget)
+
+
+def per_pair_time(term, state, n, budget=0.5):
+    """Median wall time (s) of ``term.compute(state)`` over repeats for about ``budget`` s (at least 3,
+    after one warm-up call), divided by the n (n - 1) / 2 pairs of n magnets."""
+    import time
     term.compute(state)
     ts, t_end = [], time.perf_counter() + budget
     while time.perf_counter() < t_end or len(ts) < 3:

@@ -35,7 +35,7 @@ from ..calculators.neighbors import cell_list_pairs, moved_too_far
 from ..calculators.springs import Springs, spring_energy_forces
 from ..constraints import FixPlanar, FixRigid
 from ..errors import ParameterError
-from ..rigid import _increments, _place, _poses, _project, _torque_forces
+from ..rigid import _increments, _place, _poses, _project, _torque_forces, turn_moments
 
 
 @numba.njit(cache=True)
@@ -50,6 +50,7 @@ def _fused_steps(nsteps, dt, damp, pos, mom, masses, f,
     n = pos.shape[0]
     K = starts.shape[0] - 1
     new = np.empty((n, 3))
+    ang = np.zeros(n)
     tau = np.zeros(n)
     e = 0.0
     tab_atoms, tab_reach, tab_stiff = _contact_table(pairs, c_idx, c_rad, c_setid, c_kmat)
@@ -90,19 +91,11 @@ def _fused_steps(nsteps, dt, damp, pos, mom, masses, f,
             _place(new, order, starts, ref, c0, th0)
             for a in range(order.shape[0]):
                 new[order[a], 2] = pos[order[a], 2]
-            if moved:  # the moments follow their bodies (RigidBodies.sync_moments: turn_moments' law)
+            if moved:  # the moments follow their bodies (RigidBodies.sync_moments), turned in place
                 _, th = _poses(new, order, starts, ref, w)
+                turn_moments(mu, order, body_of, th, synced, mu, ang)
                 for a in range(order.shape[0]):
-                    i = order[a]
-                    t = th[body_of[a]]
-                    mx, my, mz = mu[i, 0], mu[i, 1], mu[i, 2]
-                    if mx != 0.0 or my != 0.0 or mz != 0.0:
-                        dd = t - synced[i]
-                        cs = np.cos(dd)
-                        sn = np.sin(dd)
-                        mu[i, 0] = cs * mx - sn * my
-                        mu[i, 1] = sn * mx + cs * my
-                    synced[i] = t
+                    synced[order[a]] = ang[order[a]]
         # momenta from the constrained move; positions updated
         for i in range(n):
             for a in range(3):
