@@ -313,3 +313,20 @@ def test_wall_and_indenter_in_the_calculator():
     assert atoms.get_potential_energy() == pytest.approx(5 * 2.0 * 0.5**2)
     f = atoms.get_forces()
     assert f[:, 1] == pytest.approx(np.full(5, -2 * 2.0 * 0.5))
+
+
+def test_md_timestep_limit_counts_the_indenter():
+    """The indenter's stiffness bound enters the MD time-step limit (its K used to shadow the method,
+    so any MD run with an indenter failed in ``stable_timestep``)."""
+    from magase.calculators import MagnetoMechanical
+    from magase.solvers.md import stable_timestep
+
+    model = chain()
+    atoms = model.to_atoms()
+    atoms.calc = MagnetoMechanical(model, terms=("springs",))
+    free = stable_timestep(atoms)
+    ind = CylindricalIndenter((2.0, -2.0), 2.1, 50.0)
+    atoms.calc = MagnetoMechanical(model, terms=("springs", ind))
+    with_indenter = stable_timestep(atoms)
+    assert np.isfinite(with_indenter) and 0 < with_indenter < free
+    assert ind.stiffness(SimpleNamespace(positions=atoms.positions[:, :2]))[0] == pytest.approx(2 * 50.0 * 2.1)

@@ -72,7 +72,7 @@ class CylindricalIndenter(PlacedTerm):
         if not (np.isfinite(R) and R > 0):
             raise ParameterError(f"{name}: radius: expected a finite radius > 0 mm, got {radius!r}")
         self.radius = R
-        self.stiffness = check_positive(stiffness, f"{name}: stiffness", "N/mm^2")
+        self.K = check_positive(stiffness, f"{name}: stiffness", "N/mm^2")  # not .stiffness: that is the method
         self.center0 = point2(center, f"{name}: center")
         self.velocity = point2(velocity, f"{name}: velocity")
         if path is not None and not callable(path):
@@ -93,34 +93,34 @@ class CylindricalIndenter(PlacedTerm):
     place_attr = "center"
 
     def parameters(self):
-        return {**super().parameters(), "radius": self.radius, "stiffness": self.stiffness,
+        return {**super().parameters(), "radius": self.radius, "stiffness": self.K,
                 "center0": self.center0, "velocity": self.velocity, "path": self.path}
 
     def compute(self, state):
         check_size(state.positions, self.n_atoms, self.name)
         e, reaction, count = cylinder_indent(state.positions, self.idx, self._place(),
-                                             self.radius, self.stiffness, state.forces)
+                                             self.radius, self.K, state.forces)
         self._record(reaction, count)
         return float(e)
 
     hessian_kind = "atoms"
 
     def describe(self):
-        return f"{self.name} (indenter R {self.radius:g} mm, K {self.stiffness:g} N/mm^2)"
+        return f"{self.name} (indenter R {self.radius:g} mm, K {self.K:g} N/mm^2)"
 
     def hessian(self, state, gauss_newton=False):
         d = state.positions[self.idx] - self._place()
         r = np.hypot(d[:, 0], d[:, 1])
         on = (r < self.radius) & (r > 0)
         pen = self.radius - r[on]  # U = K pen^3 / 3: dU/dr = -K pen^2, d2U/dr2 = 2 K pen
-        K = radial_blocks(d[on], r[on], -self.stiffness * pen**2, 2 * self.stiffness * pen)
+        K = radial_blocks(d[on], r[on], -self.K * pen**2, 2 * self.K * pen)
         return atom_triplets(self.idx[on], K)
 
     def stiffness(self, state):
         out = np.zeros(len(state.positions))
-        out[self.idx] = 2.0 * self.stiffness * self.radius  # d2U/dr2 at full penetration
+        out[self.idx] = 2.0 * self.K * self.radius  # d2U/dr2 at full penetration
         return out
 
     def __repr__(self):
         return (f"CylindricalIndenter(center={np.asarray(self.center).tolist()}, radius={self.radius}, "
-                f"stiffness={self.stiffness}, name={self.name!r})")
+                f"stiffness={self.K}, name={self.name!r})")

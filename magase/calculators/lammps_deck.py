@@ -88,7 +88,7 @@ class LammpsSpec:
                 id(self.contact),
                 tuple((id(w), tuple(np.asarray(w.normal, float).tolist()), float(w.strength), float(w.cutoff))
                       for w in self.walls),
-                tuple((id(i), float(i.radius), float(i.stiffness)) for i in self.indenters))
+                tuple((id(i), float(i.radius), float(i.K)) for i in self.indenters))
 
 
 def _field_parts(f, spec, z):
@@ -241,7 +241,7 @@ def wall_commands(spec, offsets):
     K_unit = units.factor("dyn") / units.factor("cm") ** 2  # N/mm^2 per dyn/cm^2
     for i, ind in enumerate(spec.indenters):
         cmds += [_group(f"gi{i}", ind.idx),
-                 f"fix i{i} gi{i} indent {ind.stiffness / K_unit:{f}} cylinder z v_i{i}x v_i{i}y "
+                 f"fix i{i} gi{i} indent {ind.K / K_unit:{f}} cylinder z v_i{i}x v_i{i}y "
                  f"{float(_cm(ind.radius)):{f}} side out units box",
                  f"fix_modify i{i} energy yes"]
         energy[ind.name] = [("fix", f"i{i}")]
