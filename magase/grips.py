@@ -91,11 +91,17 @@ class Grip:
         """Displacement at time t (ms) for a grip moving at ``velocity``."""
         self.displacement = self.velocity * float(t)
 
-    # ------------------------------------------------------------ helpers
-    def _target(self, atoms):
+    def take_reference(self, atoms):
+        """Take the reference from the atoms' current positions if none is set yet (as the
+        grip's first act would); protocols call it at their start, so that a checkpoint and
+        its resume describe the grip alike."""
         if self.reference is None:
             self.reference = atoms.positions[self.index, :2].copy()
-        return self.reference + self.displacement
+        return self.reference
+
+    # ------------------------------------------------------------ helpers
+    def _target(self, atoms):
+        return self.take_reference(atoms) + self.displacement
 
     def _along(self, vec, masses):
         """Components of vec (n, 2) kept free by the grip (the rest is held)."""

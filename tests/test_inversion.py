@@ -42,3 +42,30 @@ def test_signed_area_and_rest_orientation():
     pos = model.positions.copy()
     pos[:, 1] *= -1.0  # a mirror turns every triangle over
     assert inverted_triangles(model, pos).size == len(model.triangles)
+
+
+@pytest.mark.filterwarnings("error::magase.errors.StaleCheckpointWarning")  # the grip's resume must match
+def test_a_path_set_to_stop_at_inversion_stops_and_says_so(tmp_path):
+    """``stop_when``: the increments after an inverted state are not run (the path
+    beyond means nothing), results.json says after which increment; a resume stops there too."""
+    import json
+
+    from magase.protocols import DisplacementLoading
+
+    def loading():
+        model, atoms, right = strip(0.0)
+        p = DisplacementLoading(atoms, right, [0.5, 8.0, 8.5], direction=(0.0, 1.0), solver="exact",
+                                fmax=1e-6, branch="none")
+        p.stop_when = lambda row: "inverted" if row["status"] == "inverted" else None
+        return p
+
+    res = loading().run(tmp_path)
+    assert [r["status"] for r in res.rows] == ["minimum", "inverted"]
+    assert res.complete and len(res.failures) == 1
+    got = json.loads((tmp_path / "results.json").read_text())
+    assert got["stopped"] == {"after_increment": 1, "reason": "inverted", "not_run": 1}
+    again = loading().run(tmp_path)  # resumed from the checkpoint: nothing more is run
+    assert len(again.rows) == 2 and json.loads((tmp_path / "results.json").read_text())["stopped"]["not_run"] == 1
+    free = loading()
+    free.stop_when = None
+    assert len(free.run(None).rows) == 3  # without the rule the whole path runs

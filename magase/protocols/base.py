@@ -42,6 +42,7 @@ import numpy as np
 from .. import analysis
 from ..calculators.base import _canonical, parameters_digest
 from ..errors import StaleCheckpointWarning
+from ..grips import Grip
 from ..solvers import MDSettings, Relaxation, generalized_fmax, run_md
 from .branches import PathFollower
 
@@ -142,11 +143,16 @@ class Protocol:
         instabilities (:class:`~magase.protocols.branches.PathFollower`): bifurcations and
         snaps are bracketed and recorded in ``results.json["events"]`` (their modes in
         ``events.extxyz``); ``branch="none"`` only relaxes (saddles escaped as the solver will).
+    stop_when : optional callable row -> reason (str) or None: after a row with a reason the path
+        ends, the increments left are not run, and ``results.json["stopped"]`` says after which
+        increment and why (e.g. a state the model cannot represent: the path beyond it means
+        nothing). A resume stops there too.
     """
 
     name = "protocol"
     parameter = "value"
     plots: list = []
+    stop_when = None
 
     def __init__(self, atoms, values, *, solver="auto", fmax=1e-5, steps=2000, maxstep=None, md=None,
                  dynamic=False, observables=(), name=None, branch="lower", bracket_tol=None,
@@ -194,6 +200,9 @@ class Protocol:
         # increment i) and _restore (after apply(next - 1)) see the loads of the same increment.
         if getattr(self, "_fp_start", None) is None:
             self._fp_start = _state_digest(self.atoms)
+            for c in self.atoms.constraints:  # a grip's reference is the starting state (else it is taken at
+                if isinstance(c, Grip):         # its first act: after the checkpoint's digest, not before)
+                    c.take_reference(self.atoms)
         a = self.atoms
         calcs = [("atoms.calc", calculator_fingerprint(a.calc))]
         for k, v in sorted(vars(self).items()):  # e.g. Indentation's full and released calculators
@@ -324,7 +333,7 @@ class Protocol:
             "key_quantities": self.summary(rows) if rows else {},
             "events": self._events(), "fallbacks": [{"increment": r["increment"], "fallback": r["fallback"]}
                                                       for r in rows if r.get("fallback")],
-            "failures": failures, "converged": not failures,
+            "failures": failures, "converged": not failures, "stopped": getattr(self, "stopped", None),
             "files": {"trajectory": TRAJ, "observables": CSV}, "plots": self.plots})
 
     def _events(self):
@@ -384,7 +393,13 @@ class Protocol:
         self.on_step = on_step
         complete = True
         written = 0
+        self.stopped = None
         for i in range(start, len(self.values)):
+            why = self.stop_when(rows[-1]) if rows and self.stop_when is not None else None
+            if why:  # also after a resume
+                self.stopped = {"after_increment": rows[-1]["increment"], "reason": why,
+                                "not_run": len(self.values) - i}
+                break
             if stop_after is not None and i - start >= stop_after:
                 complete = False
                 break

@@ -19,6 +19,7 @@ quick: coarser meshes, for CI; the outcomes they resolve are in tests/test_scene
 scene                    what
 =======================  ==========================================================
 beam-stability           S1 folding tests at 1, 10, 100, 1000 MPa; 2 mm opened fold
+beam-fold-release        S1 the authors' fold-release procedure (100 MPa): gap left, outcome
 beam-unfold              S1 Fig. 3: energy by term against the gap, 100 MPa
 beam-critical-modulus    S1 critical modulus by bisection (constrained folding test)
 lattice-actuation        S2 four lattices at 80 mT; compact 3 x 3 rotation vs field
@@ -30,7 +31,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from . import beam, cell, chain, chain_cutoff, compression, lattice, magnets
+from . import beam, beam_fold, cell, chain, chain_cutoff, compression, lattice, magnets
 from .common import Scene
 from .options import Option
 
@@ -67,6 +68,16 @@ SCENES: dict[str, Scene] = {s.name: s for s in (
               Option("increments", "int", 32, "", "indenter increments (0 to 31.5 mm)", lo=1, quick=8),
               Option("open_threshold", "bool", True, "", "bisect the smallest opening gap that straightens "
                      "the 100 MPa fold", quick=False),
+              _lc_beam(0.8), *_md())),
+    Scene("beam-fold-release", "S1 the authors' fold-release procedure (100 MPa): indent under the deck's "
+          "wall, move the magnets together (translated, not turned), release: the gap it leaves, the outcome",
+          beam_fold.fold_release, (
+              _positive("E", 100.0, "MPa", "beam modulus"),
+              _positive("thickness", 10.0, "mm", "depth of beam and cases"),
+              Option("moves_mm", "floats", (5.55, 5.6), "mm", "how far each magnet group is moved towards the "
+                     "other (deck: 5.6; its comment: 5.55 for 100 MPa)", lo=0.0, lo_open=True),
+              _positive("move_step_mm", 0.5, "mm", "largest move between two relaxations"),
+              Option("increments", "int", 32, "", "indenter increments (-7 to 24.5 mm)", lo=1, quick=8),
               _lc_beam(0.8), *_md())),
     Scene("beam-unfold", "S1 Fig. 3: constrained unfolding at 100 MPa (bodies on x only), energy by term "
           "against the gap, the local energy maximum",
@@ -128,7 +139,12 @@ SCENES: dict[str, Scene] = {s.name: s for s in (
               Option("cross_check_buckling", "bool", True, "", "perturbed relaxations along the mode just "
                      "before and past the buckling load", quick=False),
               _positive("mesh_mm", 0.25, "mm", "mesh size of the compact lattice", quick=0.75),
-              *_md())),
+              *_md(),
+              Option("self_contact", "float", 0.0, "N/mm", "contact stiffness between the lattice's own "
+                     "boundary nodes (0: none, as the deck)", lo=0.0),
+              Option("after_inversion", "str", "stop", "", "'stop': a curve ends at the first increment whose "
+                     "triangles turned inside out (the lattice passing through itself); 'continue': run the "
+                     "travel, those rows recorded as failures", choices=("stop", "continue")))),
     *magnets.SCENES,
     Scene("chain-tensile", "S4 phase-transforming chain: pre-stretch, settle, pull to 40 % strain and back "
           "for each Q; phases per cell, snaps, stress-strain and phase map",

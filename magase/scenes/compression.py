@@ -56,15 +56,16 @@ import time
 import numpy as np
 
 from .. import analysis
-from ..calculators import ExternalField, HarmonicWall, SoftWall, Springs, UniformField
+from ..calculators import Contact, ExternalField, HarmonicWall, SoftWall, Springs, UniformField
 from ..errors import ParameterError
 from ..grips import Grip
 from ..protocols import DisplacementLoading, FieldRamp
 from ..protocols.locking import lock_shape
-from ..solvers import relax
+from ..solvers.inversion import inverted_triangles
 from ..structures import compact_square_lattice
 from .._progress import bars, note
 from .common import frame, md_settings
+from .compression_buckling import buckling_onset, cross_check, plot_mode
 from .solve import make_calc
 
 E_LOCKED_MPA = 2400.0  # MPa, the locked lattice (paper: Zou et al. 2023's SMP below Tg)
@@ -74,8 +75,6 @@ GLUE_TOUCH_MM = 0.02  # mm: nodes this close to a wall at the start are glued to
 FLAT_K = 2000.0  # N/mm, U = k s^2: 2k = a soft particle's contact stiffness at first touch
 ACTUATION_STEP_MT = 20.0
 CURVED_FIELDS = (0.0, 20.0, 40.0, 60.0, 80.0, 100.0)  # mT: the authors' compression-curved/*.lam
-DIP = 0.5  # lambda_min below this fraction of the largest before and after it is a buckling onset
-GOLDEN_STEPS = 6
 FINE, FINE_STRAIN = 6, 0.012  # six steps of 0.2 % strain first
 
 
@@ -160,6 +159,7 @@ class Compression(DisplacementLoading):
     def observe(self):
         row = super().observe()
         a = self.atoms
+        row["inverted_triangles"], row["inverted_off_walls"] = self.inverted()
         y = a.positions[:, 1]
         Rb = np.asarray(a.calc.results["bottom_wall_reaction"], float)  # force the atoms push it with
         row["strain_c"] = 1.0 - float(y.max() - y.min()) / self.Ly0
@@ -169,6 +169,32 @@ class Compression(DisplacementLoading):
         s_hi = float(((a.positions[:, :2] - self.top.position) @ self.top.normal).min())
         row["deepest_mm"] = -min(s_lo, s_hi)
         return row
+
+
+    def inverted(self):
+        """(all, off the walls): triangles inside out against the locked rest state (those of earlier
+        increments included, which relax() does not count again), and those none of whose nodes is
+        within a mesh size of a wall line: the lattice passing through itself. (A few corner triangles
+        under a wall's point contact flip: a local contact artefact, which the stop rule lets pass.)"""
+        model = self.atoms.calc.model
+        tri = inverted_triangles(model, self.atoms.positions)
+        if tri.size == 0:
+            return 0, 0
+        p = self.atoms.positions[:, :2]
+        near = np.zeros(len(p), bool)
+        reach = float(np.max(model.bond_r0))  # about the mesh size
+        for w in (self.bottom, self.top):
+            near |= (p - w.position) @ w.normal < reach
+        return int(tri.size), int((~near[model.triangles[tri]].any(axis=1)).sum())
+
+
+def passes_through_itself(row):
+    """The compression's stop rule: triangles inside out away from the walls (in this increment or
+    carried from an earlier one)."""
+    if row.get("inverted_off_walls", 0) > 0:
+        return (f"{row['inverted_off_walls']} triangles turned inside out away from the walls: the lattice "
+                "passes through itself (no self-contact); the path beyond is a spring network's artefact")
+    return None
 
 
 def displacement_path(travel_mm, increments, Ly0):
@@ -215,154 +241,6 @@ def _glue(atoms, touch_mm=GLUE_TOUCH_MM):
     return idx
 
 
-def _mode_amplitude(pos, ref, mode):
-    """a (mm) of the least-squares fit pos - ref = a mode, the mode scaled to a largest atom entry of 1
-    (a is then the largest atom displacement along the mode)."""
-    m = np.asarray(mode, float)
-    m = (m / np.abs(m).max()).reshape(-1)
-    return float((np.asarray(pos)[:, :2] - np.asarray(ref)[:, :2]).reshape(-1) @ m / (m @ m))
-
-
-def cross_check(prot, uc, mode, before, eps_mm=0.05, delta=0.05):
-    """Perturbed relaxations along the buckling mode just before and just past the onset ``uc`` (mm).
-
-    ``before``: (u0, positions0), (u1, positions1), two stable states before the onset, which
-    define the fundamental path's linear continuation x_lin(u). At u = uc (1 -+ delta) the state
-    x_lin(u) is pushed by ``eps_mm`` (largest atom displacement) along the mode (both signs past
-    the onset) and relaxed
-    (with saddle escape). The amplitude of each result along the mode, relative to x_lin(u),
-    is small before the onset (the push dies out and only the path's curvature remains) and
-    grows past it (the structure buckles): ``confirmed`` when the largest amplitude past is
-    above eps_mm and 5 x the largest before.
-    """
-    a = prot.atoms
-    (u0, p0), (u1, p1) = before
-    m = np.asarray(mode, float)
-    m = m / np.abs(m).max()
-    out = {"eps_mm": eps_mm, "delta": delta}
-    for tag, u in (("before", uc * (1 - delta)), ("past", uc * (1 + delta))):
-        lin = p1 + (u - u1) / (u1 - u0) * (p1 - p0) if u1 != u0 else p1
-        prot.set_value(u)
-        res = []
-        for sgn in ((1.0,) if tag == "before" else (1.0, -1.0)):  # below the onset both signs agree
-            pos = lin.copy()
-            pos[:, :2] += sgn * eps_mm * m
-            a.set_positions(pos, apply_constraint=True)
-            r = relax(a, prot.solver, prot.fmax, prot.steps, prot.maxstep, prot.md, escape=True)
-            res.append({"sign": sgn, "amplitude_mm": _mode_amplitude(a.get_positions(), lin, m),
-                        "energy_mJ": r.energy_mJ, "converged": r.converged, "status": r.status})
-        out[tag] = {"displacement_mm": u, "relaxations": res,
-                    "largest_amplitude_mm": max(abs(x["amplitude_mm"]) for x in res)}
-    b, p = out["before"]["largest_amplitude_mm"], out["past"]["largest_amplitude_mm"]
-    out["confirmed"] = bool(p > eps_mm and p > 5 * b)
-    return out
-
-
-def buckling_onset(prot, rows, start, folder):
-    """Onset of global buckling from the lowest eigenvalue of the stiffness along the path.
-
-    * a bifurcation event of the path follower (the eigenvalue crosses zero: a symmetric,
-      perfect structure) gives it directly;
-    * otherwise the lowest eigenvalue may dip towards zero and rise again (an imperfect
-      bifurcation: the mesh or the curved shape is not symmetric, so the path bends smoothly
-      into the buckled shape). The onset is where the straight line through the eigenvalues
-      of the (up to four) increments before the dip reaches zero (the perfect structure's
-      critical load), when that lies between the dip's neighbouring increments; else the
-      dip's bottom by a golden-section search of lambda_min(u), each trial relaxed on the
-      path from the nearest state below it. A dip counts when the smallest lambda_min of the rows is below ``DIP`` times
-      the largest before it and the largest after it (a V, not the wiggles of contacts coming and
-      going, nor a steady fall to the end of the travel).
-    Returns None when neither happens (no global buckling in the travel).
-    """
-    lam = np.array([r.get("lambda_min_N_per_mm", np.nan) for r in rows], float)
-    u = np.array([r["displacement_mm"] for r in rows], float)
-    ev = [e for e in (prot.follower.events if prot.follower else []) if e["kind"] == "bifurcation"]
-    positions = lambda k: start if k < 0 else _frame_positions(folder, k, start)  # noqa: E731
-    if ev:
-        e = ev[0]
-        k = int(e["increment"])
-        return {"kind": "bifurcation", "displacement_mm": float(e["critical"]), "bracket_mm": e["bracket"],
-                "eigenvalues_stable_end_N_per_mm": e.get("eigenvalues_stable_end_N_per_mm"),
-                "eigenvalues_unstable_end_N_per_mm": e.get("eigenvalues_unstable_end_N_per_mm"),
-                "mode": e["mode"], "state": positions(k - 1),
-                "before": ((u[k - 2] if k >= 2 else 0.0, positions(k - 2)), (u[k - 1] if k >= 1 else 0.0,
-                                                                             positions(k - 1)))}
-    ok = np.isfinite(lam)
-    if ok.sum() < 3:
-        return None
-    i = int(np.nanargmin(lam))
-    if not (0 < i < len(lam) - 1 and lam[i] < DIP * np.nanmax(lam[:i]) and lam[i] < DIP * np.nanmax(lam[i + 1:])):
-        return None
-    p_prev = positions(i - 1)
-    a = prot.atoms
-    cache = {}
-
-    def lam_at(x):
-        if x not in cache:  # start from the nearest relaxed state below x: short steps along the path
-            below = [v for v in cache if v < x]
-            a.set_positions(cache[max(below)][2] if below else p_prev, apply_constraint=True)
-            prot.set_value(x)
-            r = relax(a, prot.solver, prot.fmax, prot.steps, prot.maxstep, prot.md, escape=False)
-            st = r.stability
-            cache[x] = (st.eigenvalues[0] if st is not None and st.eigenvalues else np.inf,
-                        None if st is None else st.mode, a.get_positions().copy())
-        return cache[x][0]
-
-    lo, hi = float(u[i - 1]), float(u[i + 1])
-    # the fundamental path's lowest eigenvalue falls about linearly: its zero from the increments before
-    # the dip is the perfect structure's critical load; where it lies inside the dip's bracket it is the
-    # onset (one relaxation there gives the mode), else a golden-section search finds the dip's bottom
-    j0 = max(0, i - 4)
-    ideal = None
-    if i - j0 >= 2:
-        slope, icpt = np.polyfit(u[j0:i], lam[j0:i], 1)
-        ideal = float(-icpt / slope) if slope < 0 else None
-    if ideal is not None and lo < ideal < hi:
-        best, how = ideal, "zero of the eigenvalue's linear extrapolation from the increments before the dip"
-        lam_at(best)
-    else:
-        g = (np.sqrt(5) - 1) / 2
-        c, d = hi - g * (hi - lo), lo + g * (hi - lo)
-        for _ in range(GOLDEN_STEPS):
-            if lam_at(c) < lam_at(d):
-                hi, d = d, c
-                c = hi - g * (hi - lo)
-            else:
-                lo, c = c, d
-                d = lo + g * (hi - lo)
-        best = min(cache, key=lambda x: cache[x][0])
-        how = "bottom of the dip (golden-section search)"
-    prot.set_value(u[-1])
-    return {"kind": "imperfect bifurcation (lowest eigenvalue dips to about zero, does not cross)",
-            "located_by": how, "displacement_mm": float(best), "bracket_mm": [float(u[i - 1]), float(u[i + 1])],
-            "lambda_min_at_onset_N_per_mm": float(cache[best][0]), "lambda_min_first_N_per_mm": float(lam[0]),
-            "lambda_min_dip_row_N_per_mm": float(lam[i]),
-            "ideal_displacement_mm": ideal, "mode": cache[best][1], "state": cache[best][2],
-            "before": ((u[i - 2] if i >= 2 else 0.0, positions(i - 2)), (u[i - 1], p_prev))}
-
-
-def plot_mode(path, atoms_frame, mode, title):
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-    p = atoms_frame.positions[:, :2]
-    m = np.asarray(mode, float)
-    m = m / np.abs(m).max()
-    amp = 0.05 * float(np.ptp(p[:, 1]))
-    q = p + amp * m
-    fig, ax = plt.subplots(figsize=(5.5, 5.5))
-    ax.scatter(p[:, 0], p[:, 1], s=0.3, c="0.75", label="critical state")
-    sc = ax.scatter(q[:, 0], q[:, 1], s=0.6, c=np.hypot(*m.T), cmap="viridis", label=f"+ mode x {amp:.2g} mm")
-    fig.colorbar(sc, ax=ax, shrink=0.7, label="|mode| (largest = 1)")
-    ax.set_aspect("equal")
-    ax.set_title(title, fontsize=10)
-    ax.legend(loc="upper right", fontsize=8, markerscale=10)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return str(path)
-
-
 def plot_curves(path, curves, title):
     import matplotlib
     matplotlib.use("Agg")
@@ -385,8 +263,13 @@ def plot_curves(path, curves, title):
 
 
 def compress_one(B, out, solver, backend, md, source, lc, wall, wall_stiffness, travel_mm, increments,
-                 modulus_strain, check):
-    """Actuate (or read), lock and compress one lattice; returns its record."""
+                 modulus_strain, check, self_contact=0.0, after_inversion="stop"):
+    """Actuate (or read), lock and compress one lattice; returns its record.
+
+    self_contact: N/mm, contact between the elastic boundary nodes (0: none, as the deck);
+    after_inversion: "stop" ends the curve at the first increment whose triangles turned
+    inside out (the lattice passing through itself: the path beyond it is a spring network's
+    artefact), "continue" runs the travel to its end, those rows recorded as failures."""
     t0 = time.perf_counter()
     sub = out / f"B{B:g}mT-{source}-{wall}-{solver}-{backend}"
     model, act = actuate(B, lc, solver, backend, md, sub / "actuation", source)
@@ -403,7 +286,10 @@ def compress_one(B, out, solver, backend, md, source, lc, wall, wall_stiffness, 
     bottom, top = walls_for(locked, p, wall, wall_stiffness, h)
     check_walls(p, bottom, top)
     check_travel(travel_mm, float(top.position[1] - bottom.position[1]))
-    a.calc = make_calc(locked, [Springs(), bottom, top], backend)
+    terms = [Springs(), bottom, top]
+    if self_contact > 0:
+        terms.append(Contact(float(self_contact), groups={"elastic": _elastic_boundary(locked)}, name="self_contact"))
+    a.calc = make_calc(locked, terms, backend)
     pin = _pin(a) if wall != "glued" else None
     glued = _glue(a) if wall == "glued" else None
     c0 = analysis.body_centroids(a)  # the paper's text: area = end magnets' centre distance x h
@@ -411,6 +297,8 @@ def compress_one(B, out, solver, backend, md, source, lc, wall, wall_stiffness, 
     u = displacement_path(travel_mm, increments, Ly0)
     prot = Compression(a, bottom, top, u, Lx0, Ly0, h, solver=solver, fmax=1e-6 if solver == "exact" else 1e-5,
                        steps=500, md=md, dynamic=solver == "md", maxstep=None)
+    if after_inversion == "stop":
+        prot.stop_when = passes_through_itself
     start = a.get_positions().copy()
     res = prot.run(sub / "compression", progress=bars(), plot=True)
     t_comp = time.perf_counter() - t0 - t_act
@@ -438,7 +326,8 @@ def compress_one(B, out, solver, backend, md, source, lc, wall, wall_stiffness, 
            "lambda_min_N_per_mm": [r.get("lambda_min_N_per_mm") for r in rows],
            "events": [{k: v for k, v in e.items() if k != "mode"} for e in prot.follower.events]
            if prot.follower else [],
-           "failures": failures, "wall_time_actuation_s": t_act, "wall_time_compression_s": t_comp}
+           "failures": failures, "stopped": prot.stopped, "self_contact_N_per_mm": float(self_contact),
+           "wall_time_actuation_s": t_act, "wall_time_compression_s": t_comp}
     if fit is not None:
         inner = np.abs(fit)[_inner(act)]
         rec["magnet_rotation_inner_deg"] = float(inner.mean())
@@ -466,12 +355,10 @@ def compress_one(B, out, solver, backend, md, source, lc, wall, wall_stiffness, 
     return rec
 
 
-def _frame_positions(folder, k, default):
-    from ase.io import read
-    try:
-        return read(folder / "trajectory.extxyz", index=k).positions
-    except Exception:  # noqa: BLE001 -- no frame: the start
-        return default
+def _elastic_boundary(model):
+    """Indices of the elastic (non-body) nodes with a contact radius: the lattice's free surfaces."""
+    r = np.asarray(model.radius, float)
+    return np.flatnonzero((r > 0) & (np.asarray(model.body) < 0))
 
 
 def _inner(atoms):
@@ -480,7 +367,8 @@ def _inner(atoms):
 
 
 def lattice_compression(out, quick, solver, backend, fields, source, walls, wall_stiffness, travel_mm, increments,
-                        modulus_strain, cross_check_buckling, mesh_mm, md_timestep, md_damping, md_steps):
+                        modulus_strain, cross_check_buckling, mesh_mm, md_timestep, md_damping, md_steps,
+                        self_contact=0.0, after_inversion="stop"):
     md = md_settings(md_timestep, md_damping, md_steps) if solver == "md" else None
     lo, hi = modulus_strain if len(modulus_strain) == 2 else (None, None)
     if lo is None or not lo < hi:
@@ -494,13 +382,16 @@ def lattice_compression(out, quick, solver, backend, fields, source, walls, wall
         curves = {}
         for B in fields:
             rec = compress_one(float(B), out, solver, backend, md, source, mesh_mm, wall, wall_stiffness,
-                               travel_mm, increments, (lo, hi), cross_check_buckling)
+                               travel_mm, increments, (lo, hi), cross_check_buckling, self_contact, after_inversion)
             recs.append(rec)
             bk = rec["buckling"] or {}
             curves[f"{B:g} mT"] = {"strain": rec["strain"], "stress_MPa": rec["stress_MPa"],
                                    "buckling_strain": bk.get("strain"), "buckling_stress_MPa": bk.get("stress_MPa")}
             mod = rec["effective_modulus_MPa"]
             bad = f", {len(rec['failures'])} FAILED increments (results.json: failures)" if rec["failures"] else ""
+            if rec["stopped"]:
+                bad += (f"; stopped at {100 * rec['strain'][-1]:.1f} % strain (the lattice passes through itself; "
+                        f"-o self_contact=K keeps it apart), {rec['stopped']['not_run']} increments not run")
             note(f"B = {B:g} mT ({source}, {wall} walls): modulus "
                  + (f"{mod:.1f} MPa" if mod is not None else "not measured (no equilibrium rows in the strain range)")
                  + (f", buckles ({bk['kind'].split(' (')[0]}) at {100 * bk['strain']:.2f} % strain" if bk
@@ -528,7 +419,8 @@ def lattice_compression(out, quick, solver, backend, fields, source, walls, wall
             "deck": DECK, "parameters": {"E_locked_MPa": E_LOCKED_MPA, "walls": list(walls),
                                           "wall_stiffness_N_per_mm": wall_stiffness, "travel_mm": travel_mm,
                                           "increments": increments, "modulus_strain": [lo, hi],
-                                          "mesh_mm": mesh_mm, "source": source,
+                                          "mesh_mm": mesh_mm, "source": source, "self_contact_N_per_mm": self_contact,
+                                          "after_inversion": after_inversion,
                                           "md_wall_rate_mm_per_s_range": rate},
             "curves": recs, "plots": plots, "trend": trend,
             "table": [{"B_mT": r["B_mT"], "wall": r["wall"], "modulus_MPa": r["effective_modulus_MPa"],

@@ -1,0 +1,170 @@
+"""S2 compression: the onset of global buckling from the lowest eigenvalue along the path, its mode
+picture, and the cross-check by perturbed relaxations (used by :mod:`magase.scenes.compression`)."""
+from __future__ import annotations
+
+import numpy as np
+
+from ..solvers import relax
+
+DIP = 0.5  # lambda_min below this fraction of the largest before and after it is a buckling onset
+GOLDEN_STEPS = 6
+
+
+def _mode_amplitude(pos, ref, mode):
+    """a (mm) of the least-squares fit pos - ref = a mode, the mode scaled to a largest atom entry of 1
+    (a is then the largest atom displacement along the mode)."""
+    m = np.asarray(mode, float)
+    m = (m / np.abs(m).max()).reshape(-1)
+    return float((np.asarray(pos)[:, :2] - np.asarray(ref)[:, :2]).reshape(-1) @ m / (m @ m))
+
+
+
+def cross_check(prot, uc, mode, before, eps_mm=0.05, delta=0.05):
+    """Perturbed relaxations along the buckling mode just before and just past the onset ``uc`` (mm).
+
+    ``before``: (u0, positions0), (u1, positions1), two stable states before the onset, which
+    define the fundamental path's linear continuation x_lin(u). At u = uc (1 -+ delta) the state
+    x_lin(u) is pushed by ``eps_mm`` (largest atom displacement) along the mode (both signs past
+    the onset) and relaxed
+    (with saddle escape). The amplitude of each result along the mode, relative to x_lin(u),
+    is small before the onset (the push dies out and only the path's curvature remains) and
+    grows past it (the structure buckles): ``confirmed`` when the largest amplitude past is
+    above eps_mm and 5 x the largest before.
+    """
+    a = prot.atoms
+    (u0, p0), (u1, p1) = before
+    m = np.asarray(mode, float)
+    m = m / np.abs(m).max()
+    out = {"eps_mm": eps_mm, "delta": delta}
+    for tag, u in (("before", uc * (1 - delta)), ("past", uc * (1 + delta))):
+        lin = p1 + (u - u1) / (u1 - u0) * (p1 - p0) if u1 != u0 else p1
+        prot.set_value(u)
+        res = []
+        for sgn in ((1.0,) if tag == "before" else (1.0, -1.0)):  # below the onset both signs agree
+            pos = lin.copy()
+            pos[:, :2] += sgn * eps_mm * m
+            a.set_positions(pos, apply_constraint=True)
+            r = relax(a, prot.solver, prot.fmax, prot.steps, prot.maxstep, prot.md, escape=True)
+            res.append({"sign": sgn, "amplitude_mm": _mode_amplitude(a.get_positions(), lin, m),
+                        "energy_mJ": r.energy_mJ, "converged": r.converged, "status": r.status})
+        out[tag] = {"displacement_mm": u, "relaxations": res,
+                    "largest_amplitude_mm": max(abs(x["amplitude_mm"]) for x in res)}
+    b, p = out["before"]["largest_amplitude_mm"], out["past"]["largest_amplitude_mm"]
+    out["confirmed"] = bool(p > eps_mm and p > 5 * b)
+    return out
+
+
+
+def buckling_onset(prot, rows, start, folder):
+    """Onset of global buckling from the lowest eigenvalue of the stiffness along the path.
+
+    * a bifurcation event of the path follower (the eigenvalue crosses zero: a symmetric,
+      perfect structure) gives it directly;
+    * otherwise the lowest eigenvalue may dip towards zero and rise again (an imperfect
+      bifurcation: the mesh or the curved shape is not symmetric, so the path bends smoothly
+      into the buckled shape). The onset is where the straight line through the eigenvalues
+      of the (up to four) increments before the dip reaches zero (the perfect structure's
+      critical load), when that lies between the dip's neighbouring increments; else the
+      dip's bottom by a golden-section search of lambda_min(u), each trial relaxed on the
+      path from the nearest state below it. A dip counts when the smallest lambda_min of the rows is below ``DIP`` times
+      the largest before it and the largest after it (a V, not the wiggles of contacts coming and
+      going, nor a steady fall to the end of the travel).
+    Returns None when neither happens (no global buckling in the travel).
+    """
+    lam = np.array([r.get("lambda_min_N_per_mm", np.nan) for r in rows], float)
+    u = np.array([r["displacement_mm"] for r in rows], float)
+    ev = [e for e in (prot.follower.events if prot.follower else []) if e["kind"] == "bifurcation"]
+    positions = lambda k: start if k < 0 else _frame_positions(folder, k, start)  # noqa: E731
+    if ev:
+        e = ev[0]
+        k = int(e["increment"])
+        return {"kind": "bifurcation", "displacement_mm": float(e["critical"]), "bracket_mm": e["bracket"],
+                "eigenvalues_stable_end_N_per_mm": e.get("eigenvalues_stable_end_N_per_mm"),
+                "eigenvalues_unstable_end_N_per_mm": e.get("eigenvalues_unstable_end_N_per_mm"),
+                "mode": e["mode"], "state": positions(k - 1),
+                "before": ((u[k - 2] if k >= 2 else 0.0, positions(k - 2)), (u[k - 1] if k >= 1 else 0.0,
+                                                                             positions(k - 1)))}
+    ok = np.isfinite(lam)
+    if ok.sum() < 3:
+        return None
+    i = int(np.nanargmin(lam))
+    if not (0 < i < len(lam) - 1 and lam[i] < DIP * np.nanmax(lam[:i]) and lam[i] < DIP * np.nanmax(lam[i + 1:])):
+        return None
+    p_prev = positions(i - 1)
+    a = prot.atoms
+    cache = {}
+
+    def lam_at(x):
+        if x not in cache:  # start from the nearest relaxed state below x: short steps along the path
+            below = [v for v in cache if v < x]
+            a.set_positions(cache[max(below)][2] if below else p_prev, apply_constraint=True)
+            prot.set_value(x)
+            r = relax(a, prot.solver, prot.fmax, prot.steps, prot.maxstep, prot.md, escape=False)
+            st = r.stability
+            cache[x] = (st.eigenvalues[0] if st is not None and st.eigenvalues else np.inf,
+                        None if st is None else st.mode, a.get_positions().copy())
+        return cache[x][0]
+
+    lo, hi = float(u[i - 1]), float(u[i + 1])
+    # the fundamental path's lowest eigenvalue falls about linearly: its zero from the increments before
+    # the dip is the perfect structure's critical load; where it lies inside the dip's bracket it is the
+    # onset (one relaxation there gives the mode), else a golden-section search finds the dip's bottom
+    j0 = max(0, i - 4)
+    ideal = None
+    if i - j0 >= 2:
+        slope, icpt = np.polyfit(u[j0:i], lam[j0:i], 1)
+        ideal = float(-icpt / slope) if slope < 0 else None
+    if ideal is not None and lo < ideal < hi:
+        best, how = ideal, "zero of the eigenvalue's linear extrapolation from the increments before the dip"
+        lam_at(best)
+    else:
+        g = (np.sqrt(5) - 1) / 2
+        c, d = hi - g * (hi - lo), lo + g * (hi - lo)
+        for _ in range(GOLDEN_STEPS):
+            if lam_at(c) < lam_at(d):
+                hi, d = d, c
+                c = hi - g * (hi - lo)
+            else:
+                lo, c = c, d
+                d = lo + g * (hi - lo)
+        best = min(cache, key=lambda x: cache[x][0])
+        how = "bottom of the dip (golden-section search)"
+    prot.set_value(u[-1])
+    return {"kind": "imperfect bifurcation (lowest eigenvalue dips to about zero, does not cross)",
+            "located_by": how, "displacement_mm": float(best), "bracket_mm": [float(u[i - 1]), float(u[i + 1])],
+            "lambda_min_at_onset_N_per_mm": float(cache[best][0]), "lambda_min_first_N_per_mm": float(lam[0]),
+            "lambda_min_dip_row_N_per_mm": float(lam[i]),
+            "ideal_displacement_mm": ideal, "mode": cache[best][1], "state": cache[best][2],
+            "before": ((u[i - 2] if i >= 2 else 0.0, positions(i - 2)), (u[i - 1], p_prev))}
+
+
+
+def plot_mode(path, atoms_frame, mode, title):
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    p = atoms_frame.positions[:, :2]
+    m = np.asarray(mode, float)
+    m = m / np.abs(m).max()
+    amp = 0.05 * float(np.ptp(p[:, 1]))
+    q = p + amp * m
+    fig, ax = plt.subplots(figsize=(5.5, 5.5))
+    ax.scatter(p[:, 0], p[:, 1], s=0.3, c="0.75", label="critical state")
+    sc = ax.scatter(q[:, 0], q[:, 1], s=0.6, c=np.hypot(*m.T), cmap="viridis", label=f"+ mode x {amp:.2g} mm")
+    fig.colorbar(sc, ax=ax, shrink=0.7, label="|mode| (largest = 1)")
+    ax.set_aspect("equal")
+    ax.set_title(title, fontsize=10)
+    ax.legend(loc="upper right", fontsize=8, markerscale=10)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return str(path)
+
+
+
+def _frame_positions(folder, k, default):
+    from ase.io import read
+    try:
+        return read(folder / "trajectory.extxyz", index=k).positions
+    except Exception:  # noqa: BLE001 -- no frame: the start
+        return default
