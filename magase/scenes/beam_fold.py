@@ -29,7 +29,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..analysis import body_gap
+from ..analysis import body_gap, energies_by_term
 from ..calculators import CylindricalIndenter, HarmonicWall
 from ..protocols import Indentation
 from .._progress import bars, note
@@ -64,21 +64,36 @@ def indent(model, backend, solver, increments, md, out):
     return a.positions.copy(), res
 
 
+def cases_touch(atoms):
+    """True when the case contact carries load (its energy > 0)."""
+    return energies_by_term(atoms).get("contact", 0.0) > 0.0
+
+
 def move_together(atoms, move_mm, step_mm, solver, md):
     """Stage 2: both bodies held, translated towards each other by ``move_mm`` each (mm), in steps of at
-    most ``step_mm``, the beam relaxed after each. Returns the relaxations."""
+    most ``step_mm``, the beam relaxed after each. ``fix move`` would drive the cases into each other
+    through their contact; here the move stops before the step that would (the cases touching already:
+    no step). Returns (relaxations, mm moved each)."""
     fix = shapes.rigid_fix(atoms)
     c, _ = shapes.body_poses(atoms)
     sign = np.where(c[:, 0] < c[:, 0].mean(), 1.0, -1.0)  # the left group moves +x, the right one -x
     for k in range(2):
         fix.set_dof(k, "fixed")
     n = max(1, int(np.ceil(move_mm / step_mm)))
-    runs = []
+    runs, done = [], 0.0
     for _ in range(n):
+        if cases_touch(atoms):
+            break
+        keep = atoms.positions.copy(), atoms.arrays["dipole"].copy()
         for k in range(2):
             fix.move_body(atoms, k, np.array([sign[k] * move_mm / n, 0.0]), 0.0)
+        if cases_touch(atoms):  # this step would push the cases into each other: undo it
+            atoms.set_positions(keep[0], apply_constraint=False)
+            atoms.arrays["dipole"][...] = keep[1]
+            break
         runs.append(relax(atoms, solver, fmax=1e-6 if solver == "exact" else 1e-5, steps=3000, md=md))
-    return runs
+        done += move_mm / n
+    return runs, done
 
 
 def fold_release(out, quick, solver, backend, E, thickness, moves_mm, move_step_mm, increments, lc_beam_mm,
@@ -97,21 +112,23 @@ def fold_release(out, quick, solver, backend, E, thickness, moves_mm, move_step_
         a = model.to_atoms()
         a.calc = make_calc(model, beam_terms(model), backend)
         a.set_positions(indented, apply_constraint=False)
-        runs = move_together(a, float(move), move_step_mm, solver, md)
+        runs, done = move_together(a, float(move), move_step_mm, solver, md)
         moved, moved_info = classify(a)
         frames.append(frame(a))
         r = relax(a, solver, fmax=1e-6 if solver == "exact" else 1e-5, steps=3000, md=md)  # bodies free again
         final, final_info = classify(a)
         frames.append(frame(a))
-        titles += [f"moved {move:g} mm each, held", f"moved {move:g} mm, released"]
+        titles += [f"moved {done:g} of {move:g} mm each, held", f"moved {done:g} mm, released"]
         outcomes += [f"gap {moved_info['gap_mm']:.2f} mm", final]
-        rows.append({"move_mm": float(move), "gap_left_mm": moved_info["gap_mm"],
+        rows.append({"move_mm": float(move), "moved_mm": done, "blocked_by_contact": bool(done < move - 1e-9),
+                     "gap_left_mm": moved_info["gap_mm"],
                      "centre_distance_mm": moved_info["centre_distance_mm"],
                      "angles_deg": moved_info["angles_deg"],
                      "move_converged": all(x.converged for x in runs), "released": final,
                      "released_gap_mm": body_gap(a, 0, 1), "released_detail": final_info,
                      "release_converged": r.converged, "release_status": r.status})
-        note(f"moved {move:g} mm each: gap {moved_info['gap_mm']:.2f} mm, angles "
+        note(f"moved {done:g} of {move:g} mm each" + (" (the cases touch: the deck's fix move would push them "
+             "into each other)" if done < move - 1e-9 else "") + f": gap {moved_info['gap_mm']:.2f} mm, angles "
              f"{', '.join(f'{t:.0f}' for t in moved_info['angles_deg'])} deg -> released: {final}")
     save_frames(out / "states.extxyz", frames)
     side_by_side(out / "fold_release.png", frames, titles, model,
