@@ -19,8 +19,8 @@ from magase.solvers import Coordinates, HessianAssembler
 
 
 def test_registry():
-    assert set(SCENES) >= {"beam-stability", "beam-unfold", "beam-critical-modulus", "lattice-actuation",
-                           "lattice-compression", "chain-tensile", "chain-cutoff", "cell-buckling"}
+    assert set(SCENES) >= {"beam-stability", "beam-unfold", "beam-fold-release", "beam-critical-modulus",
+                           "lattice-actuation", "lattice-compression", "chain-tensile", "chain-cutoff", "cell-buckling"}
     for s in SCENES.values():
         assert s.name and s.description and callable(s.run)
     with pytest.raises(ValueError, match="unknown option"):

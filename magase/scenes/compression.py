@@ -270,7 +270,7 @@ def compress_one(B, out, solver, backend, md, source, lc, wall, wall_stiffness, 
     after_inversion: "stop" ends the curve at the first increment whose triangles turned
     inside out (the lattice passing through itself: the path beyond it is a spring network's
     artefact), "continue" runs the travel to its end, those rows recorded as failures."""
-    t0 = time.perf_counter()
+    t0, c0_cpu = time.perf_counter(), time.process_time()
     sub = out / f"B{B:g}mT-{source}-{wall}-{solver}-{backend}"
     model, act = actuate(B, lc, solver, backend, md, sub / "actuation", source)
     t_act = time.perf_counter() - t0
@@ -352,6 +352,7 @@ def compress_one(B, out, solver, backend, md, source, lc, wall, wall_stiffness, 
         onset.pop("before", None)
         rec["buckling"] = onset
     rec["wall_time_s"] = time.perf_counter() - t0
+    rec["cpu_time_s"] = time.process_time() - c0_cpu  # the wall time on an idle machine, near enough
     return rec
 
 
@@ -395,7 +396,8 @@ def lattice_compression(out, quick, solver, backend, fields, source, walls, wall
             note(f"B = {B:g} mT ({source}, {wall} walls): modulus "
                  + (f"{mod:.1f} MPa" if mod is not None else "not measured (no equilibrium rows in the strain range)")
                  + (f", buckles ({bk['kind'].split(' (')[0]}) at {100 * bk['strain']:.2f} % strain" if bk
-                    else ", no buckling in the travel") + f", {rec['wall_time_s']:.1f} s" + bad)
+                    else ", no buckling in the travel") + f", {rec['wall_time_s']:.1f} s ({rec['cpu_time_s']:.1f} s CPU)"
+                 + bad)
         by_wall[wall] = curves
     plots = {w: plot_curves(out / f"stress_strain-{source}-{w}.png", c,
                             f"compact 3x3, locked at 2.4 GPa, {w} walls ({source})") for w, c in by_wall.items()}
@@ -428,4 +430,5 @@ def lattice_compression(out, quick, solver, backend, fields, source, walls, wall
                        "buckling_kind": None if r["buckling"] is None else r["buckling"]["kind"],
                        "cross_check_confirmed": None if r["buckling"] is None or "cross_check" not in r["buckling"]
                        else r["buckling"]["cross_check"]["confirmed"],
-                       "wall_time_s": r["wall_time_s"]} for r in recs]}
+                       "wall_time_s": r["wall_time_s"], "cpu_time_s": r["cpu_time_s"],
+                       "stopped_at_strain": r["strain"][-1] if r["stopped"] else None} for r in recs]}
