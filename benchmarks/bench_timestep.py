@@ -2,14 +2,15 @@
 
 `stable_timestep` bounds omega_max by Gershgorin on the mass-weighted spring
 Hessian in the rigid-body coordinates, plus the stiffness the other terms
-declare (a dipole pair's curvature bound, contact, walls). Here each scene's
+declare (a dipole pair's curvature bound, contact, walls) and the magnet terms' Hessian
+in the bodies' coordinates (their torques' stiffness on a body's rotation). Here each scene's
 model runs undamped velocity Verlet (FusedViscousVerlet, friction 0) from a
 seeded random kick for ``--steps`` steps at a trial dt; it is unstable when the
 driver reports a blow-up or the total energy drifts by more than 50 %.
 Bisection on dt (``--tol`` relative) brackets the critical step. The estimate
-is reported with and without the magnets' declared stiffness, so the table
-says whether leaving the magnetic stiffness out would matter (the strong,
-close magnets of S4 are where it could).
+is reported with and without the magnets' terms, so the table says where
+leaving the magnetic stiffness out would matter (the strong, close magnets of
+S4; a soft structure whose magnets sit in a strong field).
 
     python benchmarks/bench_timestep.py [--steps 3000] [--tol 0.02] [--quick]
 """
@@ -33,6 +34,10 @@ def scenes(quick):
            [Springs(), Dipoles()], UniformField((0.0, -80.0, 0.0)))
     yield ("S4 chain (3 cells, Q = 1), springs + dipoles", phase_chain(cells=3, lc=0.6 if quick else 0.3),
            [Springs(), Dipoles()], None)
+    # where the magnets' torque sets the limit: a soft beam (1e-6 MPa) whose cases' magnets sit in a 1 T
+    # field along their moments (an equilibrium; rotational stiffness |m| |B| on each case)
+    yield ("S1 beam, 1e-6 MPa, springs + 1 T along the moments", beam_with_magnets(E=1e-6, lc=6.0, lc_beam=0.6),
+           [Springs()], UniformField((1000.0, 0.0, 0.0)))
 
 
 def kicked(model, terms, field, seed=0):
@@ -95,7 +100,7 @@ def main(argv=None):
         probe = kicked(model, terms, field)
         est = stable_timestep(probe)
         bare = model.to_atoms()
-        bare.calc = MagnetoMechanical(model, terms=[Springs()])
+        bare.calc = MagnetoMechanical(model, terms=[Springs()])  # no magnet terms, no field
         est_springs = stable_timestep(bare)
         lo, hi = critical(model, terms, field, est, a.steps, a.tol)
         print(f"| {label} | {model.n_atoms} | {est:.4g} | {est_springs:.4g} | {lo:.4g}-{hi:.4g} | "

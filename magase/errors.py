@@ -42,3 +42,20 @@ class GeometryError(ParameterError):
 
 class StaleCheckpointWarning(UserWarning):
     """A folder holds a checkpoint of another run (model, terms, backend or settings): not resumed from."""
+
+
+class MagaseWarning(UserWarning):
+    """Base class of magase's warnings: a method chosen where it is measured to fail (issue 17)."""
+
+
+class SlenderStructureWarning(MagaseWarning):
+    """FIRE / BFGS / plain L-BFGS chosen on a slender structure, where they creep along soft bending modes."""
+
+
+class PointDipoleRangeWarning(MagaseWarning):
+    """Point dipoles closer than the distance where their force error passes 20 % (names the pair)."""
+
+
+class UncheckedSaddleWarning(MagaseWarning):
+    """A state taken for an equilibrium that a lowest-eigenvalue check finds to be a saddle (a symmetric
+    bifurcation passed by a solver that cannot see eigenvalues)."""

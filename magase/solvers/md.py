@@ -8,7 +8,11 @@ theorem on the mass-weighted stiffness matrix: for atom i,
 
 (U = k (r - r0)^2 has stiffness 2k), evaluated in the generalized
 coordinates (:mod:`magase.solvers.coordinates`) so a rigid body counts with its mass and
-moment of inertia. :func:`stable_timestep` returns 2 / max omega_i;
+moment of inertia. The magnets' terms (pairs, external fields) add their Hessian in the
+bodies' coordinates at the current state (central differences, :meth:`HessianAssembler.magnet_hessian`):
+a magnet sits at its body's centre, so a per-atom bound sees its pull but not the torques' stiffness
+on the body's rotation (|m| |B| in a field), which sets the limit where the springs are soft
+(benchmarks/bench_timestep.py, docs/stability.md). :func:`stable_timestep` returns 2 / max omega_i;
 :func:`run_md` refuses a timestep above ``safety`` times it, and stops with
 :class:`BlowUpError` when an atom moves more than a fraction of the shortest
 bond in one step or the total energy jumps.
@@ -22,7 +26,7 @@ import numpy as np
 from .damped import ViscousVerlet
 from ..errors import MagaseError, NonFiniteError, ParameterError
 from .coordinates import Coordinates
-from .hessian import calculator_terms, preconditioner
+from .hessian import HessianAssembler, calculator_terms, preconditioner
 
 
 class UnstableTimestepError(ParameterError):
@@ -49,6 +53,24 @@ def term_stiffness(calc, atoms):
     return extra
 
 
+class _MagnetTermsOnly:
+    """The magnet terms of a calculator, as HessianAssembler asks for them (the others may declare none)."""
+
+    def __init__(self, calc, terms):
+        self.terms, self.current_dipoles = terms, calc.current_dipoles
+
+
+def magnet_stiffness(co, calc):
+    """Reduced Hessian (m, m) N/mm of the magnet terms (pairs, fields) at the current state, or None."""
+    terms = [t for t in calculator_terms(calc) if getattr(t, "hessian_kind", None) == "magnets"]
+    if not terms or not co.K or not co.magnets.size or not hasattr(calc, "current_dipoles"):
+        return None
+    asm = HessianAssembler(co, _MagnetTermsOnly(calc, terms))
+    J = co.body_jacobian()
+    import scipy.sparse as sp
+    return (J.T @ sp.csr_matrix(asm.magnet_hessian(co.positions())) @ J).tocsr()
+
+
 def stable_timestep(atoms, calc=None):
     """Upper stability limit (ms) of explicit MD on ``atoms``: 2 / omega_max (see module docstring).
 
@@ -69,6 +91,10 @@ def stable_timestep(atoms, calc=None):
     kdiag = np.asarray(T2.T @ extra).ravel()
     w2 = np.bincount(H.row, weights=np.abs(H.data) / np.sqrt(mass[H.row] * mass[H.col]), minlength=co.m)
     w2 = w2 + kdiag / mass
+    Hm = magnet_stiffness(co, calc)
+    if Hm is not None:
+        Hm = abs(Hm).tocoo()
+        w2 = w2 + np.bincount(Hm.row, weights=Hm.data / np.sqrt(mass[Hm.row] * mass[Hm.col]), minlength=co.m)
     wmax = float(np.sqrt(w2.max()))
     return np.inf if wmax == 0 else 2.0 / wmax
 
@@ -163,6 +189,8 @@ def run_md(atoms, timestep, steps, friction, fmax=None, check_every=10, load=Non
     if fmax is not None and not converged:
         state["fmax"] = co.fmax(co.forces())
         converged = state["fmax"] < fmax
+    from ..pitfalls import warn_close_dipoles
+    warn_close_dipoles(atoms)
     return {"converged": bool(converged), "steps": done, "fmax_N": state["fmax"],
             "energy_mJ": float(atoms.get_potential_energy()), "wall_s": time.perf_counter() - t0,
             "stable_dt_ms": limit, "driver": type(dyn).__name__}

@@ -108,3 +108,53 @@ def analyse(coords, H, k=4, lu=None, shift=None, tol=1e-8):
     if big > 0:
         mode, vec = mode / big, vec / big
     return Stability("saddle" if neg else "minimum", list(map(float, w)), neg, mode, vec)
+
+
+def probe(coords, precon, reason, tol=1e-6, maxiter=80, eps=1e-5):
+    """:class:`Stability` from the lowest eigenvalue of the Hessian seen through the forces alone, for
+    states whose terms declare no Hessian (``reason`` names them): LOBPCG on central differences of
+    the generalized forces (H v ~ -(g(x + e v) - g(x - e v)) / 2e, e = ``eps`` mm on the largest
+    row), preconditioned by ``precon`` (the spring Hessian, m x m), from a seeded start.
+
+    Two force evaluations per product, tens of products: far cheaper than the relaxation it
+    checks. An eigenvalue below -tol x (mean |diagonal of precon|) counts as negative (the
+    differences' noise is far below). Warns :class:`~magase.errors.UncheckedSaddleWarning` on a saddle.
+    """
+    import warnings
+    from scipy.sparse.linalg import lobpcg
+    from ..errors import UncheckedSaddleWarning
+    m = coords.m
+    if m == 0:
+        return Stability(f"unchecked: {reason} (no free coordinates)")
+    pos = coords.positions()
+    scale = float(np.abs(precon.diagonal()).mean()) or 1.0
+
+    def hv(v):
+        v = np.asarray(v).reshape(m, -1)
+        out = np.empty_like(v)
+        for c in range(v.shape[1]):
+            n = coords.fmax(v[:, c]) or 1.0
+            g = []
+            for s in (1.0, -1.0):
+                coords.set(coords.move(pos, s * eps / n * v[:, c]))
+                g.append(coords.forces())
+            out[:, c] = -(g[0] - g[1]) / (2 * eps / n)
+        coords.restore(pos)
+        return out
+    lu = splu((precon + 1e-6 * scale * sp.identity(m, format="csc")).tocsc(), permc_spec="MMD_AT_PLUS_A")
+    X = np.random.default_rng(0).standard_normal((m, 1))
+    w, v = lobpcg(LinearOperator((m, m), matvec=hv, matmat=hv, dtype=float), X,
+                  M=LinearOperator((m, m), matvec=lu.solve, dtype=float), largest=False, tol=1e-6,
+                  maxiter=maxiter)
+    coords.restore(pos)
+    neg = int(w[0] < -tol * scale)
+    vec = v[:, 0]
+    mode = coords.field(vec)
+    big = np.abs(mode).max()
+    if big > 0:
+        mode, vec = mode / big, vec / big
+    if neg:
+        warnings.warn(f"a state at zero force is a saddle (a finite-difference probe of the lowest eigenvalue: "
+                      f"{reason}, so the closed-form check cannot run): a symmetric bifurcation or a limit point "
+                      "passed; reported as status 'saddle', not converged", UncheckedSaddleWarning, stacklevel=4)
+    return Stability("saddle" if neg else "minimum", [float(w[0])], neg, mode, vec)
