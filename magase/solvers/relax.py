@@ -43,7 +43,8 @@ from .inversion import inverted_triangles, model_of
 from .md import run_md
 from .ase_precon import SpringPrecon
 from .precon import SparseNewton
-from .stability import Stability, analyse, step_off
+from .stability import Stability, analyse, probe, step_off
+from ..pitfalls import warn_close_dipoles, warn_slender
 
 log = logging.getLogger("magase.solvers")
 
@@ -151,8 +152,8 @@ class _Progress:
 def _check(atoms, co, modes):
     """Stability at the current state, or 'unchecked' when a term declares no Hessian."""
     missing = missing_hessians(atoms.calc)
-    if missing:
-        return Stability(f"unchecked: term(s) {missing} declare no Hessian")
+    if missing:  # the forces alone still show a saddle (stability.probe)
+        return probe(co, preconditioner(co, atoms.calc), f"term(s) {missing} declare no Hessian")
     H = HessianAssembler(co, atoms.calc).reduced()
     return analyse(co, H, k=modes)
 
@@ -287,7 +288,9 @@ def relax(atoms, solver="auto", fmax=1e-5, steps=2000, maxstep=None, md=None, lo
     """
     model = model_of(atoms)
     before = inverted_triangles(model, atoms.positions).size if model is not None else 0
+    warn_slender(model, solver)
     r = _relax(atoms, solver, fmax, steps, maxstep, md, logfile, observer, callback, modes, progress, escape)
+    warn_close_dipoles(atoms)
     if model is None or r.status == "diverged":
         return r
     bad = inverted_triangles(model, atoms.positions)
