@@ -1,0 +1,190 @@
+"""Warnings where methods fail (issue 17, item 6): each triggered where it should be, silent where not."""
+import warnings
+
+import numpy as np
+import pytest
+
+from magase.calculators import MagnetoMechanical, Springs, UniformField
+from magase.calculators.base import Term
+from magase.errors import PointDipoleRangeWarning, SlenderStructureWarning, UncheckedSaddleWarning
+from magase.pitfalls import POINT_20PCT_D, SLENDER, close_point_dipoles, slenderness, warn_slender
+from magase.solvers import relax, stable_timestep
+from magase.solvers.md import UnstableTimestepError, check_timestep
+
+from protocol_models import clamped_strip, strip_model
+
+
+
+# ------------------------------------------------------------------ (i) slender structures
+def test_slenderness_of_strips_follows_length_over_width():
+    long, block = strip_model(nx=81, ny=3), strip_model(nx=9, ny=9)
+    # 80 x 1.73 mm: 2A/P = 80 * 1.73 / (80 + 1.73) ~ 1.69 mm -> 47; a square gives 2 (a / (a / 2))
+    assert 40 < slenderness(long) < 55
+    assert 2 < slenderness(block) < 3  # the 8.5 x 6.9 mm block
+
+
+def test_fire_and_lbfgs_on_a_slender_strip_warn_once_naming_the_fix():
+    model, atoms, _, right = clamped_strip(nx=81, ny=3)
+    right.displacement = np.array([0.0, 0.5])
+    with warnings.catch_warnings(record=True) as got:
+        warnings.simplefilter("default")  # what a CLI run sees: once per message
+        for _ in range(2):
+            relax(atoms, "lbfgs", fmax=1e-3, steps=20)
+    slender = [w for w in got if issubclass(w.category, SlenderStructureWarning)]
+    assert len(slender) == 1
+    assert "'lbfgs'" in str(slender[0].message) and "precon-lbfgs" in str(slender[0].message)
+    with pytest.warns(SlenderStructureWarning, match="'fire'"):
+        warn_slender(model, "fire")
+
+
+def test_slender_warning_silent_for_good_solvers_and_compact_bodies():
+    model, atoms, _, right = clamped_strip(nx=81, ny=3)
+    right.displacement = np.array([0.0, 0.5])
+    block = strip_model(nx=9, ny=9)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", SlenderStructureWarning)
+        assert relax(atoms, "exact", fmax=1e-6).converged
+        for solver in ("exact", "newton", "precon-lbfgs", "precon-fire", "md"):
+            assert not warn_slender(model, solver)
+        assert not warn_slender(block, "fire") and not warn_slender(block, "lbfgs")
+    assert SLENDER == 20.0
+
+
+# ------------------------------------------------------------------ (ii) close point dipoles
+@pytest.fixture(scope="module")
+def beam():
+    from magase.structures import beam_with_magnets
+    return beam_with_magnets(lc=6.0, lc_beam=0.6)
+
+
+def _moved_together(model, gap_mm):
+    """Rest positions with the right case moved rigidly so that the magnets' centres are gap_mm apart."""
+    pos = model.positions.copy()
+    i, j = model.magnets
+    right = model.body == model.body[j]
+    pos[right, 0] -= (pos[j, 0] - pos[i, 0]) - gap_mm
+    return pos
+
+
+def test_point_dipoles_inside_the_20_percent_distance_warn_naming_the_pair(beam):
+    from magase.calculators import Dipoles
+    from magase.pitfalls import warn_close_dipoles
+    d = beam.info["magnet_diameter_mm"]
+    i, j = (int(k) for k in beam.magnets)
+    hit = close_point_dipoles(beam, _moved_together(beam, 1.1 * d), [Dipoles()])
+    assert hit[:2] == (i, j) and hit[2] == pytest.approx(1.1 * d) and hit[3] == d
+    atoms = beam.to_atoms()
+    atoms.calc = MagnetoMechanical(beam, terms=[Springs(), Dipoles()])
+    atoms.set_positions(np.c_[_moved_together(beam, 1.1 * d), np.zeros(len(atoms))], apply_constraint=False)
+    with pytest.warns(PointDipoleRangeWarning, match=f"atoms {i} and {j}.*tabulated"):
+        warn_close_dipoles(atoms)
+
+
+def test_close_dipole_warning_silent_outside_the_distance_and_for_finite_models(beam):
+    from magase.calculators import Dipoles
+    from magase.magnets import FiniteMagnets
+    d = beam.info["magnet_diameter_mm"]
+    assert close_point_dipoles(beam, beam.positions, [Dipoles()]) is None  # at rest: 4.5 d apart
+    assert close_point_dipoles(beam, _moved_together(beam, 1.01 * POINT_20PCT_D * d), [Dipoles()]) is None
+    near = _moved_together(beam, 1.1 * d)
+    assert close_point_dipoles(beam, near, [FiniteMagnets("tabulated")]) is None
+    assert close_point_dipoles(beam, near, [FiniteMagnets("exact")]) is None
+    assert close_point_dipoles(beam, near, [Springs()]) is None
+    flat = beam.copy() if hasattr(beam, "copy") else None
+    if flat is not None:  # flat disks (h / d = 0.2) are not the calibrated case: no claim, no warning
+        flat.info = {**beam.info, "thickness_mm": 0.2 * d}
+        assert close_point_dipoles(flat, near, [Dipoles()]) is None
+
+
+# ------------------------------------------------------------------ (iii) MD step with magnetic stiffness
+def test_timestep_limit_includes_the_field_torque_on_a_soft_beam():
+    """A 1e-6 MPa beam whose cases' magnets sit in 1 T along their moments: each case is a rotational
+    oscillator of stiffness |m| |B| (mJ/rad^2), so omega^2 = |m| |B| / I and the limit is 2 / omega.
+    Without the magnet terms the estimate would be 6.9 x too large."""
+    from magase.solvers.fused import FusedViscousVerlet
+    from magase.solvers.md import BlowUpError
+    from magase.structures import beam_with_magnets
+    model = beam_with_magnets(E=1e-6, lc=6.0, lc_beam=0.6)
+    atoms = model.to_atoms()
+    atoms.calc = MagnetoMechanical(model, terms=[Springs()], field=UniformField((1000.0, 0.0, 0.0)))
+    bare = model.to_atoms()
+    bare.calc = MagnetoMechanical(model, terms=[Springs()])
+    m = np.linalg.norm(model.dipole[model.magnets[0]])
+    body = model.body == model.body[model.magnets[0]]
+    w = model.masses[body]
+    c = (w[:, None] * model.positions[body]).sum(0) / w.sum()
+    inertia = (w * ((model.positions[body] - c) ** 2).sum(1)).sum()  # g mm^2
+    closed_form = 2.0 / np.sqrt(m * 1000.0 / inertia)  # ms
+    est = stable_timestep(atoms)
+    assert est == pytest.approx(closed_form, rel=0.02)
+    assert stable_timestep(bare) > 5 * est
+    with pytest.raises(UnstableTimestepError, match="stability limit"):
+        check_timestep(atoms, 0.95 * est)
+
+    def blows_up(dt, steps=1500):
+        a = model.to_atoms()
+        a.calc = MagnetoMechanical(model, terms=[Springs()], field=UniformField((1000.0, 0.0, 0.0)))
+        v = np.zeros((len(a), 3))
+        v[:, :2] = np.random.default_rng(0).normal(scale=1e-3, size=(len(a), 2))
+        a.set_velocities(v)
+        e0 = a.get_total_energy()
+        try:
+            FusedViscousVerlet(a, dt, friction=0.0, logfile=None).run(steps)
+        except BlowUpError:
+            return True
+        return abs(a.get_total_energy() - e0) > 0.5 * (abs(e0) + 1e-12)
+    assert not blows_up(0.9 * est)
+    assert blows_up(1.3 * est)  # the old (springs-only) estimate allowed 6.9 x this
+
+
+def test_timestep_limit_unchanged_where_the_springs_dominate(beam):
+    from magase.calculators import Dipoles
+    atoms = beam.to_atoms()
+    atoms.calc = MagnetoMechanical(beam, terms=[Springs(), Dipoles()])
+    bare = beam.to_atoms()
+    bare.calc = MagnetoMechanical(beam, terms=[Springs()])
+    assert stable_timestep(atoms) == pytest.approx(stable_timestep(bare), rel=1e-9)
+
+
+# ------------------------------------------------------------------ (iv) saddles without a Hessian
+class Opaque(Term):
+    """A term that declares no Hessian (as dissipative contact): the closed-form check cannot run."""
+    name = "opaque"
+
+    def compute(self, state):
+        return 0.0
+
+
+def _compressed(u):
+    model, atoms, left, right = clamped_strip(nx=61, ny=5)
+    atoms.calc = MagnetoMechanical(model, terms=[Springs(), Opaque()])
+    atoms.set_positions(atoms.positions)
+    x = model.positions[:, 0]
+    pos = atoms.positions.copy()
+    pos[:, 0] = x - u * (x - x.min()) / np.ptp(x)
+    atoms.set_positions(pos, apply_constraint=False)
+    right.displacement = np.array([-u, 0.0])
+    return model, atoms
+
+
+def test_a_symmetric_bifurcation_passed_without_a_hessian_is_a_saddle_and_warns():
+    from magase.solvers.coordinates import Coordinates
+    from magase.solvers.hessian import HessianAssembler
+    from magase.solvers.stability import analyse
+    _, atoms = _compressed(3.0)
+    with pytest.warns(UncheckedSaddleWarning, match="saddle"):
+        r = relax(atoms, "newton", fmax=1e-8, steps=3000, escape=False)
+    assert r.status == "saddle" and not r.converged
+    # the probe's eigenvalue is the closed-form Hessian's (springs alone: the opaque term adds nothing)
+    atoms.calc = MagnetoMechanical(atoms.calc.model, terms=[Springs()])
+    co = Coordinates(atoms)
+    exact = analyse(co, HessianAssembler(co, atoms.calc).reduced(), k=1).eigenvalues[0]
+    assert exact < 0 and r.stability.eigenvalues[0] == pytest.approx(exact, rel=1e-3)
+
+
+def test_unbuckled_state_without_a_hessian_is_a_minimum_silently():
+    _, atoms = _compressed(0.1)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", UncheckedSaddleWarning)
+        r = relax(atoms, "newton", fmax=1e-8, steps=3000)
+    assert r.converged and r.status == "minimum" and r.stability.eigenvalues[0] > 0
