@@ -127,7 +127,9 @@ def test_fallback_is_recorded_and_logged(caplog):
         r = relax(atoms, "auto", fmax=1e-8, steps=3000)
     assert r.converged and r.fallback.startswith("exact -> newton") and "contact" in r.fallback
     assert any("exact -> newton" in m for m in caplog.messages)
-    assert r.stability.verdict.startswith("unchecked")  # honest: no Hessian, no minimum check
+    # no closed-form Hessian: the minimum is checked through the forces alone (stability.probe)
+    assert r.stability.verdict == "minimum" and r.stability.method.startswith("finite-difference probe")
+    assert "contact" in r.stability.method and r.stability.eigenvalues[0] > 0
 
 
 def test_unsupported_constraints_are_refused_by_name():

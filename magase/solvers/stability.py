@@ -52,16 +52,18 @@ class Stability:
 
     verdict : "minimum", "saddle", or "unchecked: <reason>".
     mode : (N, 2) atom displacements of the lowest mode (largest entry 1 mm), or None.
+    method : how the eigenvalues were found: "hessian" (closed form) or "finite-difference probe: <why>".
     """
     verdict: str
     eigenvalues: list = field(default_factory=list)
     negative: int = 0
     mode: np.ndarray | None = None
     vector: np.ndarray | None = None
+    method: str = "hessian"
 
     def todict(self):
         return {"verdict": self.verdict, "eigenvalues_N_per_mm": [float(x) for x in self.eigenvalues],
-                "negative": int(self.negative)}
+                "negative": int(self.negative), "method": self.method}
 
 
 def step_off(coords, v, step, e0=None):
@@ -157,4 +159,5 @@ def probe(coords, precon, reason, tol=1e-6, maxiter=80, eps=1e-5):
         warnings.warn(f"a state at zero force is a saddle (a finite-difference probe of the lowest eigenvalue: "
                       f"{reason}, so the closed-form check cannot run): a symmetric bifurcation or a limit point "
                       "passed; reported as status 'saddle', not converged", UncheckedSaddleWarning, stacklevel=4)
-    return Stability("saddle" if neg else "minimum", [float(w[0])], neg, mode, vec)
+    return Stability("saddle" if neg else "minimum", [float(w[0])], neg, mode, vec,
+                     method=f"finite-difference probe: {reason}")
