@@ -16,16 +16,20 @@ hit it.
   converge in 200-900 steps. Warned from ``SLENDER`` = 20 up (the 40 x 1.7 mm
   strip of docs/stability.md is 23).
 * :func:`warn_close_dipoles` -- point dipoles closer than the distance where
-  their force error passes 20 %: for cylinders with d ~ h magnetized across
-  their axis (S1, S4), ``POINT_20PCT_D`` = 1.22 d head to tail (the worst
-  bearing; side by side the error is half), measured against the exact model
-  (``magase run magnet-pair-accuracy``: +20.7 % at 1.2 d, +13.1 % at 1.5 d).
-  Only where the model records the magnets' diameter and thickness with
-  0.8 < h / d < 1.25 (the measured case); other shapes are not calibrated.
+  their force error passes 20 %. That distance depends strongly on the
+  cylinders' h / d (measured against the Maxwell-stress reference, worst of head
+  to tail and side by side): 1.22 d for d = h (A1), 1.30 d for S4's 3.10 x 3.18 mm,
+  1.91 d for h / d = 1.25, none for h / d = 0.8 (near d / h = sqrt(4/3), no
+  quadrupole). So it is computed for the model's own cylinders
+  (:func:`point_dipole_limit`: bisection on the reference, about a second,
+  once per shape and process), where the model records the magnets' diameter
+  and thickness, 0.5 <= h / d <= 2 and the moments lie in the plane; other
+  shapes are not checked.
 """
 from __future__ import annotations
 
 import warnings
+from functools import lru_cache
 
 import numpy as np
 
@@ -33,7 +37,7 @@ from .errors import PointDipoleRangeWarning, SlenderStructureWarning
 
 SLENDER = 20.0  # slenderness from which FIRE / BFGS / plain L-BFGS are warned of
 SLOW_ON_SLENDER = ("fire", "fire2", "bfgs", "lbfgs")
-POINT_20PCT_D = 1.22  # centre distance / d below which point dipoles' force error passes 20 % (d ~ h cylinders)
+POINT_ERROR = 0.2  # the point-dipole force error (relative) warned of
 
 
 def slenderness(model):
@@ -68,24 +72,53 @@ def warn_slender(model, solver, stacklevel=3):
     return True
 
 
-def magnet_diameter(model):
-    """Diameter (mm) of the model's magnets if they are recorded cylinders with d ~ h (the calibrated case)."""
+def magnet_cylinder(model):
+    """(d, h) mm of the model's magnets where they are recorded cylinders (info) in the checked range, else None."""
     info = getattr(model, "info", {}) or {}
     d, h = info.get("magnet_diameter_mm"), info.get("thickness_mm")
-    if d is None or h is None or not (0.8 < float(h) / float(d) < 1.25):
+    if d is None or h is None or not (0.5 <= float(h) / float(d) <= 2.0):
         return None
-    return float(d)
+    mu = np.asarray(model.dipole)[np.asarray(model.magnets, np.int64)]
+    if mu.size and np.abs(mu[:, 2]).max() > 1e-9 * np.abs(mu).max():  # out-of-plane moments: not calibrated
+        return None
+    return float(d), float(h)
+
+
+@lru_cache(maxsize=None)
+def point_dipole_limit(d, h, error=POINT_ERROR):
+    """Centre distance (mm) below which the point-dipole force between two cylinders d x h (mm, moments
+    across the axis) errs by more than ``error`` (relative) at the worse of head to tail and side by side,
+    against the Maxwell-stress reference; 0 when it never does beyond 1.02 d."""
+    from scipy.optimize import brentq
+    from .magnets import Cylinder, evaluate, pair_term
+    from .magnets.reference import mst_force
+    shape = Cylinder(d, h)
+    Mi = 1e-3  # A m^2 / mm^3 (1e6 A/m): the relative error does not depend on it
+
+    def excess(q):
+        worst = 0.0
+        for u in ((1.0, 0.0, 0.0), (0.0, 1.0, 0.0)):
+            mom = np.array(u) * Mi * shape.volume
+            f = evaluate(pair_term(shape, shape, mom, mom, "point"), [[0, 0], [q * d, 0]], [mom, mom])[1][1, 0]
+            worst = max(worst, abs(f / mst_force(shape, np.array(u) * Mi, q * d, n=6, fine=0.1) - 1.0))
+        return worst - error
+    lo, hi = 1.02, 1.5
+    if excess(lo) <= 0:
+        return 0.0
+    while excess(hi) > 0:
+        lo, hi = hi, 2.0 * hi
+    return float(brentq(excess, lo, hi, xtol=2e-3)) * d
 
 
 def close_point_dipoles(model, positions, terms):
-    """(atom i, atom j, distance mm, d mm) of the closest pair of point dipoles of different bodies nearer
-    than POINT_20PCT_D x d, or None. terms: the calculator's terms (point dipoles: ``Dipoles`` or
-    ``FiniteMagnets(model='point')``)."""
+    """(atom i, atom j, distance mm, limit mm) of the closest pair of point dipoles of different bodies nearer
+    than :func:`point_dipole_limit` of the model's cylinders, or None. terms: the calculator's terms
+    (point dipoles: ``Dipoles`` or ``FiniteMagnets(model='point')``)."""
     if model is None or not any(_point_model(t) for t in terms):
         return None
-    d = magnet_diameter(model)
+    cyl = magnet_cylinder(model)
     mags = np.asarray(model.magnets, np.int64)
-    if d is None or mags.size < 2:
+    if cyl is None or mags.size < 2:
         return None
     p = np.asarray(positions)[mags, :2]
     r = np.hypot(*(p[:, None, :] - p[None, :, :]).transpose(2, 0, 1))
@@ -93,10 +126,13 @@ def close_point_dipoles(model, positions, terms):
     r[(body[:, None] == body[None, :]) & (body[:, None] >= 0)] = np.inf  # one body: no relative motion
     np.fill_diagonal(r, np.inf)
     i, j = np.unravel_index(np.argmin(r), r.shape)
-    if not r[i, j] < POINT_20PCT_D * d:
+    if r[i, j] > 4.0 * cyl[0]:  # far beyond any measured limit (1.9 d at h / d = 1.25): skip the bisection
+        return None
+    limit = point_dipole_limit(*cyl)
+    if not r[i, j] < limit:
         return None
     i, j = sorted((int(mags[i]), int(mags[j])))
-    return i, j, float(r.min()), d
+    return i, j, float(r.min()), limit
 
 
 def _point_model(term):
@@ -112,9 +148,10 @@ def warn_close_dipoles(atoms, stacklevel=3):
     hit = close_point_dipoles(model, atoms.positions, calculator_terms(atoms.calc))
     if hit is None:
         return None
-    i, j, _, d = hit
-    warnings.warn(f"point dipoles at atoms {i} and {j} come closer than {POINT_20PCT_D:g} d = "
-                  f"{POINT_20PCT_D * d:.3g} mm (magnet diameter d = {d:g} mm), where the point-dipole force "
-                  "error passes 20 % (A1: +23.7 % at 1.1 d); use magnets='tabulated' (exact at near point cost) "
-                  "or 'exact'", PointDipoleRangeWarning, stacklevel=stacklevel)
+    i, j, _, limit = hit
+    d, h = magnet_cylinder(model)
+    warnings.warn(f"point dipoles at atoms {i} and {j} come closer than {limit:.3g} mm = {limit / d:.2f} d "
+                  f"(cylinders {d:g} x {h:g} mm), where the point-dipole force error passes "
+                  f"{100 * POINT_ERROR:g} %; use magnets='tabulated' (exact at near point cost) or 'exact'",
+                  PointDipoleRangeWarning, stacklevel=stacklevel)
     return hit

@@ -7,7 +7,7 @@ import pytest
 from magase.calculators import MagnetoMechanical, Springs, UniformField
 from magase.calculators.base import Term
 from magase.errors import PointDipoleRangeWarning, SlenderStructureWarning, UncheckedSaddleWarning
-from magase.pitfalls import POINT_20PCT_D, SLENDER, close_point_dipoles, slenderness, warn_slender
+from magase.pitfalls import SLENDER, close_point_dipoles, point_dipole_limit, slenderness, warn_slender
 from magase.solvers import relax, stable_timestep
 from magase.solvers.md import UnstableTimestepError, check_timestep
 
@@ -72,7 +72,7 @@ def test_point_dipoles_inside_the_20_percent_distance_warn_naming_the_pair(beam)
     d = beam.info["magnet_diameter_mm"]
     i, j = (int(k) for k in beam.magnets)
     hit = close_point_dipoles(beam, _moved_together(beam, 1.1 * d), [Dipoles()])
-    assert hit[:2] == (i, j) and hit[2] == pytest.approx(1.1 * d) and hit[3] == d
+    assert hit[:2] == (i, j) and hit[2] == pytest.approx(1.1 * d) and hit[3] == point_dipole_limit(d, d)
     atoms = beam.to_atoms()
     atoms.calc = MagnetoMechanical(beam, terms=[Springs(), Dipoles()])
     atoms.set_positions(np.c_[_moved_together(beam, 1.1 * d), np.zeros(len(atoms))], apply_constraint=False)
@@ -85,15 +85,22 @@ def test_close_dipole_warning_silent_outside_the_distance_and_for_finite_models(
     from magase.magnets import FiniteMagnets
     d = beam.info["magnet_diameter_mm"]
     assert close_point_dipoles(beam, beam.positions, [Dipoles()]) is None  # at rest: 4.5 d apart
-    assert close_point_dipoles(beam, _moved_together(beam, 1.01 * POINT_20PCT_D * d), [Dipoles()]) is None
+    assert close_point_dipoles(beam, _moved_together(beam, 1.01 * point_dipole_limit(d, d)), [Dipoles()]) is None
     near = _moved_together(beam, 1.1 * d)
     assert close_point_dipoles(beam, near, [FiniteMagnets("tabulated")]) is None
     assert close_point_dipoles(beam, near, [FiniteMagnets("exact")]) is None
     assert close_point_dipoles(beam, near, [Springs()]) is None
-    flat = beam.copy() if hasattr(beam, "copy") else None
-    if flat is not None:  # flat disks (h / d = 0.2) are not the calibrated case: no claim, no warning
-        flat.info = {**beam.info, "thickness_mm": 0.2 * d}
-        assert close_point_dipoles(flat, near, [Dipoles()]) is None
+    flat = beam.copy()  # flat disks (h / d = 0.2) are outside the checked range: no claim, no warning
+    flat.info = {**beam.info, "thickness_mm": 0.2 * d}
+    assert close_point_dipoles(flat, near, [Dipoles()]) is None
+
+
+def test_the_20_percent_distance_is_the_a1_measurement_and_depends_on_h_over_d():
+    """A1 (docs/results.md): d = h point dipoles head to tail err +20.7 % at 1.2 d, +17.8 % at 1.3 d:
+    the 20 % crossing lies between. h / d = 0.8 is near the quadrupole-free sqrt(3/4): never 20 %."""
+    assert 1.21 < point_dipole_limit(10.0, 10.0) / 10.0 < 1.235
+    assert point_dipole_limit(10.0, 8.0) == 0.0
+    assert point_dipole_limit(3.1, 3.18) / 3.1 > point_dipole_limit(10.0, 10.0) / 10.0  # taller: farther
 
 
 # ------------------------------------------------------------------ (iii) MD step with magnetic stiffness

@@ -83,6 +83,7 @@ class AccuracyStudy:
     tolerance_why: str
     paper_model: dict = field(default_factory=dict)
     quick_default: dict = field(default_factory=dict)
+    reference: Callable | None = None  # reference(quick) -> (value, how): an independent answer (A1: Maxwell stress)
 
     def base(self, quick):
         """The default settings (with ``quick_default`` over them for a quick study)."""
@@ -135,6 +136,8 @@ class AccuracyStudy:
         return res
 
     def _reference(self, rows, quick):
+        if self.reference is not None:
+            return self.reference(quick)
         mesh = [k for k in self.knobs if k.refinement]
         if mesh:
             k = mesh[0]

@@ -56,3 +56,91 @@ STUDIES = {
         paper_model={"lc_mm": 0.25, "springs": "regular", "note": "the paper's mesh size and bond rule"},
         quick_default={"lc_mm": 0.75}),
 }
+
+
+# ---------------------------------------------------------------- S1: the Fig. 3 barrier gap
+def beam_barrier_gap(s):
+    """S1 (``beam-unfold``): gap (mm) of the energy maximum when the 100 MPa fold is opened with the
+    bodies on x only (paper: 7.6 mm), from a scan of gaps 0 ... 12 mm in steps s['gap_step_mm']."""
+    import tempfile
+    import warnings
+    from pathlib import Path
+    from ..errors import MagaseWarning
+    from ..scenes import beam
+    with tempfile.TemporaryDirectory() as d, warnings.catch_warnings():
+        warnings.simplefilter("ignore", MagaseWarning)  # a study tries the failing variants on purpose
+        r = beam.unfold(Path(d), False, s["solver"], "numba", 100.0, 10.0, 12.0, float(s["gap_step_mm"]),
+                        float(s["lc_beam_mm"]), 1e-4, 1.0, 1000, magnets=s["magnets"])
+    return float(r["energy_max_gap_mm"]), {"atoms": r["parameters"]["atoms"], "failures": len(r["failures"])}
+
+
+# ---------------------------------------------------------------- A1: the force at 1.1 d
+A1_SHAPE = {"d_mm": 10.0, "h_mm": 10.0, "M_A_per_m": 1e6, "L_over_d": 1.1}
+
+
+def _a1_term(spec):
+    """(pair term, model, options) of a variant 'model' or 'model:resolution' (tabulated:nodes,
+    distributed:mesh_mm/layers, charges:n_phi/n_z, exact:n_phi/n_z)."""
+    from ..magnets import Cylinder, pair_term
+    shape = Cylinder(A1_SHAPE["d_mm"], A1_SHAPE["h_mm"])
+    m = A1_SHAPE["M_A_per_m"] * 1e-9 * shape.volume
+    mod, _, res = spec.partition(":")
+    opts = {}
+    if mod == "tabulated" and res:
+        opts = {"table": {"nodes": int(res), "components": (0, 1)}}
+    elif mod == "tabulated":
+        opts = {"table": {"components": (0, 1)}}
+    elif mod == "distributed" and res:
+        size, layers = res.split("/")
+        opts = {"mesh_size": float(size), "layers": int(layers)}
+    elif mod in ("charges", "exact") and res:
+        n_phi, n_z = (int(x) for x in res.split("/"))
+        opts = {f"{'charge' if mod == 'charges' else 'exact'}_nodes": {"n_phi": n_phi, "n_z": n_z, "n_r": n_z}}
+    mom = np.array([m, 0.0, 0.0])
+    return shape, mom, mod, opts, pair_term(shape, shape, mom, mom, mod, **opts)
+
+
+def pair_force(s):
+    """A1: force (N) between two d = h = 10 mm cylinders, M = 1e6 A/m across their axes, head to tail at
+    1.1 d, by the model s['model']; wall time: per pair and evaluation (cost_per_pair, many magnets)."""
+    from ..magnets import evaluate
+    from ..magnets.pair import cost_per_pair
+    t0 = time.perf_counter()
+    shape, mom, mod, opts, term = _a1_term(s["model"])
+    setup = time.perf_counter() - t0
+    L = A1_SHAPE["L_over_d"] * A1_SHAPE["d_mm"]
+    f = evaluate(term, [[0, 0], [L, 0]], [mom, mom])[1][1, 0]
+    cost = cost_per_pair(shape, mod, budget=0.2, **opts)
+    return float(f), {"wall_s": cost, "setup_s": setup}
+
+
+def pair_reference(quick):
+    from ..magnets import Cylinder
+    from ..magnets.reference import mst_force
+    shape = Cylinder(A1_SHAPE["d_mm"], A1_SHAPE["h_mm"])
+    f = mst_force(shape, np.array([A1_SHAPE["M_A_per_m"] * 1e-9, 0.0, 0.0]), A1_SHAPE["L_over_d"] * A1_SHAPE["d_mm"])
+    return float(f), "Maxwell stress of magpylib's total field on the mid-plane (magase.magnets.reference)"
+
+
+STUDIES["beam-unfold"] = AccuracyStudy(
+    scene="beam-unfold", key="gap of the energy maximum (Fig. 3, 100 MPa)", unit="mm",
+    knobs=[Knob("lc_beam_mm", [0.8, 0.6, 0.4, 0.3, 0.2], quick=[0.8, 0.6, 0.5], unit="mm", refinement=True),
+           Knob("gap_step_mm", [1.0, 0.5, 0.25], quick=[1.0], unit="mm"),
+           Knob("solver", ["newton", "exact"], quick=["exact"]),
+           Knob("magnets", ["point", "tabulated"], quick=["point"])],
+    default={"lc_beam_mm": 0.4, "gap_step_mm": 0.5, "solver": "exact", "magnets": "point"},
+    measure=beam_barrier_gap, tolerance=0.013,
+    tolerance_why="0.1 mm of 7.6 mm, the paper's resolution (it reports 0.76 cm)",
+    paper_model={"lc_beam_mm": 0.2, "magnets": "point", "note": "the published mesh (0.2 mm on the beam), point dipoles"},
+    quick_default={"lc_beam_mm": 0.6})
+
+STUDIES["magnet-pair-accuracy"] = AccuracyStudy(
+    scene="magnet-pair-accuracy", key="force at L = 1.1 d, head to tail", unit="N",
+    knobs=[Knob("model", ["point", "tabulated:8", "tabulated:16", "tabulated:24", "tabulated",
+                          "distributed:5/1", "distributed:2.5/2", "distributed:2/5", "charges:24/3", "charges",
+                          "exact:48/6", "exact"],
+                quick=["point", "tabulated:8", "tabulated:16", "distributed:5/1", "charges:24/3"])],
+    default={"model": "tabulated"}, measure=pair_force, tolerance=0.005,
+    tolerance_why="0.5 %, the acceptance of the magnet models (docs/results.md A1)",
+    paper_model={"model": "point", "note": "the paper's point dipoles"},
+    quick_default={"model": "tabulated:16"}, reference=pair_reference)
