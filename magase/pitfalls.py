@@ -72,13 +72,14 @@ def warn_slender(model, solver, stacklevel=3):
     return True
 
 
-def magnet_cylinder(model):
-    """(d, h) mm of the model's magnets where they are recorded cylinders (info) in the checked range, else None."""
+def magnet_cylinder(model, mags=None):
+    """(d, h) mm of the model's magnets (atoms ``mags``, default all) where they are recorded cylinders
+    (info) in the checked range, else None."""
     info = getattr(model, "info", {}) or {}
     d, h = info.get("magnet_diameter_mm"), info.get("thickness_mm")
     if d is None or h is None or not (0.5 <= float(h) / float(d) <= 2.0):
         return None
-    mu = np.asarray(model.dipole)[np.asarray(model.magnets, np.int64)]
+    mu = np.asarray(model.dipole)[np.asarray(model.magnets if mags is None else mags, np.int64)]
     if mu.size and np.abs(mu[:, 2]).max() > 1e-9 * np.abs(mu).max():  # out-of-plane moments: not calibrated
         return None
     return float(d), float(h)
@@ -116,8 +117,10 @@ def close_point_dipoles(model, positions, terms):
     (point dipoles: ``Dipoles`` or ``FiniteMagnets(model='point')``)."""
     if model is None or not any(_point_model(t) for t in terms):
         return None
-    cyl = magnet_cylinder(model)
+    if not (getattr(model, "info", None) or {}).get("magnet_diameter_mm"):
+        return None
     mags = np.asarray(model.magnets, np.int64)
+    cyl = magnet_cylinder(model, mags)
     if cyl is None or mags.size < 2:
         return None
     p = np.asarray(positions)[mags, :2]
