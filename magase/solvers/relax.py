@@ -38,12 +38,12 @@ from ..errors import CoincidentMagnetsError, NonFiniteError, ParameterError
 from .coordinates import Coordinates
 from .exact import ExactNewton
 from .filter import RigidBodyFilter
-from .hessian import HessianAssembler, max_stiffness, missing_hessians, preconditioner
+from .hessian import max_stiffness, missing_hessians, preconditioner
 from .inversion import inverted_triangles, model_of
 from .md import run_md
 from .ase_precon import SpringPrecon
 from .precon import SparseNewton
-from .stability import Stability, analyse, probe, step_off
+from .stability import Stability, analyse, state_stability, step_off
 from ..pitfalls import warn_close_dipoles, warn_slender
 
 log = logging.getLogger("magase.solvers")
@@ -150,12 +150,8 @@ class _Progress:
 
 
 def _check(atoms, co, modes):
-    """Stability at the current state, or 'unchecked' when a term declares no Hessian."""
-    missing = missing_hessians(atoms.calc)
-    if missing:  # the forces alone still show a saddle (stability.probe)
-        return probe(co, preconditioner(co, atoms.calc), f"term(s) {missing} declare no Hessian")
-    H = HessianAssembler(co, atoms.calc).reduced()
-    return analyse(co, H, k=modes)
+    """Stability at the current state (closed-form Hessian, or the forces alone where a term declares none)."""
+    return state_stability(atoms, modes, co)
 
 
 def _make(solver, filt, maxstep, logfile):

@@ -161,3 +161,15 @@ def probe(coords, precon, reason, tol=1e-6, maxiter=80, eps=1e-5):
                       "passed; reported as status 'saddle', not converged", UncheckedSaddleWarning, stacklevel=4)
     return Stability("saddle" if neg else "minimum", [float(w[0])], neg, mode, vec,
                      method=f"finite-difference probe: {reason}")
+
+
+def state_stability(atoms, modes=4, coords=None):
+    """:class:`Stability` of ``atoms`` at its current state: the closed-form reduced Hessian's lowest
+    ``modes`` eigenvalues, or :func:`probe` (the forces alone) where a term declares no Hessian."""
+    from .coordinates import Coordinates
+    from .hessian import HessianAssembler, missing_hessians, preconditioner
+    co = Coordinates(atoms) if coords is None else coords
+    missing = missing_hessians(atoms.calc)
+    if missing:  # the forces alone still show a saddle
+        return probe(co, preconditioner(co, atoms.calc), f"term(s) {missing} declare no Hessian")
+    return analyse(co, HessianAssembler(co, atoms.calc).reduced(), k=modes)
