@@ -195,3 +195,36 @@ def test_unbuckled_state_without_a_hessian_is_a_minimum_silently():
         warnings.simplefilter("error", UncheckedSaddleWarning)
         r = relax(atoms, "newton", fmax=1e-8, steps=3000)
     assert r.converged and r.status == "minimum" and r.stability.eigenvalues[0] > 0
+
+
+def _md_hold(u, tmp_path):
+    """One dynamic (MD) increment holding the strip compressed by u mm, from the straight equilibrium
+    (exact Newton kept on the straight branch: a saddle past buckling)."""
+    from magase.protocols import MDSettings
+    from magase.protocols.loading import DisplacementLoading
+    model, atoms, left, right = clamped_strip(nx=61, ny=5)
+    atoms.set_positions(atoms.positions)
+    x = model.positions[:, 0]
+    pos = atoms.positions.copy()
+    pos[:, 0] = x - u * (x - x.min()) / np.ptp(x)
+    atoms.set_positions(pos, apply_constraint=False)
+    right.displacement = np.array([-u, 0.0])
+    relax(atoms, "exact", fmax=1e-9, steps=200, escape=False)
+    md = MDSettings(timestep=0.5 * stable_timestep(atoms), friction=1.0, steps=200, check_every=20)
+    return DisplacementLoading(atoms, right, [0.0], solver="md", md=md, dynamic=True, fmax=1e-6).run(tmp_path, plot=False)
+
+
+def test_md_increment_ending_on_a_saddle_is_flagged_and_warns(tmp_path):
+    """MD at T = 0 holds the symmetric (straight) strip past buckling: zero force, yet a saddle."""
+    with pytest.warns(UncheckedSaddleWarning, match="md-dynamic"):
+        res = _md_hold(3.0, tmp_path)
+    row = res.rows[-1]
+    assert row["status"] == "saddle" and row["converged"] == 0 and row["lambda_min_N_per_mm"] < 0
+
+
+def test_md_increment_at_a_minimum_is_silent(tmp_path):
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", UncheckedSaddleWarning)
+        res = _md_hold(0.1, tmp_path)
+    row = res.rows[-1]
+    assert row["status"] == "minimum" and row["converged"] == 1 and row["lambda_min_N_per_mm"] > 0

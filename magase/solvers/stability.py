@@ -173,3 +173,18 @@ def state_stability(atoms, modes=4, coords=None):
     if missing:  # the forces alone still show a saddle
         return probe(co, preconditioner(co, atoms.calc), f"term(s) {missing} declare no Hessian")
     return analyse(co, HessianAssembler(co, atoms.calc).reduced(), k=modes)
+
+
+def dynamic_equilibrium_check(atoms, who="md-dynamic"):
+    """:class:`Stability` (one mode) at the end of an MD increment that reached zero force: damped MD at
+    T = 0 keeps a symmetric state symmetric, so it passes a symmetric bifurcation unseen; on a saddle
+    this warns :class:`~magase.errors.UncheckedSaddleWarning` (the caller reports the increment as a saddle)."""
+    import warnings
+    from ..errors import UncheckedSaddleWarning
+    stab = state_stability(atoms, modes=1)
+    if stab.verdict == "saddle" and stab.method == "hessian":  # the probe has warned already
+        warnings.warn(f"{who}: the MD increment ended at zero force on a saddle (a symmetric bifurcation or a "
+                      "limit point passed: MD at T = 0 cannot leave it); reported as status 'saddle', not "
+                      "converged; use a quasi-static solver (exact) with branch following, or perturb the state",
+                      UncheckedSaddleWarning, stacklevel=3)
+    return stab
