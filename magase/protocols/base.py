@@ -43,6 +43,7 @@ from .. import analysis
 from ..calculators.base import _canonical, parameters_digest
 from ..errors import StaleCheckpointWarning
 from ..solvers import MDSettings, Relaxation, generalized_fmax, run_md
+from ..solvers.stability import dynamic_equilibrium_check
 from .branches import PathFollower
 
 TRAJ, CSV, RESULTS, CHECKPOINT = "trajectory.extxyz", "observables.csv", "results.json", "checkpoint.npz"
@@ -228,10 +229,15 @@ class Protocol:
         self.apply(i)
         fm = generalized_fmax(a)
         ok = fm < self.fmax
+        stab = dynamic_equilibrium_check(a) if ok else None  # MD cannot see a saddle: its lowest eigenvalue can
+        if stab is not None and stab.verdict == "saddle":
+            return Relaxation(False, "md-dynamic", out["steps"], fm, float(a.get_potential_energy()), out["wall_s"],
+                              f"md-dynamic: saddle (lowest eigenvalue {stab.eigenvalues[0]:.3g} N/mm) at zero force",
+                              status="saddle", stability=stab)
         return Relaxation(ok, "md-dynamic", out["steps"], fm, float(a.get_potential_energy()), out["wall_s"],
                           "" if ok else f"md-dynamic: fmax {fm:.3g} N > {self.fmax:.3g} N at the end of the "
                           f"increment's {out['steps']} MD steps: not at equilibrium (raise md.steps or the "
-                          "friction, or use a quasi-static solver)")
+                          "friction, or use a quasi-static solver)", stability=stab)
 
     def _row(self, i, rel):
         a = self.atoms
