@@ -50,3 +50,25 @@ def test_cli_study_quick(tmp_path, capsys):
     coarse = [r["key"] for r in res["variants"] if r["knob"] == "lc_mm"]
     assert coarse[0] < coarse[1] < coarse[2]  # refining softens the lattice: the magnets turn further
     assert main(["study", "accuracy", "no-such-scene"]) == 2
+
+
+def test_a1_study_measures_the_point_dipole_excess_against_the_reference():
+    """The A1 study's key number by model: point dipoles 23.7 % too strong at 1.1 d (docs/results.md A1), the
+    exact model within 2e-4 at its coarse quadrature, each against the independent Maxwell-stress reference."""
+    from magase.study.definitions import STUDIES, pair_force, pair_reference
+    ref, how = pair_reference(True)
+    assert "Maxwell" in how and ref == pytest.approx(-20.4398, rel=1e-5)
+    point, info = pair_force({"model": "point"})
+    assert point / ref - 1 == pytest.approx(0.237, abs=1e-3) and info["wall_s"] > 0
+    exact, _ = pair_force({"model": "exact:48/6"})
+    assert abs(exact / ref - 1) < 2e-4
+    st = STUDIES["magnet-pair-accuracy"]
+    assert st.base(True)["model"] in st.knobs[0].quick  # the quick default is one of the quick variants
+
+
+def test_every_study_names_a_default_for_each_knob():
+    from magase.study.definitions import STUDIES
+    for name, st in STUDIES.items():
+        for quick in (False, True):
+            assert {k.name for k in st.knobs} <= set(st.base(quick)), name
+            assert any(s == st.base(quick) for _, _, s in st.variants(quick)), (name, quick)  # the default is charted

@@ -5,6 +5,19 @@ S2 compact 3 x 3 lattice (``lattice-compact``): the inner magnets' rotation at
 Knobs: mesh size (refinement path), solver, force tolerance fmax; the wall time is the
 relaxation's (each mesh is built once, its build time recorded beside it). Tolerance:
 0.1 deg of 25 deg (0.4 %), the paper's resolution (it reports 25.2 deg).
+
+S1 beam (``beam-unfold``): the gap of the energy maximum when the 100 MPa fold is
+opened with the bodies on x only (Fig. 3; paper 7.6 mm), the cheaper of S1's key
+numbers (one scan of 25 gaps; the critical modulus needs a bisection of such
+solves). Knobs: the beam's mesh size (refinement path), the gap step, solver,
+magnet model. Wall time: the whole scan (mesh, fold, scan); CPU time beside it.
+Tolerance 0.1 mm of 7.6 mm, the paper's resolution.
+
+A1 (``magnet-pair-accuracy``): the force between two d = h = 10 mm cylinders head
+to tail at 1.1 d, by each magnet model and resolution; error against the
+Maxwell-stress reference (independent of every model's quadrature); cost: the
+time per pair and evaluation (many magnets, all pairs), the table or element
+set-up recorded beside it. Tolerance 0.5 %, the magnet models' acceptance.
 """
 from __future__ import annotations
 
@@ -67,11 +80,13 @@ def beam_barrier_gap(s):
     from pathlib import Path
     from ..errors import MagaseWarning
     from ..scenes import beam
+    cpu = time.process_time()
     with tempfile.TemporaryDirectory() as d, warnings.catch_warnings():
         warnings.simplefilter("ignore", MagaseWarning)  # a study tries the failing variants on purpose
         r = beam.unfold(Path(d), False, s["solver"], "numba", 100.0, 10.0, 12.0, float(s["gap_step_mm"]),
                         float(s["lc_beam_mm"]), 1e-4, 1.0, 1000, magnets=s["magnets"])
-    return float(r["energy_max_gap_mm"]), {"atoms": r["parameters"]["atoms"], "failures": len(r["failures"])}
+    return float(r["energy_max_gap_mm"]), {"atoms": r["parameters"]["atoms"], "failures": len(r["failures"]),
+                                           "cpu_s": time.process_time() - cpu}  # load-independent beside the wall
 
 
 # ---------------------------------------------------------------- A1: the force at 1.1 d
@@ -124,8 +139,8 @@ def pair_reference(quick):
 
 STUDIES["beam-unfold"] = AccuracyStudy(
     scene="beam-unfold", key="gap of the energy maximum (Fig. 3, 100 MPa)", unit="mm",
-    knobs=[Knob("lc_beam_mm", [0.8, 0.6, 0.4, 0.3, 0.2], quick=[0.8, 0.6, 0.5], unit="mm", refinement=True),
-           Knob("gap_step_mm", [1.0, 0.5, 0.25], quick=[1.0], unit="mm"),
+    knobs=[Knob("lc_beam_mm", [0.8, 0.6, 0.4, 0.3, 0.25, 0.2], quick=[0.8, 0.6, 0.5], unit="mm", refinement=True),
+           Knob("gap_step_mm", [1.0, 0.5], quick=[1.0], unit="mm"),
            Knob("solver", ["newton", "exact"], quick=["exact"]),
            Knob("magnets", ["point", "tabulated"], quick=["point"])],
     default={"lc_beam_mm": 0.4, "gap_step_mm": 0.5, "solver": "exact", "magnets": "point"},
