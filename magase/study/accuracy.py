@@ -84,6 +84,7 @@ class AccuracyStudy:
     paper_model: dict = field(default_factory=dict)
     quick_default: dict = field(default_factory=dict)
     reference: Callable | None = None  # reference(quick) -> (value, how): an independent answer (A1: Maxwell stress)
+    cost: str = "wall time (s)"  # what a measure's "wall_s" is (CPU time on a loaded machine; time per pair)
 
     def base(self, quick):
         """The default settings (with ``quick_default`` over them for a quick study)."""
@@ -130,7 +131,7 @@ class AccuracyStudy:
                "tolerance_why": self.tolerance_why, "default": self.base(quick),
                "default_error": d["error"], "default_within_tolerance": d["error"] <= self.tolerance,
                "cheapest_within_tolerance": _cheapest(rows, self.tolerance),
-               "paper_model": self.paper_model, "variants": rows}
+               "paper_model": self.paper_model, "cost": self.cost, "variants": rows}
         res["chart"] = str(chart(out / f"accuracy-{self.scene}.png", res))
         (out / "results.json").write_text(json.dumps(res, indent=1, default=str))
         return res
@@ -202,7 +203,7 @@ def chart(path, res):
     ax.axhline(res["tolerance"], color="gray", lw=0.6, ls=":", label=f"tolerance {res['tolerance']:g}")
     ax.set_xscale("log")
     ax.set_yscale("log")
-    ax.set_xlabel("wall time (s)")
+    ax.set_xlabel(res.get("cost", "wall time (s)"))
     ax.set_ylabel(f"relative error of {res['key']}")
     note = "" if not ref_rows else f" (the variant {ref_rows[0]['knob']} = {ref_rows[0]['value']}, " \
                                     f"{ref_rows[0]['wall_s']:.3g} s, not plotted)"

@@ -10,7 +10,7 @@ S1 beam (``beam-unfold``): the gap of the energy maximum when the 100 MPa fold i
 opened with the bodies on x only (Fig. 3; paper 7.6 mm), the cheaper of S1's key
 numbers (one scan of 25 gaps; the critical modulus needs a bisection of such
 solves). Knobs: the beam's mesh size (refinement path), the gap step, solver,
-magnet model. Wall time: the whole scan (mesh, fold, scan); CPU time beside it.
+magnet model. Cost: the CPU time of the whole scan (mesh, fold, scan), the wall time beside it.
 Tolerance 0.1 mm of 7.6 mm, the paper's resolution.
 
 A1 (``magnet-pair-accuracy``): the force between two d = h = 10 mm cylinders head
@@ -80,13 +80,14 @@ def beam_barrier_gap(s):
     from pathlib import Path
     from ..errors import MagaseWarning
     from ..scenes import beam
-    cpu = time.process_time()
+    cpu, t0 = time.process_time(), time.perf_counter()
     with tempfile.TemporaryDirectory() as d, warnings.catch_warnings():
         warnings.simplefilter("ignore", MagaseWarning)  # a study tries the failing variants on purpose
         r = beam.unfold(Path(d), False, s["solver"], "numba", 100.0, 10.0, 12.0, float(s["gap_step_mm"]),
                         float(s["lc_beam_mm"]), 1e-4, 1.0, 1000, magnets=s["magnets"])
+    # the cost charted is the CPU time: on this shared machine the wall time of one scan varied 5x with the load
     return float(r["energy_max_gap_mm"]), {"atoms": r["parameters"]["atoms"], "failures": len(r["failures"]),
-                                           "cpu_s": time.process_time() - cpu}  # load-independent beside the wall
+                                           "wall_s": time.process_time() - cpu, "elapsed_s": time.perf_counter() - t0}
 
 
 # ---------------------------------------------------------------- A1: the force at 1.1 d
@@ -147,7 +148,7 @@ STUDIES["beam-unfold"] = AccuracyStudy(
     measure=beam_barrier_gap, tolerance=0.013,
     tolerance_why="0.1 mm of 7.6 mm, the paper's resolution (it reports 0.76 cm)",
     paper_model={"lc_beam_mm": 0.2, "magnets": "point", "note": "the published mesh (0.2 mm on the beam), point dipoles"},
-    quick_default={"lc_beam_mm": 0.6})
+    quick_default={"lc_beam_mm": 0.6}, cost="CPU time of the scan (s): mesh, fold, 25 gaps")
 
 STUDIES["magnet-pair-accuracy"] = AccuracyStudy(
     scene="magnet-pair-accuracy", key="force at L = 1.1 d, head to tail", unit="N",
@@ -158,4 +159,5 @@ STUDIES["magnet-pair-accuracy"] = AccuracyStudy(
     default={"model": "tabulated"}, measure=pair_force, tolerance=0.005,
     tolerance_why="0.5 %, the acceptance of the magnet models (docs/results.md A1)",
     paper_model={"model": "point", "note": "the paper's point dipoles"},
-    quick_default={"model": "tabulated:16"}, reference=pair_reference)
+    quick_default={"model": "tabulated:16"}, reference=pair_reference,
+    cost="time per pair and evaluation (s), many magnets (the table's set-up recorded beside it)")
