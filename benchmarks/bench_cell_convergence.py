@@ -19,33 +19,8 @@ from __future__ import annotations
 import argparse
 import time
 
-import numpy as np
-
-from magase import analysis
-from magase.calculators import Contact, MagnetoMechanical, Springs
-from magase.calculators.fields import DipoleSource
 from magase.scenes import cell
-from magase.solvers import relax
-
-
-def up_until_jump(model, step, top=6.0, jump_steps=40, stack=1, stack_base="mid", magnet_dipoles=False):
-    a = model.to_atoms()
-    coil = DipoleSource((*cell.structure_centre(model), cell.SOURCE_Z_MM), (0, 0, cell.MOMENT_PER_A), 0.0)
-    a.calc = MagnetoMechanical(model, terms=[Springs(), *cell.magnet_terms(coil, stack, stack_base, magnet_dipoles),
-                                             Contact(cell.CONTACT_N_PER_MM, groups={"e": cell.contact_group(model)})])
-    analysis.rigid_fix(a).set_dof(cell.centre_magnet(model), "fixed")
-    lams = []
-    for I in np.round(np.arange(0.0, top + 1e-9, step), 10):
-        coil.current = float(I)
-        r = relax(a, "exact", fmax=1e-6, steps=jump_steps, maxstep=3.0, escape=False)
-        tw = cell.state_twist(a.positions, model)
-        if cell.classify(tw) == "buckled" or r.status == "saddle":
-            (i1, l1), (i2, l2) = lams[-2], lams[-1]
-            return {"bracket": (i2, float(I)), "eigen": i2 + l2 * (i2 - i1) / (l1 - l2), "lambda0": lams[0][1]}
-        lams.append((float(I), r.stability.eigenvalues[0]))
-        if r.status != "minimum":
-            raise RuntimeError(f"{I} A: {r.status} {r.message}")
-    return {"bracket": (top, None), "eigen": None, "lambda0": lams[0][1]}
+from magase.study.cell_jump import up_until_jump
 
 
 def main():

@@ -72,3 +72,13 @@ def test_every_study_names_a_default_for_each_knob():
         for quick in (False, True):
             assert {k.name for k in st.knobs} <= set(st.base(quick)), name
             assert any(s == st.base(quick) for _, _, s in st.variants(quick)), (name, quick)  # the default is charted
+
+
+def test_s3_study_measure_lies_in_its_jump_bracket():
+    """The S3 key number (eigenvalue extrapolated to zero) falls inside (within 0.02 A of) the bracket the
+    step-by-step sweep finds."""
+    from magase.study.definitions import cell_buckling_current
+    i07, info = cell_buckling_current({"lc_mm": 0.7, "current_step_A": 0.2})
+    lo, hi = info["bracket_A"]
+    assert lo - 0.02 <= i07 <= hi + 0.02 and hi - lo == pytest.approx(0.2)
+    assert 2.5 < i07 < 5.0  # the 0.7 mm mesh: stiffer than the 0.5 mm one (2.81 A, docs/results.md)

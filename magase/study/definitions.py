@@ -13,6 +13,11 @@ solves). Knobs: the beam's mesh size (refinement path), the gap step, solver,
 magnet model. Cost: the CPU time of the whole scan (mesh, fold, scan), the wall time beside it.
 Tolerance 0.1 mm of 7.6 mm, the paper's resolution.
 
+S3 cellular solid (``cell-buckling``): the current at which it buckles (the lowest
+eigenvalue of the last two unbuckled states extrapolated to zero, :mod:`.cell_jump`),
+builder mesh, halved rims. Knobs: mesh size (refinement path), current step. Cost:
+CPU time of the up-sweep. Tolerance 0.1 A, the paper's current step.
+
 A1 (``magnet-pair-accuracy``): the force between two d = h = 10 mm cylinders head
 to tail at 1.1 d, by each magnet model and resolution; error against the
 Maxwell-stress reference (independent of every model's quadrature); cost: the
@@ -161,3 +166,30 @@ STUDIES["magnet-pair-accuracy"] = AccuracyStudy(
     paper_model={"model": "point", "note": "the paper's point dipoles"},
     quick_default={"model": "tabulated:16"}, reference=pair_reference,
     cost="time per pair and evaluation (s), many magnets (the table's set-up recorded beside it)")
+
+
+# ---------------------------------------------------------------- S3: the buckling current
+def cell_buckling_current(s):
+    """S3: current (A) at which the builder's cell (lc s['lc_mm'], halved rims) buckles, from the
+    lowest eigenvalue extrapolated to zero over a sweep in steps of s['current_step_A']."""
+    from ..scenes import cell
+    from .cell_jump import up_until_jump
+    cpu, t0 = time.process_time(), time.perf_counter()
+    model = cell.cell_model("builder", float(s["lc_mm"]), "halved")
+    r = up_until_jump(model, float(s["current_step_A"]))
+    if r["eigen"] is None:
+        raise RuntimeError(f"cell-buckling study: no jump up to {r['bracket'][0]} A at lc {s['lc_mm']} mm")
+    return float(r["eigen"]), {"atoms": model.n_atoms, "bracket_A": list(r["bracket"]),
+                               "lambda0_N_per_mm": r["lambda0"], "wall_s": time.process_time() - cpu,
+                               "elapsed_s": time.perf_counter() - t0}
+
+
+STUDIES["cell-buckling"] = AccuracyStudy(
+    scene="cell-buckling", key="buckling current (eigenvalue extrapolated to zero)", unit="A",
+    knobs=[Knob("lc_mm", [0.7, 0.5, 0.35, 0.25, 0.177, 0.125], quick=[0.7, 0.6, 0.5], unit="mm", refinement=True),
+           Knob("current_step_A", [0.2, 0.1, 0.05], quick=[0.2, 0.1], unit="A")],
+    default={"lc_mm": 0.25, "current_step_A": 0.1}, measure=cell_buckling_current, tolerance=0.04,
+    tolerance_why="0.1 A of 2.5 A, the paper's current step",
+    paper_model={"lc_mm": 0.25, "hole_rims": "published", "note": "the published mesh; its data file's rim rule "
+                 "(inner holes' rims at full stiffness) is not a knob here"},
+    quick_default={"lc_mm": 0.6, "current_step_A": 0.2}, cost="CPU time of the up-sweep (s)")
