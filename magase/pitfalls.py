@@ -1,6 +1,7 @@
 """Warnings where methods are measured to fail (issue 17, item 6; docs/stability.md).
 
-Each check is cheap (no force evaluation) and warns through Python's
+Each check costs less than one force evaluation (the 20 % distance of a
+magnet shape is computed once per process) and warns through Python's
 :mod:`warnings` with a :class:`~magase.errors.MagaseWarning` subclass. The
 message of a given situation is always the same text (it names the solver,
 the structure's slenderness or the magnet pair, never a changing distance), so
@@ -11,10 +12,10 @@ hit it.
   Slenderness: the elastic part's longest rest extent over its mean width
   2 A / P (area over half the perimeter of the elastic triangles, holes
   included). Calibrated on the S1 beam (docs/stability.md): at slenderness
-  ~50 plain L-BFGS needs 2532 steps with 328 atoms and does not converge in
+  51 plain L-BFGS needs 2532 steps with 328 atoms and does not converge in
   5000 from 1092 atoms on, FIRE never converges; the preconditioned solvers
   converge in 200-900 steps. Warned from ``SLENDER`` = 20 up (the 40 x 1.7 mm
-  strip of docs/stability.md is 23).
+  strip of docs/stability.md, where L-BFGS found a spurious minimum, is 25).
 * :func:`warn_close_dipoles` -- point dipoles closer than the distance where
   their force error passes 20 %. That distance depends strongly on the
   cylinders' h / d (measured against the Maxwell-stress reference, worst of head
@@ -66,7 +67,7 @@ def warn_slender(model, solver, stacklevel=3):
         return False
     warnings.warn(f"solver {solver!r} on a slender structure (slenderness {s:.0f} = length / width of the "
                   f"elastic part, warned from {SLENDER:g}): it creeps along the soft bending modes and may not "
-                  "converge (on the S1 beam, slenderness 50, FIRE never and plain L-BFGS not beyond ~1000 "
+                  "converge (on the S1 beam, slenderness 51, FIRE never and plain L-BFGS not beyond ~1000 "
                   "atoms); use solver='exact' (the default) or 'precon-lbfgs'", SlenderStructureWarning,
                   stacklevel=stacklevel)
     return True

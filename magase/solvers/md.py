@@ -53,6 +53,9 @@ def term_stiffness(calc, atoms):
     return extra
 
 
+SLOW_MAGNET_MODELS = ("distributed", "charges", "exact")  # finite-magnet models too slow for the estimate
+
+
 class _MagnetTermsOnly:
     """The magnet terms of a calculator, as HessianAssembler asks for them (the others may declare none)."""
 
@@ -65,6 +68,8 @@ def magnet_stiffness(co, calc):
     terms = [t for t in calculator_terms(calc) if getattr(t, "hessian_kind", None) == "magnets"]
     if not terms or not co.K or not co.magnets.size or not hasattr(calc, "current_dipoles"):
         return None
+    if any(getattr(t, "model", None) in SLOW_MAGNET_MODELS for t in terms):
+        return None  # 6 evaluations per magnet body of a model at 1-150 ms per pair: left to the per-atom bound
     asm = HessianAssembler(co, _MagnetTermsOnly(calc, terms))
     J = co.body_jacobian()
     import scipy.sparse as sp
