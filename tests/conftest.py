@@ -1,12 +1,19 @@
 """Shared fixtures: small models meshed by gmsh at test time, and paths to shared reference data."""
 from __future__ import annotations
 
-from pathlib import Path
+import os
 
-import numpy as np
-import pytest
+# One BLAS thread: on a loaded 2-core machine a multi-threaded dense eigensolver ran 400 x slower
+# (12 s against 30 ms), and results do not then depend on the thread count. Set before numpy loads.
+for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_var, "1")
 
-from magase import Elastic, Magnet, Mesh, Model, Rigid
+from pathlib import Path  # noqa: E402
+
+import numpy as np  # noqa: E402
+import pytest  # noqa: E402
+
+from magase import Elastic, Magnet, Mesh, Model, Rigid  # noqa: E402
 
 REPO = Path(__file__).resolve().parents[1]
 SHARED = REPO.parent / "shared" / "reference"
