@@ -124,9 +124,11 @@ def buckling_onset(prot, rows, start, folder):
     if i - j0 >= 2:
         slope, icpt = np.polyfit(u[j0:i], lam[j0:i], 1)
         ideal = float(-icpt / slope) if slope < 0 else None
-    if ideal is not None and lo < ideal < hi:
+    # the extrapolated zero stands only if the state there is as soft as the dip row (else the path is not
+    # the straight line the extrapolation assumed: the authors' 100 mT lattice had 0.87 of its first
+    # eigenvalue there against 0.13 at the dip row)
+    if ideal is not None and lo < ideal < hi and lam_at(ideal) <= 2.0 * lam[i]:
         best, how = ideal, "zero of the eigenvalue's linear extrapolation from the increments before the dip"
-        lam_at(best)
     else:
         g = (np.sqrt(5) - 1) / 2
         c, d = hi - g * (hi - lo), lo + g * (hi - lo)
@@ -146,7 +148,6 @@ def buckling_onset(prot, rows, start, folder):
             "lambda_min_dip_row_N_per_mm": float(lam[i]),
             "ideal_displacement_mm": ideal, "mode": cache[best][1], "state": cache[best][2],
             "before": ((u[i - 2] if i >= 2 else 0.0, positions(i - 2)), (u[i - 1], p_prev))}
-
 
 
 def plot_mode(path, atoms_frame, mode, title):
