@@ -196,6 +196,7 @@ SCENES: dict[str, Scene] = {s.name: s for s in (
                      "mid-height) or 'bottom' (their lower face, towards the coil)", choices=("mid", "bottom")),
               Option("magnet_dipoles", "bool", False, "", "magnet-magnet interaction between the nine magnets "
                      "(the paper leaves it out)"),
+              magnets.model_option(),
               Option("md_timestep", "float", 1e-3, "ms", "MD time step (the deck's 1 ms at 1e6 x density)",
                      lo=0.0, lo_open=True, solver="md"),
               Option("md_damping", "float", 1.0, "ms", "MD damping time (the deck's Langevin 1 s at 1e6 x "

@@ -20,7 +20,12 @@ to X A", never as a number.
 Beyond the paper: ``stack`` sub-magnets through the 15 mm thickness, each in
 the coil's field at its own height (``stack_base``: the plane at the stacks'
 mid-height or at their lower face), and ``magnet_dipoles`` (the magnets'
-mutual repulsion), :mod:`magase.calculators.stacks`.
+mutual repulsion), :mod:`magase.calculators.stacks`. ``magnets`` (a model of
+:mod:`magase.magnets`, ``point`` the paper's): with a finite model each magnet
+is a d 2.5 x h 15 mm cylinder (the stack of five), the coil's field integrated
+over its volume (:class:`~magase.magnets.external.FiniteField`, exact up to a
+converged quadrature) and, with ``magnet_dipoles``, the magnet-magnet
+interaction by that model (:class:`~magase.magnets.FiniteMagnets`).
 
 Order parameter: the twist, the mean change (deg) of the outer magnets' polar
 angle about the centre magnet (:func:`twist_deg`): 0 at rest and on the
@@ -60,6 +65,9 @@ CONTACT_N_PER_MM = DECK["kn_dyn_per_cm"] * units.factor("dyn/cm")
 BUCKLED_TWIST_DEG = 5.0  # |twist| (deg) above which a state counts as buckled
 MAXSTEP_MM = 3.0  # exact Newton: the collapse moves the outer magnets ~10 mm; 0.5 mm steps crawl there
 MAGNET_THICKNESS_MM = 15.0  # five 3 mm disks (SCENES.md S3)
+MAGNET_DIAMETER_MM = 2.5  # SCENES.md S3; the builder's and the data file's magnet disks
+#: the tabulated magnet-magnet model of the stacks: moments along z, tall cylinders (tests/test_s3_finite.py)
+TABLE = {"components": (2,)}
 CELL_MM, HOLE_R_MM, N_CELLS = 10.0, 4.75, 3  # the published geometry (gmsh_cellular_structure.py)
 
 
@@ -123,6 +131,21 @@ def check_source(model, position, heights=(0.0,)):
                              f"{model.positions[model.magnets[bad[0]]].round(6).tolist()} mm sits on the coil at "
                              f"{np.asarray(position).round(6).tolist()} mm, where the coil's field is singular; "
                              "put the coil below the plane (source_z_mm < 0)")
+
+
+def check_source_outside(model, position, radius, z_span):
+    """ParameterError naming the first magnet (a cylinder of ``radius`` mm spanning ``z_span`` (lo, hi)
+    mm about the plane) whose volume holds the coil, where its field is singular."""
+    x = np.asarray(position, float)
+    if not z_span[0] <= x[2] <= z_span[1]:
+        return
+    d = np.linalg.norm(model.positions[model.magnets] - x[:2], axis=1)
+    bad = np.flatnonzero(d <= radius)
+    if bad.size:
+        b = int(model.body[model.magnets[bad[0]]])
+        raise ParameterError(f"source_z_mm: the coil at {x.round(6).tolist()} mm is inside magnet "
+                             f"{model.body_names[b]!r} (a cylinder of radius {radius:g} mm from z = {z_span[0]:g} "
+                             f"to {z_span[1]:g} mm), where its field is singular; put the coil below the magnets")
 
 
 def contact_group(model):
@@ -255,9 +278,34 @@ def eigen_critical(rows, k):
 
 
 # ------------------------------------------------------------------ the scene
-def magnet_terms(coil, stack=1, stack_base="mid", magnet_dipoles=False):
+def magnet_shape():
+    """The S3 magnet as a finite shape: the stack of five, d 2.5 x h 15 mm."""
+    from ..magnets import Cylinder
+    return Cylinder(MAGNET_DIAMETER_MM, MAGNET_THICKNESS_MM)
+
+
+def magnet_terms(coil, stack=1, stack_base="mid", magnet_dipoles=False, magnets="point"):
     """The coil's field term and, if asked, the magnet-magnet term: planar point dipoles for
-    ``stack`` = 1 (the paper), else ``stack`` sub-magnets through the 15 mm thickness."""
+    ``stack`` = 1 (the paper), else ``stack`` sub-magnets through the 15 mm thickness; with a
+    finite ``magnets`` model, d 2.5 x h 15 mm cylinders (the field over their volume, the
+    magnet-magnet term by that model) whose mid-height (``stack_base="mid"``) or lower face
+    (``"bottom"``) is on the model's plane."""
+    from ..magnets import MODELS
+    if magnets not in MODELS:
+        raise ParameterError(f"magnets: expected one of {', '.join(MODELS)}, got {magnets!r}")
+    if magnets != "point":
+        if stack != 1:
+            raise ParameterError(f"magnets={magnets} with stack={stack}: both model the magnets' thickness; "
+                                 "use one (stack=1 with a finite model, or magnets=point with stacks)")
+        from ..magnets import FiniteMagnets
+        from ..magnets.external import FiniteField
+        shape = magnet_shape()
+        zc = 0.0 if stack_base == "mid" else shape.h / 2
+        terms = [FiniteField(coil, shapes=shape, z=zc)]
+        if magnet_dipoles:  # moments along z: the tabulated model needs its out-of-plane function only
+            opts = {"table": TABLE} if magnets == "tabulated" else {}
+            terms.append(FiniteMagnets(magnets, shapes=shape, name="dipoles", **opts))
+        return terms
     if stack == 1:
         terms = [ExternalField(coil)]
         return terms + [Dipoles()] if magnet_dipoles else terms
@@ -267,15 +315,19 @@ def magnet_terms(coil, stack=1, stack_base="mid", magnet_dipoles=False):
 
 def buckling(out, quick, solver, backend, source, lc_mm, hole_rims, current_max_A, current_step_A, bracket_A,
              source_z_mm, moment_per_A, contact_N_per_mm, held, stack, stack_base, magnet_dipoles,
-             md_timestep, md_damping, md_steps):
+             md_timestep, md_damping, md_steps, magnets="point"):
     md = md_settings(md_timestep, md_damping, md_steps) if solver == "md" else None
     model = cell_model(source, lc_mm, hole_rims)
     pos = (*structure_centre(model), float(source_z_mm))
-    check_source(model, pos, [0.0] if stack == 1 else stack_heights(MAGNET_THICKNESS_MM, int(stack), stack_base))
+    if magnets != "point":
+        h = MAGNET_THICKNESS_MM
+        check_source_outside(model, pos, MAGNET_DIAMETER_MM / 2, (-h / 2, h / 2) if stack_base == "mid" else (0.0, h))
+    else:
+        check_source(model, pos, [0.0] if stack == 1 else stack_heights(MAGNET_THICKNESS_MM, int(stack), stack_base))
     hold = None if held == "none" else magnet_body(model, held)
     rims = rim_nodes(model)
     coil = DipoleSource(pos, (0.0, 0.0, float(moment_per_A)), 0.0)
-    terms = [Springs(), *magnet_terms(coil, stack, stack_base, magnet_dipoles), Contact(float(contact_N_per_mm), groups={"ela": contact_group(model)})]
+    terms = [Springs(), *magnet_terms(coil, stack, stack_base, magnet_dipoles, magnets), Contact(float(contact_N_per_mm), groups={"ela": contact_group(model)})]
     atoms = model.to_atoms()
     atoms.calc = make_calc(model, terms, backend)
     if hold is not None:
@@ -308,7 +360,9 @@ def buckling(out, quick, solver, backend, source, lc_mm, hole_rims, current_max_
                       "terms": describe_terms(calculator_terms(atoms.calc)),
                       "held": None if hold is None else model.body_names[hold]},
             "coil": {"position_mm": list(pos), "moment_per_A_Am2": float(moment_per_A)},
-            "magnets": {"sub_magnets": int(stack), "heights_mm": None if stack == 1 else
+            "magnets": {"model": magnets, "shape": None if magnets == "point" else magnet_shape().spec(),
+                        "plane_at": stack_base if (stack > 1 or magnets != "point") else None,
+                        "sub_magnets": int(stack), "heights_mm": None if stack == 1 else
                         stack_heights(MAGNET_THICKNESS_MM, int(stack), stack_base).tolist(),
                         "magnet_magnet": bool(magnet_dipoles)},
             "buckling": j_up, "unbuckling": j_dn,
