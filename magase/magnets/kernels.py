@@ -138,14 +138,14 @@ def _spline(coef, c, s_max, s):
 
 
 @numba.njit(cache=True, inline="always")
-def _tabulated_pair(pos, mu, i, j, dref, coef, s_max, forces, torques):
+def _tabulated_pair(pos, mu, i, j, dref, coef, s_max, power, forces, torques):
     """One pair of :func:`tabulated_pairs` (atoms i, j); returns its energy."""
     dx = pos[i, 0] - pos[j, 0]
     dy = pos[i, 1] - pos[j, 1]
     r2 = dx * dx + dy * dy
     r = np.sqrt(r2)
     ux, uy = dx / r, dy / r
-    s = dref * dref / r2
+    s = dref * dref / r2 if power == 2 else dref / r
     gx, dgx = _spline(coef, 0, s_max, s)
     gy, dgy = _spline(coef, 1, s_max, s)
     mix, miy, miz = mu[i, 0], mu[i, 1], mu[i, 2]
@@ -163,8 +163,8 @@ def _tabulated_pair(pos, mu, i, j, dref, coef, s_max, forces, torques):
     # U = c3 (Kx ai aj + Ky bi bj + Kz zi zj), Kx = -2 gx, Ky = gy, Kz = gz
     kx, ky = -2.0 * gx, gy
     u = c3 * (kx * ai * aj + ky * bi * bj + gz * zz)
-    # dU/dr at fixed directions: c3' K + c3 dK/ds ds/dr, ds/dr = -2 s / r
-    dudr = -3.0 * u / r - 2.0 * s / r * c3 * (-2.0 * dgx * ai * aj + dgy * bi * bj + dgz * zz)
+    # dU/dr at fixed directions: c3' K + c3 dK/ds ds/dr, ds/dr = -power s / r
+    dudr = -3.0 * u / r - power * s / r * c3 * (-2.0 * dgx * ai * aj + dgy * bi * bj + dgz * zz)
     # d/dphi of the bearing angle: dai/dphi = bi, dbi/dphi = -ai (same for j)
     dudphi = c3 * (kx - ky) * (bi * aj + ai * bj)
     # gradient w.r.t. x_i: dU/dr rhat + dU/dphi phihat / r, phihat = (-uy, ux)
@@ -181,22 +181,23 @@ def _tabulated_pair(pos, mu, i, j, dref, coef, s_max, forces, torques):
 
 
 @numba.njit(cache=True)
-def tabulated_pairs(pos, mu, sites, pairs, dref, coef, s_max, forces, torques):
+def tabulated_pairs(pos, mu, sites, pairs, dref, coef, s_max, power, forces, torques):
     """Energy (mJ) of identical axisymmetric magnets from tabulated ratios to the point-dipole energy.
 
     U = c / r^3 [gx (-2) mx m'x + gy my m'y + gz mz m'z] with mx, my the moments' components along and
-    across the bearing, gp = 1 + table_p(s), s = (dref / r)^2 (coef (3, 4, n) on [0, s_max]); beyond
-    the table (s = 0) gp = 1, the point dipole. Adds forces (N, 2) and z-torques (N,) on atoms ``sites``.
+    across the bearing, gp = 1 + table_p(s), s = (dref / r)^power, power 2 or 1 (coef (3, 4, n) on
+    [0, s_max]); beyond the table (s = 0) gp = 1, the point dipole. Adds forces (N, 2) and z-torques
+    (N,) on atoms ``sites``.
     """
     energy = 0.0
     for p in range(pairs.shape[0]):
-        energy += _tabulated_pair(pos, mu, sites[pairs[p, 0]], sites[pairs[p, 1]], dref, coef, s_max,
+        energy += _tabulated_pair(pos, mu, sites[pairs[p, 0]], sites[pairs[p, 1]], dref, coef, s_max, power,
                                   forces, torques)
     return energy
 
 
 @numba.njit(cache=True)
-def tabulated_all(pos, mu, idx, dref, coef, s_max, rc2, contact2, forces, torques, bad):
+def tabulated_all(pos, mu, idx, dref, coef, s_max, power, rc2, contact2, forces, torques, bad):
     """:func:`tabulated_pairs` over all pairs of atoms ``idx`` within ``rc2`` (mm^2); the first pair
     closer than sqrt(contact2) (touching or overlapping cylinders, or coincident) goes into ``bad``."""
     energy = 0.0
@@ -215,7 +216,7 @@ def tabulated_all(pos, mu, idx, dref, coef, s_max, rc2, contact2, forces, torque
                 continue
             if r2 > rc2:
                 continue
-            energy += _tabulated_pair(pos, mu, i, j, dref, coef, s_max, forces, torques)
+            energy += _tabulated_pair(pos, mu, i, j, dref, coef, s_max, power, forces, torques)
     return energy
 
 

@@ -12,7 +12,9 @@ cylinder's shape does not turn with its moment. So
 with (ax, ay, az), (bx, by, bz) the unit moments in the bearing frame and
 g = 1 for point dipoles. The table holds g - 1 as cubic splines in
 s = (d / r)^2 (g - 1 ~ s far away: no quadrupole), s in [0, s_max], from exact
-(q-B) energies at the nodes; forces and torques are the spline's derivatives,
+(q-B) energies at the nodes (``power=1``: in s = d / r instead, uniform in 1 / r,
+for tall cylinders, h >> d, whose g varies on the scale r ~ h, a sliver of the
+s = (d / r)^2 axis near 0); forces and torques are the spline's derivatives,
 so they are conservative. Beyond the table's far end (s = 0) the pair is the
 point dipole exactly; pairs closer than its near end (r < d / sqrt(s_max),
 still outside contact) continue the last cubic.
@@ -38,6 +40,7 @@ class Table:
     coef: np.ndarray  # (3, 4, n)
     r_min: float  # mm, the table's nearest distance
     error: dict = field(default_factory=dict)
+    power: int = 2  # s = (dref / r)^power
 
 
 _CONFIGS = ((1.0, 0.0, 0.0, -2.0), (0.0, 1.0, 0.0, 1.0), (0.0, 0.0, 1.0, 1.0))  # unit moment, dipole factor
@@ -55,51 +58,56 @@ def _exact_ratio(shape, r, comp, exact_nodes):
     return e / e_dip, f[1, 0], 3.0 * e_dip / r
 
 
-def build_table(shape, nodes=40, r_min=1.01, components=(0, 1, 2), exact_nodes=None):
-    """Table of ``shape`` (a Cylinder): ``nodes`` intervals in s on [0, (1 / r_min)^2], r_min in diameters.
+def build_table(shape, nodes=40, r_min=1.01, components=(0, 1, 2), exact_nodes=None, power=2):
+    """Table of ``shape`` (a Cylinder): ``nodes`` intervals in s = (d / r)^power on [0, (1 / r_min)^power],
+    r_min in diameters, power 2 or 1 (module docstring).
 
     components: which of (along, across, out of plane) to tabulate from the exact model (the others stay
-    point dipoles: use (0, 1) when every moment is in the plane).
+    point dipoles: use (0, 1) when every moment is in the plane, (2,) when every moment is along z).
     """
     from scipy.interpolate import CubicSpline
+    from ..errors import ParameterError
     from .term import EXACT_NODES
+    if power not in (1, 2):
+        raise ParameterError(f"tabulated magnets: table power must be 1 or 2, got {power!r}")
     exact_nodes = {**EXACT_NODES, **(exact_nodes or {})}
     d = shape.d
-    s_max = 1.0 / float(r_min) ** 2
+    s_max = 1.0 / float(r_min) ** power
     s = np.linspace(0.0, s_max, int(nodes) + 1)
     coef = np.zeros((3, 4, int(nodes)))
     err = {}
     for c in components:
         g = np.ones_like(s)
         for k in range(1, len(s)):
-            g[k] = _exact_ratio(shape, d / np.sqrt(s[k]), c, exact_nodes)[0]
+            g[k] = _exact_ratio(shape, d / s[k] ** (1.0 / power), c, exact_nodes)[0]
         sp = CubicSpline(s, g - 1.0)
         coef[c] = sp.c
         # error at midpoints: energy ratio, and the radial force from the spline's derivative
         sm = 0.5 * (s[1:] + s[:-1])
         e_err, f_err = 0.0, 0.0
         for sk in sm[:: max(1, len(sm) // 8)].tolist() + [sm[-1]]:
-            r = d / np.sqrt(sk)
+            r = d / sk ** (1.0 / power)
             g_ex, f_ex, f_dip = _exact_ratio(shape, r, c, exact_nodes)
             g_tab = 1.0 + sp(sk)
-            # U = U_dip g; F = -dU/dr = F_dip g - U_dip dg/ds ds/dr, ds/dr = -2 s / r
+            # U = U_dip g; F = -dU/dr = F_dip g - U_dip dg/ds ds/dr, ds/dr = -power s / r
             u_dip = f_dip * r / 3.0
-            f_tab = f_dip * g_tab + u_dip * sp(sk, 1) * 2.0 * sk / r
+            f_tab = f_dip * g_tab + u_dip * sp(sk, 1) * power * sk / r
             e_err = max(e_err, abs(g_tab / g_ex - 1.0))
             f_err = max(f_err, abs(f_tab / f_ex - 1.0))
         err[("along", "across", "out of plane")[c]] = {"energy": e_err, "force": f_err}
-    return Table(dref=d, s_max=s_max, coef=np.ascontiguousarray(coef), r_min=float(r_min) * d, error=err)
+    return Table(dref=d, s_max=s_max, coef=np.ascontiguousarray(coef), r_min=float(r_min) * d, error=err,
+                 power=int(power))
 
 
 @functools.lru_cache(maxsize=16)
-def _cached(spec, nodes, r_min, components, exact_key):
+def _cached(spec, nodes, r_min, components, exact_key, power):
     from .shapes import as_shape
-    return build_table(as_shape(dict(spec)), nodes, r_min, components, dict(exact_key))
+    return build_table(as_shape(dict(spec)), nodes, r_min, components, dict(exact_key), power)
 
 
-def table_for(shape, nodes=40, r_min=1.01, components=(0, 1, 2), exact_nodes=None):
+def table_for(shape, nodes=40, r_min=1.01, components=(0, 1, 2), exact_nodes=None, power=2):
     """build_table, cached per process (tables take seconds: build them once)."""
     from .term import EXACT_NODES
     ex = {**EXACT_NODES, **(exact_nodes or {})}
     return _cached(tuple(sorted(shape.spec().items())), int(nodes), float(r_min), tuple(components),
-                   tuple(sorted(ex.items())))
+                   tuple(sorted(ex.items())), power)

@@ -270,7 +270,7 @@ class FiniteMagnets(Term):
                 ff = np.zeros((M, 2))
                 tt = np.zeros(M)
                 energy += kernels.tabulated_pairs(pos, mu, np.arange(M), pairs, self.table.dref, self.table.coef,
-                                                  self.table.s_max, ff, tt)
+                                                  self.table.s_max, self.table.power, ff, tt)
                 f += ff
                 t += tt
             else:
@@ -299,7 +299,7 @@ class FiniteMagnets(Term):
         if kernels.first_tilted(state.dipoles, self.sites, self.cosz0, 1e-9) >= 0:
             self._frames(state.dipoles[self.sites])  # raises, naming the magnet
         T = self.table
-        e = kernels.tabulated_all(state.positions, state.dipoles, self.sites, T.dref, T.coef, T.s_max, rc2,
+        e = kernels.tabulated_all(state.positions, state.dipoles, self.sites, T.dref, T.coef, T.s_max, T.power, rc2,
                                   T.dref ** 2, state.forces, state.torques, bad)
         if bad[0] >= 0:
             ia, ib = int(bad[0]), int(bad[1])

@@ -67,7 +67,7 @@ MAXSTEP_MM = 3.0  # exact Newton: the collapse moves the outer magnets ~10 mm; 0
 MAGNET_THICKNESS_MM = 15.0  # five 3 mm disks (SCENES.md S3)
 MAGNET_DIAMETER_MM = 2.5  # SCENES.md S3; the builder's and the data file's magnet disks
 #: the tabulated magnet-magnet model of the stacks: moments along z, tall cylinders (tests/test_s3_finite.py)
-TABLE = {"components": (2,)}
+TABLE = {"components": (2,), "power": 1}
 CELL_MM, HOLE_R_MM, N_CELLS = 10.0, 4.75, 3  # the published geometry (gmsh_cellular_structure.py)
 
 
