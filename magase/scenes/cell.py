@@ -41,10 +41,9 @@ from __future__ import annotations
 import numpy as np
 
 from .. import analysis, units
-from ..calculators import Contact, ExternalField, Springs
-from ..calculators import Dipoles
+from ..calculators import Contact, Springs
 from ..calculators.fields import DipoleSource
-from ..calculators.stacks import StackedDipoles, StackedField, stack_heights
+from ..calculators.stacks import stack_heights
 from ..errors import ParameterError
 from ..protocols import CurrentRamp
 from ..protocols.base import read_trajectory
@@ -54,6 +53,8 @@ from .._progress import bars, note
 from .common import describe_terms, md_settings, side_by_side
 from .lattice import published_input
 from .solve import make_calc
+from .cell_magnets import (MAGNET_DIAMETER_MM, MAGNET_THICKNESS_MM, TABLE, check_source,  # noqa: F401 (TABLE: re-exported)
+                           check_source_outside, magnet_shape, magnet_terms)
 
 PAPER = {"buckling_A": 2.5, "unbuckling_A": 1.7}
 EXPERIMENT = {"buckling_A": 3.85, "unbuckling_A": 2.9}  # Tipton et al. 2012, as the paper quotes them
@@ -64,10 +65,6 @@ MOMENT_PER_A = DECK["moment_per_A_emu"] * units.factor("emu")  # A m^2 per A
 CONTACT_N_PER_MM = DECK["kn_dyn_per_cm"] * units.factor("dyn/cm")
 BUCKLED_TWIST_DEG = 5.0  # |twist| (deg) above which a state counts as buckled
 MAXSTEP_MM = 3.0  # exact Newton: the collapse moves the outer magnets ~10 mm; 0.5 mm steps crawl there
-MAGNET_THICKNESS_MM = 15.0  # five 3 mm disks (SCENES.md S3)
-MAGNET_DIAMETER_MM = 2.5  # SCENES.md S3; the builder's and the data file's magnet disks
-#: the tabulated magnet-magnet model of the stacks: moments along z, tall cylinders (tests/test_s3_finite.py)
-TABLE = {"components": (2,), "power": 1}
 CELL_MM, HOLE_R_MM, N_CELLS = 10.0, 4.75, 3  # the published geometry (gmsh_cellular_structure.py)
 
 
@@ -116,36 +113,6 @@ def magnet_body(model, held):
         raise ParameterError(f"held: body {model.body_names[b]!r} is rigid but carries no magnet; expected "
                              f"'centre', 'none' or one of the magnets {', '.join(names)}")
     return b
-
-
-def check_source(model, position, heights=(0.0,)):
-    """ParameterError naming the first magnet (or sub-magnet at one of ``heights``, mm) that sits on
-    the coil, where its field is singular."""
-    p = np.zeros((len(model.magnets), 3))
-    p[:, :2] = model.positions[model.magnets]
-    d = np.min([np.linalg.norm(p + (0.0, 0.0, z) - np.asarray(position, float), axis=1) for z in heights], axis=0)
-    bad = np.flatnonzero(d < 1e-9)
-    if bad.size:
-        b = int(model.body[model.magnets[bad[0]]])
-        raise ParameterError(f"source_z_mm: magnet {model.body_names[b]!r} at "
-                             f"{model.positions[model.magnets[bad[0]]].round(6).tolist()} mm sits on the coil at "
-                             f"{np.asarray(position).round(6).tolist()} mm, where the coil's field is singular; "
-                             "put the coil below the plane (source_z_mm < 0)")
-
-
-def check_source_outside(model, position, radius, z_span):
-    """ParameterError naming the first magnet (a cylinder of ``radius`` mm spanning ``z_span`` (lo, hi)
-    mm about the plane) whose volume holds the coil, where its field is singular."""
-    x = np.asarray(position, float)
-    if not z_span[0] <= x[2] <= z_span[1]:
-        return
-    d = np.linalg.norm(model.positions[model.magnets] - x[:2], axis=1)
-    bad = np.flatnonzero(d <= radius)
-    if bad.size:
-        b = int(model.body[model.magnets[bad[0]]])
-        raise ParameterError(f"source_z_mm: the coil at {x.round(6).tolist()} mm is inside magnet "
-                             f"{model.body_names[b]!r} (a cylinder of radius {radius:g} mm from z = {z_span[0]:g} "
-                             f"to {z_span[1]:g} mm), where its field is singular; put the coil below the magnets")
 
 
 def contact_group(model):
@@ -278,41 +245,6 @@ def eigen_critical(rows, k):
 
 
 # ------------------------------------------------------------------ the scene
-def magnet_shape():
-    """The S3 magnet as a finite shape: the stack of five, d 2.5 x h 15 mm."""
-    from ..magnets import Cylinder
-    return Cylinder(MAGNET_DIAMETER_MM, MAGNET_THICKNESS_MM)
-
-
-def magnet_terms(coil, stack=1, stack_base="mid", magnet_dipoles=False, magnets="point"):
-    """The coil's field term and, if asked, the magnet-magnet term: planar point dipoles for
-    ``stack`` = 1 (the paper), else ``stack`` sub-magnets through the 15 mm thickness; with a
-    finite ``magnets`` model, d 2.5 x h 15 mm cylinders (the field over their volume, the
-    magnet-magnet term by that model) whose mid-height (``stack_base="mid"``) or lower face
-    (``"bottom"``) is on the model's plane."""
-    from ..magnets import MODELS
-    if magnets not in MODELS:
-        raise ParameterError(f"magnets: expected one of {', '.join(MODELS)}, got {magnets!r}")
-    if magnets != "point":
-        if stack != 1:
-            raise ParameterError(f"magnets={magnets} with stack={stack}: both model the magnets' thickness; "
-                                 "use one (stack=1 with a finite model, or magnets=point with stacks)")
-        from ..magnets import FiniteMagnets
-        from ..magnets.external import FiniteField
-        shape = magnet_shape()
-        zc = 0.0 if stack_base == "mid" else shape.h / 2
-        terms = [FiniteField(coil, shapes=shape, z=zc)]
-        if magnet_dipoles:  # moments along z: the tabulated model needs its out-of-plane function only
-            opts = {"table": TABLE} if magnets == "tabulated" else {}
-            terms.append(FiniteMagnets(magnets, shapes=shape, name="dipoles", **opts))
-        return terms
-    if stack == 1:
-        terms = [ExternalField(coil)]
-        return terms + [Dipoles()] if magnet_dipoles else terms
-    h = stack_heights(MAGNET_THICKNESS_MM, int(stack), stack_base)
-    return [StackedField(coil, h)] + ([StackedDipoles(h)] if magnet_dipoles else [])
-
-
 def buckling(out, quick, solver, backend, source, lc_mm, hole_rims, current_max_A, current_step_A, bracket_A,
              source_z_mm, moment_per_A, contact_N_per_mm, held, stack, stack_base, magnet_dipoles,
              md_timestep, md_damping, md_steps, magnets="point"):
