@@ -86,3 +86,11 @@ def test_coil_inside_a_magnet_is_named():
     with pytest.raises(ParameterError, match="inside magnet 'Magnetic#5'"):
         cell.check_source_outside(model, (*c, -5.0), cell.MAGNET_DIAMETER_MM / 2, (-7.5, 7.5))
     cell.check_source_outside(model, (*c, -5.0), cell.MAGNET_DIAMETER_MM / 2, (0.0, 15.0))  # below the stacks
+
+
+def test_scene_takes_a_magnet_model_and_refuses_it_with_stacks():
+    from magase.scenes import SCENES
+    assert SCENES["cell-buckling"].values(quick=True, magnets="tabulated")["magnets"] == "tabulated"
+    assert SCENES["cell-buckling"].values(quick=True)["magnets"] == "point"  # the paper's model
+    with pytest.raises(ParameterError, match="stack > 1 both model the magnets' thickness"):
+        SCENES["cell-buckling"].values(quick=True, magnets="exact", stack=5)

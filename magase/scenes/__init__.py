@@ -206,7 +206,9 @@ SCENES: dict[str, Scene] = {s.name: s for s in (
                      solver="md")),
           checks=((lambda v: v["current_step_A"] < v["current_max_A"],
                    "current_step_A must be below current_max_A"),
-                  (lambda v: v["bracket_A"] < v["current_step_A"], "bracket_A must be below current_step_A"))),
+                  (lambda v: v["bracket_A"] < v["current_step_A"], "bracket_A must be below current_step_A"),
+                  (lambda v: v["magnets"] == "point" or v["stack"] == 1,
+                   "magnets (a finite model) and stack > 1 both model the magnets' thickness; use one"))),
 )}
 
 __all__ = ["SCENES", "Scene", "Option"]
