@@ -181,7 +181,9 @@ class FiniteMagnets(Term):
             shp = {self.shape_list[k] for k in ks}
             if len(shp) != 1 or next(iter(shp)).kind != "cylinder":
                 raise ParameterError("finite magnets: the tabulated model needs identical cylinders, got "
-                                     + ", ".join(sorted(str(s) for s in shp)))
+                                     + ", ".join(sorted(str(s) for s in shp))
+                                     + " (a cuboid pair's energy depends on both bodies' orientations, not only "
+                                     "on the distance; use exact or charges)")
             self.table = table_for(next(iter(shp)), exact_nodes=self.exact_nodes, **self.table_options)
 
     def _index(self, key):
