@@ -94,3 +94,9 @@ def test_scene_takes_a_magnet_model_and_refuses_it_with_stacks():
     assert SCENES["cell-buckling"].values(quick=True)["magnets"] == "point"  # the paper's model
     with pytest.raises(ParameterError, match="stack > 1 both model the magnets' thickness"):
         SCENES["cell-buckling"].values(quick=True, magnets="exact", stack=5)
+
+
+def test_table_power_is_checked():
+    from magase.magnets.tabulated import build_table
+    with pytest.raises(ParameterError, match="table power must be 1 or 2, got 3"):
+        build_table(cell.magnet_shape(), nodes=4, components=(2,), power=3)
