@@ -212,6 +212,7 @@ SCENES: dict[str, Scene] = {s.name: s for s in (
                      "mid-height) or 'bottom' (their lower face, towards the coil)", choices=("mid", "bottom")),
               Option("magnet_dipoles", "bool", False, "", "magnet-magnet interaction between the nine magnets "
                      "(the paper leaves it out)"),
+              magnets.model_option(),
               Option("md_timestep", "float", 1e-3, "ms", "MD time step (the deck's 1 ms at 1e6 x density)",
                      lo=0.0, lo_open=True, solver="md"),
               Option("md_damping", "float", 1.0, "ms", "MD damping time (the deck's Langevin 1 s at 1e6 x "
@@ -221,7 +222,9 @@ SCENES: dict[str, Scene] = {s.name: s for s in (
                      solver="md")),
           checks=((lambda v: v["current_step_A"] < v["current_max_A"],
                    "current_step_A must be below current_max_A"),
-                  (lambda v: v["bracket_A"] < v["current_step_A"], "bracket_A must be below current_step_A"))),
+                  (lambda v: v["bracket_A"] < v["current_step_A"], "bracket_A must be below current_step_A"),
+                  (lambda v: v["magnets"] == "point" or v["stack"] == 1,
+                   "magnets (a finite model) and stack > 1 both model the magnets' thickness; use one"))),
 )}
 
 __all__ = ["SCENES", "Scene", "Option"]

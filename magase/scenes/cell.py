@@ -20,7 +20,12 @@ to X A", never as a number.
 Beyond the paper: ``stack`` sub-magnets through the 15 mm thickness, each in
 the coil's field at its own height (``stack_base``: the plane at the stacks'
 mid-height or at their lower face), and ``magnet_dipoles`` (the magnets'
-mutual repulsion), :mod:`magase.calculators.stacks`.
+mutual repulsion), :mod:`magase.calculators.stacks`. ``magnets`` (a model of
+:mod:`magase.magnets`, ``point`` the paper's): with a finite model each magnet
+is a d 2.5 x h 15 mm cylinder (the stack of five), the coil's field integrated
+over its volume (:class:`~magase.magnets.external.FiniteField`, exact up to a
+converged quadrature) and, with ``magnet_dipoles``, the magnet-magnet
+interaction by that model (:class:`~magase.magnets.FiniteMagnets`).
 
 Order parameter: the twist, the mean change (deg) of the outer magnets' polar
 angle about the centre magnet (:func:`twist_deg`): 0 at rest and on the
@@ -36,10 +41,9 @@ from __future__ import annotations
 import numpy as np
 
 from .. import analysis, units
-from ..calculators import Contact, ExternalField, Springs
-from ..calculators import Dipoles
+from ..calculators import Contact, Springs
 from ..calculators.fields import DipoleSource
-from ..calculators.stacks import StackedDipoles, StackedField, stack_heights
+from ..calculators.stacks import stack_heights
 from ..errors import ParameterError
 from ..protocols import CurrentRamp
 from ..protocols.base import read_trajectory
@@ -49,6 +53,8 @@ from .._progress import bars, note
 from .common import describe_terms, md_settings, side_by_side
 from .lattice import published_input
 from .solve import make_calc
+from .cell_magnets import (MAGNET_DIAMETER_MM, MAGNET_THICKNESS_MM, TABLE, check_source,  # noqa: F401 (TABLE: re-exported)
+                           check_source_outside, magnet_shape, magnet_terms)
 
 PAPER = {"buckling_A": 2.5, "unbuckling_A": 1.7}
 EXPERIMENT = {"buckling_A": 3.85, "unbuckling_A": 2.9}  # Tipton et al. 2012, as the paper quotes them
@@ -59,7 +65,6 @@ MOMENT_PER_A = DECK["moment_per_A_emu"] * units.factor("emu")  # A m^2 per A
 CONTACT_N_PER_MM = DECK["kn_dyn_per_cm"] * units.factor("dyn/cm")
 BUCKLED_TWIST_DEG = 5.0  # |twist| (deg) above which a state counts as buckled
 MAXSTEP_MM = 3.0  # exact Newton: the collapse moves the outer magnets ~10 mm; 0.5 mm steps crawl there
-MAGNET_THICKNESS_MM = 15.0  # five 3 mm disks (SCENES.md S3)
 CELL_MM, HOLE_R_MM, N_CELLS = 10.0, 4.75, 3  # the published geometry (gmsh_cellular_structure.py)
 
 
@@ -108,21 +113,6 @@ def magnet_body(model, held):
         raise ParameterError(f"held: body {model.body_names[b]!r} is rigid but carries no magnet; expected "
                              f"'centre', 'none' or one of the magnets {', '.join(names)}")
     return b
-
-
-def check_source(model, position, heights=(0.0,)):
-    """ParameterError naming the first magnet (or sub-magnet at one of ``heights``, mm) that sits on
-    the coil, where its field is singular."""
-    p = np.zeros((len(model.magnets), 3))
-    p[:, :2] = model.positions[model.magnets]
-    d = np.min([np.linalg.norm(p + (0.0, 0.0, z) - np.asarray(position, float), axis=1) for z in heights], axis=0)
-    bad = np.flatnonzero(d < 1e-9)
-    if bad.size:
-        b = int(model.body[model.magnets[bad[0]]])
-        raise ParameterError(f"source_z_mm: magnet {model.body_names[b]!r} at "
-                             f"{model.positions[model.magnets[bad[0]]].round(6).tolist()} mm sits on the coil at "
-                             f"{np.asarray(position).round(6).tolist()} mm, where the coil's field is singular; "
-                             "put the coil below the plane (source_z_mm < 0)")
 
 
 def contact_group(model):
@@ -255,27 +245,21 @@ def eigen_critical(rows, k):
 
 
 # ------------------------------------------------------------------ the scene
-def magnet_terms(coil, stack=1, stack_base="mid", magnet_dipoles=False):
-    """The coil's field term and, if asked, the magnet-magnet term: planar point dipoles for
-    ``stack`` = 1 (the paper), else ``stack`` sub-magnets through the 15 mm thickness."""
-    if stack == 1:
-        terms = [ExternalField(coil)]
-        return terms + [Dipoles()] if magnet_dipoles else terms
-    h = stack_heights(MAGNET_THICKNESS_MM, int(stack), stack_base)
-    return [StackedField(coil, h)] + ([StackedDipoles(h)] if magnet_dipoles else [])
-
-
 def buckling(out, quick, solver, backend, source, lc_mm, hole_rims, current_max_A, current_step_A, bracket_A,
              source_z_mm, moment_per_A, contact_N_per_mm, held, stack, stack_base, magnet_dipoles,
-             md_timestep, md_damping, md_steps):
+             md_timestep, md_damping, md_steps, magnets="point"):
     md = md_settings(md_timestep, md_damping, md_steps) if solver == "md" else None
     model = cell_model(source, lc_mm, hole_rims)
     pos = (*structure_centre(model), float(source_z_mm))
-    check_source(model, pos, [0.0] if stack == 1 else stack_heights(MAGNET_THICKNESS_MM, int(stack), stack_base))
+    if magnets != "point":
+        h = MAGNET_THICKNESS_MM
+        check_source_outside(model, pos, MAGNET_DIAMETER_MM / 2, (-h / 2, h / 2) if stack_base == "mid" else (0.0, h))
+    else:
+        check_source(model, pos, [0.0] if stack == 1 else stack_heights(MAGNET_THICKNESS_MM, int(stack), stack_base))
     hold = None if held == "none" else magnet_body(model, held)
     rims = rim_nodes(model)
     coil = DipoleSource(pos, (0.0, 0.0, float(moment_per_A)), 0.0)
-    terms = [Springs(), *magnet_terms(coil, stack, stack_base, magnet_dipoles), Contact(float(contact_N_per_mm), groups={"ela": contact_group(model)})]
+    terms = [Springs(), *magnet_terms(coil, stack, stack_base, magnet_dipoles, magnets), Contact(float(contact_N_per_mm), groups={"ela": contact_group(model)})]
     atoms = model.to_atoms()
     atoms.calc = make_calc(model, terms, backend)
     if hold is not None:
@@ -308,7 +292,9 @@ def buckling(out, quick, solver, backend, source, lc_mm, hole_rims, current_max_
                       "terms": describe_terms(calculator_terms(atoms.calc)),
                       "held": None if hold is None else model.body_names[hold]},
             "coil": {"position_mm": list(pos), "moment_per_A_Am2": float(moment_per_A)},
-            "magnets": {"sub_magnets": int(stack), "heights_mm": None if stack == 1 else
+            "magnets": {"model": magnets, "shape": None if magnets == "point" else magnet_shape().spec(),
+                        "plane_at": stack_base if (stack > 1 or magnets != "point") else None,
+                        "sub_magnets": int(stack), "heights_mm": None if stack == 1 else
                         stack_heights(MAGNET_THICKNESS_MM, int(stack), stack_base).tolist(),
                         "magnet_magnet": bool(magnet_dipoles)},
             "buckling": j_up, "unbuckling": j_dn,
