@@ -184,6 +184,12 @@ class Dipoles(Term):
 
     hessian_kind = "magnets"
 
+    @property
+    def body_hessian_form(self):
+        """The closed form the bodies' Hessian has (:mod:`magase.solvers.magnet_hessian`):
+        "point-dipole", or None with a taper (finite differences then)."""
+        return "point-dipole" if self.taper is None else None
+
     def describe(self):
         if self.cutoff is None:
             return self.name

@@ -1,0 +1,147 @@
+"""The point-dipole Hessian in the bodies' (cx, cy, L theta), in closed form.
+
+:meth:`HessianAssembler.magnet_hessian` finite-differences the magnet terms'
+generalized force: 6 evaluations of all pairs per body, a quarter of the S4
+chain's settle (40 magnets). For point dipoles the pair energy
+
+    U = c [ (a . b) / r^3 - 3 (a . d)(b . d) / r^5 ],  d = x_i - x_j, c = mu0 / 4pi,
+
+has closed-form derivatives in s = (d, a, b) (in-plane parts; a body turns
+only a moment's x and y), and s follows the bodies rigidly: for site i of
+body A, x_i = c_A + R(theta_A) rho_i, a = R(theta_A) a_0, so
+
+    dd/dc_A = I, dd/dtheta_A = J rho_i, da/dtheta_A = J a   (J: +90 deg turn),
+    d2d/dtheta_A^2 = -rho_i, d2a/dtheta_A^2 = -a,
+
+(and with the signs of -x_j for body B). Per pair, H_q = M^T H_s M plus the
+gradient times those second derivatives on the two theta diagonals. Pairs within
+one body are rigid (constant energy) and skipped; pairs beyond a hard cutoff
+are skipped, as the energy skips them.
+
+A term offers this by its ``body_hessian_form`` (``"point-dipole"``, with its
+hard ``cutoff`` in mm or None); any other magnet term (tapered cutoff, fields,
+finite magnets) leaves :func:`closed_form_magnet_hessian` returning None, and
+the caller finite-differences as before.
+"""
+from __future__ import annotations
+
+import numba
+import numpy as np
+
+from ..units import MU0_4PI
+
+
+@numba.njit(cache=True)
+def dipole_body_hessian(pos, mu, sites, site_body, centres, L, rc2, out):
+    """Add the point-dipole Hessian (N/mm) in (cx, cy, L theta) per body to ``out`` (3K, 3K).
+
+    pos (N, 2+) mm, mu (N, 3) A m^2 (current moments), sites (n,) magnet atoms, site_body (n,) their
+    bodies, centres (K, 2) mm the bodies' centroids, L (K,) mm radii of gyration, rc2 cutoff^2 (mm^2).
+    """
+    n = sites.shape[0]
+    Hs = np.zeros((6, 6))
+    M = np.zeros((6, 6))
+    for p in range(n):
+        i = sites[p]
+        A = site_body[p]
+        for q in range(p + 1, n):
+            j = sites[q]
+            B = site_body[q]
+            if A == B:
+                continue
+            dx = pos[i, 0] - pos[j, 0]
+            dy = pos[i, 1] - pos[j, 1]
+            r2 = dx * dx + dy * dy
+            if r2 == 0.0 or r2 > rc2:
+                continue
+            r = np.sqrt(r2)
+            c = MU0_4PI
+            r3 = 1.0 / (r2 * r)
+            r5 = r3 / r2
+            r7 = r5 / r2
+            r9 = r7 / r2
+            ax, ay = mu[i, 0], mu[i, 1]
+            bx, by = mu[j, 0], mu[j, 1]
+            P = ax * bx + ay * by + mu[i, 2] * mu[j, 2]
+            al = ax * dx + ay * dy
+            be = bx * dx + by * dy
+            d = (dx, dy)
+            a = (ax, ay)
+            b = (bx, by)
+            # gradient in s = (d, a, b)
+            gd = np.empty(2)
+            ga = np.empty(2)
+            gb = np.empty(2)
+            for k in range(2):
+                gd[k] = c * (-3.0 * P * d[k] * r5 - 3.0 * (be * a[k] + al * b[k]) * r5 + 15.0 * al * be * d[k] * r7)
+                ga[k] = c * (b[k] * r3 - 3.0 * be * d[k] * r5)
+                gb[k] = c * (a[k] * r3 - 3.0 * al * d[k] * r5)
+            Hs[:, :] = 0.0
+            for k in range(2):
+                for m in range(2):
+                    dk = 1.0 if k == m else 0.0
+                    w_k = be * a[k] + al * b[k]
+                    w_m = be * a[m] + al * b[m]
+                    Hs[k, m] = c * (-3.0 * P * r5 * dk + 15.0 * P * r7 * d[k] * d[m]
+                                    - 3.0 * r5 * (a[k] * b[m] + b[k] * a[m])
+                                    + 15.0 * r7 * (w_k * d[m] + d[k] * w_m)
+                                    + 15.0 * al * be * r7 * dk - 105.0 * al * be * r9 * d[k] * d[m])
+                    # rows d, columns a / b
+                    Hs[k, 2 + m] = c * (-3.0 * r5 * (d[k] * b[m] + b[k] * d[m] + be * dk) + 15.0 * be * r7 * d[k] * d[m])
+                    Hs[k, 4 + m] = c * (-3.0 * r5 * (d[k] * a[m] + a[k] * d[m] + al * dk) + 15.0 * al * r7 * d[k] * d[m])
+                    Hs[2 + k, 4 + m] = c * (r3 * dk - 3.0 * r5 * d[k] * d[m])  # U is bilinear in (a, b)
+            for k in range(2):
+                for m in range(2):
+                    Hs[2 + m, k] = Hs[k, 2 + m]
+                    Hs[4 + m, k] = Hs[k, 4 + m]
+                    Hs[4 + m, 2 + k] = Hs[2 + k, 4 + m]
+            # M = ds/dq, q = (cA_x, cA_y, thA, cB_x, cB_y, thB)
+            rix, riy = pos[i, 0] - centres[A, 0], pos[i, 1] - centres[A, 1]
+            rjx, rjy = pos[j, 0] - centres[B, 0], pos[j, 1] - centres[B, 1]
+            M[:, :] = 0.0
+            M[0, 0] = 1.0
+            M[1, 1] = 1.0
+            M[0, 2] = -riy
+            M[1, 2] = rix
+            M[0, 3] = -1.0
+            M[1, 4] = -1.0
+            M[0, 5] = rjy
+            M[1, 5] = -rjx
+            M[2, 2] = -ay
+            M[3, 2] = ax
+            M[4, 5] = -by
+            M[5, 5] = bx
+            K = M.T @ Hs @ M
+            K[2, 2] += -(gd[0] * rix + gd[1] * riy) - (ga[0] * ax + ga[1] * ay)
+            K[5, 5] += (gd[0] * rjx + gd[1] * rjy) - (gb[0] * bx + gb[1] * by)
+            for u in range(6):
+                bu = A if u < 3 else B
+                su = 1.0 / L[bu] if u % 3 == 2 else 1.0
+                ru = 3 * bu + u % 3
+                for v in range(6):
+                    bv = A if v < 3 else B
+                    sv = 1.0 / L[bv] if v % 3 == 2 else 1.0
+                    out[ru, 3 * bv + v % 3] += K[u, v] * su * sv
+
+
+def closed_form_magnet_hessian(assembler, pos):
+    """(3K, 3K) magnet Hessian of ``assembler`` (a :class:`~magase.solvers.hessian.HessianAssembler`)
+    at ``pos`` (N, 2) mm in closed form, or None when a magnet term offers none (module docstring)."""
+    terms = assembler.mterms
+    if not terms or any(getattr(t, "body_hessian_form", None) != "point-dipole" for t in terms):
+        return None
+    co = assembler.coords
+    Hb = np.zeros((3 * co.K, 3 * co.K))
+    if not co.magnets.size or not co.K:
+        return Hb
+    b = co.fix.bodies
+    c, _ = b.poses(pos)
+    mu = assembler._moments(pos)
+    sites = np.ascontiguousarray(co.magnets, np.int64)
+    site_body = np.ascontiguousarray(b.body[sites], np.int64)
+    p2 = np.ascontiguousarray(pos[:, :2], float)
+    for t in terms:
+        rc2 = np.inf if t.cutoff is None else float(t.cutoff) ** 2
+        dipole_body_hessian(p2, np.ascontiguousarray(mu, float), sites, site_body, np.ascontiguousarray(c),
+                            np.ascontiguousarray(co.L, float), rc2, Hb)
+    return 0.5 * (Hb + Hb.T)
