@@ -22,6 +22,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from ..calculators.base import State
+from .magnet_hessian import closed_form_magnet_hessian
 
 FD_STEP = 1e-5  # mm (translations) and L dtheta (rotations)
 
@@ -105,6 +106,9 @@ class HessianAssembler:
 
     def magnet_hessian(self, pos):
         """(3K, 3K) Hessian of the magnet terms in the bodies' (cx, cy, L theta), central differences."""
+        closed = closed_form_magnet_hessian(self, pos)  # point dipoles: no differences needed
+        if closed is not None:
+            return closed
         co = self.coords
         Hb = np.zeros((3 * co.K, 3 * co.K))
         if not self.mterms or not co.magnets.size or not co.K:
