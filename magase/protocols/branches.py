@@ -16,12 +16,24 @@ each increment so that both are found, not stumbled on:
    branch asked for (``branch``): the saddle state is perturbed along the mode
    by ``perturbation_mm`` (largest atom displacement), both signs are relaxed
    (with escape), and the lower energy is kept ("lower"), or the sign "+" / "-";
-3. a **snap** is an increment whose energy release at fixed load (energy of the
-   previous state with the new load applied, minus the relaxed energy) is
-   ``snap_ratio`` times the release of a smooth increment, scaled with the
-   squared load step. Its limit point is bracketed the same way (a trial has
-   snapped when its own release is that large) and recorded with its energy
-   release.
+3. a **snap** is an increment whose energy release (energy of the start the
+   solver is given, minus the relaxed energy) is ``snap_ratio`` times that of a
+   smooth increment. The start is the previous state carried to the new load by
+   the secant through the last two states of the branch (``predictor``): on a
+   smooth path it misses the relaxed state by O(step^2), so a smooth release
+   scales as [(v - v1)(v - v0)]^2 and a small jump stands out. (Measured from the
+   previous state with only the load moved, the release would include the
+   load's own local distortion -- a grip moving its atoms alone stretches what
+   it holds -- which can hide a snap many times smaller.) Where no secant exists
+   (the first increments, right after an event) the release is measured from
+   the previous state with the load moved and carried by one Newton step with
+   the Hessian there where it is positive definite (the linear predictor,
+   :mod:`magase.solvers.linear_predictor`; release scaled as (v - v1)^4), else
+   left there (scaled as (v - v1)^2), each against releases of the same kind. Its limit point is bracketed by bisection: each
+   trial is carried from the old branch by the same secant and has snapped when
+   it lands on the branch the increment snapped to (followed back to the trial's
+   load); the snap is recorded with its energy release: the old branch carried
+   to the top of the bracket, minus the new branch there.
 
 Events are returned as dicts (kind, bracket, critical value, eigenvalues,
 energy release); the mode is kept as an (N, 2) array in ``event["mode"]``.
@@ -31,6 +43,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..solvers import relax
+from ..solvers.linear_predictor import linear_step
 
 
 def _snapshot(atoms):
@@ -65,7 +78,9 @@ class PathFollower:
         step = float(np.min(np.abs(np.diff(v)))) if len(v) > 1 and np.any(np.diff(v)) else 1.0
         self.bracket_tol = float(bracket_tol) if bracket_tol is not None else 1e-3 * step
         self.events = []
-        self.smooth = []  # release / (load step)^2 of smooth increments
+        self.smooth = []  # release / (load step)^2 of smooth increments started from the previous state
+        self.smooth_secant = []  # release / [(v - v1)(v - v0)]^2 of smooth increments started by the secant
+        self.smooth_linear = []  # release / (v - v1)^4 of those started by the linear predictor
         self.predictor = bool(predictor)
         self.prev = None  # (value, snapshot, energy) of the last stable state
         self.prev2 = None  # the one before, for the secant predictor (None after an event)
@@ -93,18 +108,37 @@ class PathFollower:
         return float(a.get_potential_energy())
 
     def _trial(self, value):
-        """Relax at ``value`` from the last stable state without escape: (relaxation, release)."""
+        """Relax at ``value`` from the last stable state (carried by the secant where there is one)
+        without escape: (relaxation, release, scale) -- :meth:`_start`."""
         _, snap, _ = self.prev
-        e_start = self._release(value, snap)
+        e_start, scale = self._start(value, self._release(value, snap))
         rel = self._relax(escape=False)
-        return rel, e_start - rel.energy_mJ
+        return rel, e_start - rel.energy_mJ, scale
 
-    def _snapped(self, release, dv):
+    def _start(self, value, e_moved):
+        """Carry the state (the load already at ``value``, energy ``e_moved``) by the secant predictor;
+        returns (energy of the start, scale): scale ("secant", (v - v1)(v - v0)) or ("plain", v - v1)."""
+        if self._predict(value):
+            v1, v0 = self.prev[0], self.prev2[0]
+            return float(self.p.atoms.get_potential_energy()), ("secant", (value - v1) * (value - v0))
+        dv = 0.0 if self.prev is None else float(value - self.prev[0])
+        if self.predictor and self.p.solver in ("exact", "auto"):
+            e_lin = linear_step(self.p.atoms, e_moved)
+            if e_lin is not None:  # misses the relaxed state by O(dv^2), as the secant
+                return e_lin, ("linear", dv * dv)
+        return e_moved, ("plain", dv)
+
+    def _baseline(self, kind):
+        return {"secant": self.smooth_secant, "linear": self.smooth_linear}.get(kind, self.smooth)
+
+    def _snapped(self, release, scale):
+        kind, s = scale
+        base = self._baseline(kind)
         # a baseline needs smooth increments that released something: an indenter that has not
         # touched yet releases exactly 0 and says nothing about what a smooth step releases
-        if len(self.smooth) < 2 or dv == 0:
+        if len(base) < 2 or s == 0:
             return False
-        typical = float(np.median(self.smooth)) * dv * dv
+        typical = float(np.median(base)) * s * s
         floor = 1e-8 * max(abs(self.prev[2]), abs(release))  # round-off of the energies compared
         return release > max(self.snap_ratio * typical, floor)
 
@@ -115,8 +149,8 @@ class PathFollower:
             if abs(hi - lo) <= self.bracket_tol:
                 break
             mid = 0.5 * (lo + hi)
-            rel, release = self._trial(mid)
-            if unstable(rel, release, mid):
+            rel, release, scale = self._trial(mid)
+            if unstable(rel, release, scale, mid):
                 hi, rel_hi = mid, rel
             else:
                 lo = mid
@@ -133,22 +167,20 @@ class PathFollower:
             rel = self._relax(escape=True)
             self._remember(value, rel, numeric)
             return rel
-        e_start = self._release(value, increment=i)
-        self._predict(value)
+        e_start, scale = self._start(value, self._release(value, increment=i))
         rel = self._relax(escape=False)
         release = e_start - rel.energy_mJ
         rel.release_mJ = float(release)  # recorded in the protocol's row (release_mJ)
-        dv = 0.0 if self.prev is None else float(value - self.prev[0])
         smooth = True
         if rel.status == "saddle" and self.prev is not None:
             rel, smooth = self._bifurcation(i, value, rel, _snapshot(p.atoms)), False
         elif rel.status == "saddle":  # unstable from the start: leave it as the solver would
             rel, smooth = self._relax(escape=True), False
-        elif rel.converged and self.prev is not None and self._snapped(release, dv):
-            self._snap(i, value, rel, release)
+        elif rel.converged and self.prev is not None and self._snapped(release, scale):
+            self._snap(i, value, rel, release, scale)
             smooth = False
-        elif rel.converged and dv and release > 0:
-            self.smooth.append(release / (dv * dv))
+        elif rel.converged and scale[1] and release > 0:
+            self._baseline(scale[0]).append(release / scale[1] ** 2)
         self._remember(value, rel, numeric, smooth)
         return rel
 
@@ -156,7 +188,8 @@ class PathFollower:
     def state_arrays(self):
         """The follower's memory as arrays for a checkpoint (states, smooth releases, events)."""
         import json
-        out = {"path_smooth": np.array(self.smooth, float),
+        out = {"path_smooth": np.array(self.smooth, float), "path_smooth_secant": np.array(self.smooth_secant, float),
+               "path_smooth_linear": np.array(self.smooth_linear, float),
                "path_events": np.array(json.dumps([{k: v for k, v in e.items() if k != "mode"}
                                                    for e in self.events], default=float))}
         for tag, st in (("prev", self.prev), ("prev2", self.prev2)):
@@ -174,6 +207,8 @@ class PathFollower:
         if "path_smooth" not in d:
             return
         self.smooth = list(d["path_smooth"])
+        self.smooth_secant = list(d["path_smooth_secant"]) if "path_smooth_secant" in d else []
+        self.smooth_linear = list(d["path_smooth_linear"]) if "path_smooth_linear" in d else []
         self.events = json.loads(str(d["path_events"]))
         for tag in ("prev", "prev2"):
             if f"path_{tag}_value" in d:
@@ -184,18 +219,20 @@ class PathFollower:
         if "path_prev_eigs" in d:
             self.prev_eigs = list(d["path_prev_eigs"])
 
-    def _predict(self, value):
-        """Secant predictor from the last two states of this branch (see the class docstring)."""
-        if not self.predictor or self.prev is None or self.prev2 is None:
-            return
-        (v1, s1, _), (v0, s0, _) = self.prev, self.prev2
+    def _predict(self, value, last=None):
+        """Secant predictor from the last two states of this branch (see the class docstring), or from
+        ``last`` (value, snapshot) and the last stable state; True if the atoms were moved."""
+        if not self.predictor or self.prev is None or (self.prev2 is None and last is None):
+            return False
+        (v1, s1, _), (v0, s0, _) = (self.prev, self.prev2) if last is None else ((last[0], last[1], None), self.prev)
         if v1 == v0:
-            return
+            return False
         f = (float(value) - v1) / (v1 - v0)
         if not 0 < f <= 2:
-            return
+            return False
         a = self.p.atoms
         a.set_positions(s1["positions"] + f * (s1["positions"] - s0["positions"]), apply_constraint=True)
+        return True
 
     def _remember(self, value, rel, numeric, smooth=True):
         if rel.converged and numeric:
@@ -210,11 +247,11 @@ class PathFollower:
         # past the bifurcation: the trial is a saddle, or it left the branch (a jump of its own, which
         # ends at a minimum of another branch: counting it as stable would push the bracket past it)
         lo, hi, rel_hi = self._bisect(v0, float(value),
-                                      lambda r, rl, m: r.status == "saddle" or self._snapped(rl, m - v0))
+                                      lambda r, rl, sc, m: r.status == "saddle" or self._snapped(rl, sc))
         stab_hi = (rel_hi or rel).stability
         stab_lo = None
         if rel_hi is not None or lo != v0:
-            rlo, _ = self._trial(lo)
+            rlo, _, _ = self._trial(lo)
             stab_lo = rlo.stability
         # back on the unstable branch at this increment's load, then take the branch asked for
         self._release(value, saddle, increment=i)
@@ -245,16 +282,41 @@ class PathFollower:
         self.events.append(event)
         return out[pick][0]
 
-    def _snap(self, i, value, rel, release):
+    def _landed_on(self, after, rel, release, value):
+        """Did the trial at ``value`` (relaxed from the old branch, ``release`` below its start) land on
+        the branch the increment snapped to? That branch is followed back to ``value`` from ``after``;
+        it landed there when it released more than half the gap from its start to that branch.
+        (On the old branch near its limit point the secant's own miss grows: a fixed multiple of a
+        smooth release would call the last stable loads snapped and place the bracket early.)"""
+        a = self.p.atoms
+        trial = _snapshot(a)
+        e_trial = rel.energy_mJ
+        e_start = e_trial + release
+        self._release(value, after)
+        e_new = self._relax(escape=False).energy_mJ
+        _restore(a, trial)
+        gap = e_start - e_new
+        return bool(gap > 1e-8 * max(abs(e_start), 1.0) and e_trial < e_new + 0.5 * gap)
+
+    def _snap(self, i, value, rel, release, scale):
         a = self.p.atoms
         after = _snapshot(a)
         v0 = self.prev[0]
-        lo, hi, rel_hi = self._bisect(v0, float(value), lambda r, rl, m: self._snapped(rl, m - v0))
-        # energy release at the top of the bracket: old branch (relaxed at lo, load hi applied) vs new
-        self._trial(lo)
-        old = self._release(hi, None)
+        lo, hi, rel_hi = self._bisect(v0, float(value), lambda r, rl, sc, m: self._landed_on(after, r, rl, m))
+        # energy release at the top of the bracket: the old branch (relaxed at lo, carried to hi by the
+        # same secant, through the last stable state where lo moved up from it) against the new one
+        if lo != v0:
+            self._trial(lo)
+            at_lo = (lo, _snapshot(a))
+            old = self._release(hi, None)
+            if self._predict(hi, last=at_lo):
+                old, scale_hi = float(a.get_potential_energy()), ("secant", (hi - lo) * (hi - v0))
+            else:
+                scale_hi = ("plain", hi - lo)
+        else:
+            old, scale_hi = self._start(hi, self._release(hi, self.prev[1]))
         new = (rel if rel_hi is None else rel_hi).energy_mJ  # hi is this increment's load unless narrowed
-        if self._snapped(old - new, hi - v0):  # still a jump at the narrowed bracket: a snap
+        if self._snapped(old - new, scale_hi):  # still a jump at the narrowed bracket: a snap
             self.events.append({"kind": "snap", "increment": i, "bracket": [lo, hi], "critical": 0.5 * (lo + hi),
                                 "energy_release_mJ": float(old - new), "increment_release_mJ": float(release),
                                 "eigenvalues_before_N_per_mm": self.prev_eigs})

@@ -1,0 +1,95 @@
+"""PathFollower's snap test under grip loading: a snap far smaller than what the grip's own move
+stores is found, bracketed at its limit point and recorded with its energy release; a smooth pull
+records none."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from scipy.optimize import brentq, minimize_scalar
+
+from magase import Grip, Model
+from magase.calculators import MagnetoMechanical
+from magase.calculators.walls import HarmonicWall
+from magase.protocols import DisplacementLoading
+from protocol_models import clamped_strip
+
+M = 0.01  # A m^2, both magnets along +x (head to tail: they attract)
+K_SOFT, K_STIFF = 2.0, 2000.0  # N/mm: the spring on the magnet, and the stiff link the grip pulls
+X0, X_LINK, G0 = 3.0, 8.0, 9.0  # mm: moving magnet, link atom, grip atom at rest
+
+
+def _structure():
+    """A magnet on a soft spring pushed toward a fixed magnet that attracts it, through a stiff link
+    (atom 10, on a roller along x) from the grip (atom 11): moving the grip atom alone stores
+    K_STIFF du^2 in the link, a thousand times what the soft spring's path does."""
+    sq = np.array([[0.5, 0.0], [0.0, 0.5], [-0.5, 0.0], [0.0, -0.5], [0.0, 0.0]])
+    pos = np.vstack([sq, sq + [X0, 0.0], [[X_LINK, 0.0], [G0, 0.0]]])
+    dip = np.zeros((12, 3))
+    dip[4, 0] = dip[9, 0] = M
+    model = Model(positions=pos, masses=np.full(12, 1e-3), body=np.array([0] * 5 + [1] * 5 + [-1, -1]),
+                  bonds=np.array([[9, 10], [10, 11]]), bond_k=np.array([K_SOFT, K_STIFF]),
+                  bond_r0=np.array([X_LINK - X0, G0 - X_LINK]), dipole=dip, body_names=["fixed", "moving"],
+                  body_dof={"fixed": "fixed", "moving": "x"})
+    atoms = model.to_atoms()
+    wall = HarmonicWall((1.2, 0.0), (1.0, 0.0), 50.0, atoms=[5, 6, 7, 8])  # the stop in front of the fixed magnet
+    atoms.calc = MagnetoMechanical(model, terms=("springs", "dipoles", wall))
+    Grip([10], direction=(1.0, 0.0), name="link").attach(atoms)
+    return atoms, Grip([11], name="pull").attach(atoms)
+
+
+K_EFF = K_SOFT * K_STIFF / (K_SOFT + K_STIFF)  # the two springs in series, the link atom relaxed
+C = 2 * 1e5 * M * M  # head to tail: U = -2 mu0/4pi m^2 / x^3
+
+
+def _energy(x, u):
+    """Independent 1D energy (mJ): the moving magnet's centre at x, the grip moved by u."""
+    s = x - 0.5 - 1.2
+    return K_EFF * ((G0 + u - x) - (G0 - X0)) ** 2 - C / x**3 + (50.0 * s * s if s < 0 else 0.0)
+
+
+def _u_lim():
+    """The far branch's limit point: where the minimum of dE/dx over the attraction zone touches 0."""
+    def dE(x, u):
+        return 2 * K_EFF * (x - G0 - u + (G0 - X0)) + 3 * C / x**4
+    return brentq(lambda u: minimize_scalar(lambda x: dE(x, u), bounds=(1.75, 4.0), method="bounded").fun,
+                  -2.5, 0.0)
+
+
+def test_small_snap_under_grip_loading_is_found():
+    atoms, grip = _structure()
+    u_lim = _u_lim()
+    us = np.linspace(0.0, u_lim - 0.3, 13)[1:]
+    du = float(us[1] - us[0])
+    p = DisplacementLoading(atoms, grip, us, direction=(1.0, 0.0), solver="exact", fmax=1e-10, bracket_tol=1e-3)
+    p.run()
+    snaps = [e for e in p.follower.events if e["kind"] == "snap"]
+    assert len(snaps) == 1, p.follower.events
+    ev = snaps[0]
+    assert min(ev["bracket"]) - 2e-3 <= u_lim <= max(ev["bracket"]) + 2e-3
+    lo, hi = ev["bracket"]
+    x_far = minimize_scalar(lambda x: _energy(x, lo), bounds=((6 * C / K_EFF) ** 0.2, 4.0), method="bounded").x
+    x_near = minimize_scalar(lambda x: _energy(x, hi), bounds=(1.0, 2.0), method="bounded").x
+    release = _energy(x_far, hi) - _energy(x_near, hi)
+    assert ev["energy_release_mJ"] == pytest.approx(release, rel=0.05)
+    # the grip's move alone stores K_STIFF du^2 in the link every increment: the snap releases less
+    # than that (a release measured from the grip-moved state, against 20 x a smooth one, missed it)
+    assert release < 0.2 * K_STIFF * du * du
+
+
+def test_no_snap_before_the_limit_point():
+    atoms, grip = _structure()
+    us = np.linspace(0.0, 0.9 * _u_lim(), 12)[1:]
+    p = DisplacementLoading(atoms, grip, us, direction=(1.0, 0.0), solver="exact", fmax=1e-10, bracket_tol=1e-3)
+    res = p.run()
+    assert p.follower.events == []
+    assert all(r["converged"] for r in res.rows)
+
+
+def test_no_snap_on_a_smooth_pull():
+    """A clamped strip pulled and pushed back by its end grip: smooth throughout, no events."""
+    model, atoms, left, right = clamped_strip(nx=25, ny=4)
+    us = np.r_[np.linspace(0.0, 1.5, 11)[1:], np.linspace(1.5, 0.0, 11)[1:]]
+    p = DisplacementLoading(atoms, right, us, direction=(1.0, 0.0), solver="exact", fmax=1e-9)
+    res = p.run()
+    assert all(r["converged"] for r in res.rows)
+    assert p.follower.events == [], p.follower.events
