@@ -18,7 +18,7 @@ K_SOFT, K_STIFF = 2.0, 2000.0  # N/mm: the spring on the magnet, and the stiff l
 X0, X_LINK, G0 = 3.0, 8.0, 9.0  # mm: moving magnet, link atom, grip atom at rest
 
 
-def _structure():
+def _structure(k_soft=K_SOFT):
     """A magnet on a soft spring pushed toward a fixed magnet that attracts it, through a stiff link
     (atom 10, on a roller along x) from the grip (atom 11): moving the grip atom alone stores
     K_STIFF du^2 in the link, a thousand times what the soft spring's path does."""
@@ -27,7 +27,7 @@ def _structure():
     dip = np.zeros((12, 3))
     dip[4, 0] = dip[9, 0] = M
     model = Model(positions=pos, masses=np.full(12, 1e-3), body=np.array([0] * 5 + [1] * 5 + [-1, -1]),
-                  bonds=np.array([[9, 10], [10, 11]]), bond_k=np.array([K_SOFT, K_STIFF]),
+                  bonds=np.array([[9, 10], [10, 11]]), bond_k=np.array([k_soft, K_STIFF]),
                   bond_r0=np.array([X_LINK - X0, G0 - X_LINK]), dipole=dip, body_names=["fixed", "moving"],
                   body_dof={"fixed": "fixed", "moving": "x"})
     atoms = model.to_atoms()
@@ -83,6 +83,21 @@ def test_no_snap_before_the_limit_point():
     res = p.run()
     assert p.follower.events == []
     assert all(r["converged"] for r in res.rows)
+
+
+def test_no_snap_where_the_path_only_bends():
+    """The same structure with a spring stiff enough (9 N/mm: the attraction's curvature 12 C / x^5 stays
+    below 2 k outside the stop) that the far branch never folds: the magnet runs ever faster toward
+    the stop and lands on it smoothly, a sharp bend of one branch. No snap is recorded."""
+    atoms, grip = _structure(k_soft=9.0)
+    assert 12 * C / 1.7**5 < 2 * 9.0 * K_STIFF / (9.0 + K_STIFF)  # no fold before the stop (x >= 1.7)
+    us = np.linspace(0.0, -3.0, 16)[1:]
+    p = DisplacementLoading(atoms, grip, us, direction=(1.0, 0.0), solver="exact", fmax=1e-10, bracket_tol=1e-3)
+    res = p.run()
+    assert all(r["converged"] for r in res.rows)
+    x = [r["reaction_N"] for r in res.rows]
+    assert max(np.abs(np.diff(x, 2))) > 10 * abs(np.diff(x, 2)[0])  # the path does bend sharply
+    assert [e for e in p.follower.events if e["kind"] == "snap"] == [], p.follower.events
 
 
 def test_no_snap_on_a_smooth_pull():

@@ -32,8 +32,10 @@ each increment so that both are found, not stumbled on:
    left there (scaled as (v - v1)^2), each against releases of the same kind. Its limit point is bracketed by bisection: each
    trial is carried from the old branch by the same secant and has snapped when
    it lands on the branch the increment snapped to (followed back to the trial's
-   load); the snap is recorded with its energy release: the old branch carried
-   to the top of the bracket, minus the new branch there.
+   load); the snap is recorded, with its energy release (the old branch carried
+   to the top of the bracket, minus the new branch there), only where the new
+   branch, followed back to the bracket's stable end, ends apart from the old
+   one there (two branches: a jump, not a sharp bend of one branch).
 
 Events are returned as dicts (kind, bracket, critical value, eigenvalues,
 energy release); the mode is kept as an (N, 2) array in ``event["mode"]``.
@@ -306,7 +308,7 @@ class PathFollower:
         # energy release at the top of the bracket: the old branch (relaxed at lo, carried to hi by the
         # same secant, through the last stable state where lo moved up from it) against the new one
         if lo != v0:
-            self._trial(lo)
+            e_old_lo = self._trial(lo)[0].energy_mJ
             at_lo = (lo, _snapshot(a))
             old = self._release(hi, None)
             if self._predict(hi, last=at_lo):
@@ -314,9 +316,17 @@ class PathFollower:
             else:
                 scale_hi = ("plain", hi - lo)
         else:
+            e_old_lo = self.prev[2]
             old, scale_hi = self._start(hi, self._release(hi, self.prev[1]))
         new = (rel if rel_hi is None else rel_hi).energy_mJ  # hi is this increment's load unless narrowed
-        if self._snapped(old - new, scale_hi):  # still a jump at the narrowed bracket: a snap
+        # a snap leaves two branches at lo: the new one, followed back there from after the jump, ends
+        # apart from the old. On one smooth branch that only bends sharply (a cell closing over the
+        # increment) both end alike, and the bisection, every trial "landing", ran down to lo.
+        e_moved = self._release(lo, after)
+        linear_step(a, e_moved)
+        e_new_lo = self._relax(escape=False).energy_mJ
+        two = abs(e_old_lo - e_new_lo) > 1e-6 * max(abs(e_old_lo), 1.0)
+        if two and self._snapped(old - new, scale_hi):  # still a jump at the narrowed bracket: a snap
             self.events.append({"kind": "snap", "increment": i, "bracket": [lo, hi], "critical": 0.5 * (lo + hi),
                                 "energy_release_mJ": float(old - new), "increment_release_mJ": float(release),
                                 "eigenvalues_before_N_per_mm": self.prev_eigs})
