@@ -125,7 +125,7 @@ class PathFollower:
             return float(self.p.atoms.get_potential_energy()), ("secant", (value - v1) * (value - v0))
         dv = 0.0 if self.prev is None else float(value - self.prev[0])
         if self.predictor and self.p.solver in ("exact", "auto"):
-            e_lin = linear_step(self.p.atoms, e_moved)
+            e_lin = linear_step(self.p.atoms, e_moved, self.p.maxstep or 0.5)
             if e_lin is not None:  # misses the relaxed state by O(dv^2), as the secant
                 return e_lin, ("linear", dv * dv)
         return e_moved, ("plain", dv)
@@ -323,7 +323,7 @@ class PathFollower:
         # apart from the old. On one smooth branch that only bends sharply (a cell closing over the
         # increment) both end alike, and the bisection, every trial "landing", ran down to lo.
         e_moved = self._release(lo, after)
-        linear_step(a, e_moved)
+        linear_step(a, e_moved, self.p.maxstep or 0.5)
         e_new_lo = self._relax(escape=False).energy_mJ
         two = abs(e_old_lo - e_new_lo) > 1e-6 * max(abs(e_old_lo), 1.0)
         if two and self._snapped(old - new, scale_hi):  # still a jump at the narrowed bracket: a snap

@@ -23,10 +23,13 @@ from .hessian import HessianAssembler, missing_hessians
 from .inversion import inverted_triangles, model_of
 
 
-def linear_step(atoms, energy_mJ=None):
+def linear_step(atoms, energy_mJ=None, max_step=0.5):
     """Move ``atoms`` by one Newton step in the generalized coordinates; returns the new energy (mJ),
     or None (atoms left as they were) where a term has no Hessian, H is not positive definite, or
-    the step raises the energy or inverts a triangle. energy_mJ: the current energy, if known."""
+    the step raises the energy or inverts a triangle. energy_mJ: the current energy, if known.
+    max_step: mm, the largest row move (the step is scaled down to it, as the exact solver's own:
+    near a bifurcation H^-1 g is long along the soft mode and could carry the state onto another
+    branch unseen)."""
     if missing_hessians(atoms.calc):
         return None
     co = Coordinates(atoms)
@@ -41,8 +44,12 @@ def linear_step(atoms, energy_mJ=None):
     lu, neg = ExactNewton.factor(H, 1e-12 * (float(np.abs(H.diagonal()).mean()) or 1.0))
     if lu is None or neg:
         return None
+    p = -lu.solve(g)
+    big = co.fmax(p)
+    if big > max_step:
+        p *= max_step / big
     try:
-        co.set(co.move(pos, -lu.solve(g)))
+        co.set(co.move(pos, p))
         e1 = float(atoms.get_potential_energy())
     except (NonFiniteError, CoincidentMagnetsError):
         e1 = np.inf
