@@ -43,8 +43,9 @@ def test_straight_lattice_buckles_by_eigenvalue_and_the_check_confirms(quick):
     if b["kind"].startswith("imperfect"):  # the eigenvalue dips to (nearly) zero and rises again
         assert b["lambda_min_at_onset_N_per_mm"] < 0.1 * b["lambda_min_first_N_per_mm"]
     cc = b["cross_check"]
-    assert cc["confirmed"] and cc["growth_ratio"] >= 5 and cc["past"]["largest_amplitude_mm"] > cc["eps_mm"]
-    assert cc["past"]["largest_amplitude_mm"] > 5 * cc["before"]["largest_amplitude_mm"]  # here the older rule holds too
+    assert cc["confirmed"] and cc["past"]["largest_amplitude_mm"] > max(cc["eps_mm"],
+                                                                        5 * cc["before"]["largest_amplitude_mm"])
+    assert cc["amplitude_ratio"] >= 5
     assert (out / "mode-B0mT-builder-flat.png").exists()
     assert res["curves"][1]["buckling"] is None  # the curved lattice buckles later than this travel
 

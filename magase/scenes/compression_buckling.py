@@ -27,13 +27,11 @@ def cross_check(prot, uc, mode, before, eps_mm=0.05, delta=0.05):
     x_lin(u) is pushed by ``eps_mm`` (largest atom displacement) along the mode (both signs past
     the onset) and relaxed
     (with saddle escape). The amplitude A of each result along the mode, relative to x_lin(u),
-    is what the push leaves plus the path's own drift along the mode since u1 (an imperfect
-    bifurcation drifts into its mode before the onset: on these lattices A(before) is up to
-    1.5 mm). So the test compares rates, not amplitudes: ``confirmed`` when A(past) > eps_mm and
-    the growth of A per mm of load across the onset, (A_past - A_before) / (u_past - u_before),
-    is at least 5 x its mean rate before, A_before / (u_before - u1) (the structure gives way
-    along the mode at the onset). ``amplitude_ratio`` (A_past / A_before, the older test's number)
-    is kept beside it.
+    is what the push leaves plus the path's own drift along the mode since u1, and grows past the
+    onset (the structure gives way along the mode): ``confirmed`` when the largest A past is above
+    eps_mm and ``amplitude_ratio`` = A_past / A_before >= 5. A sharp onset gives tens to hundreds;
+    an imperfect bifurcation smeared by a large imperfection drifts into its mode before the onset
+    and gives a few (the path bends gradually: no sharp onset to confirm).
     """
     a = prot.atoms
     (u0, p0), (u1, p1) = before
@@ -54,13 +52,8 @@ def cross_check(prot, uc, mode, before, eps_mm=0.05, delta=0.05):
         out[tag] = {"displacement_mm": u, "relaxations": res,
                     "largest_amplitude_mm": max(abs(x["amplitude_mm"]) for x in res)}
     b, p = out["before"]["largest_amplitude_mm"], out["past"]["largest_amplitude_mm"]
-    ub, up = out["before"]["displacement_mm"], out["past"]["displacement_mm"]
-    rate_before = b / (ub - u1) if ub > u1 else np.inf
-    rate_across = (p - b) / (up - ub)
-    out["rate_before_mm_per_mm"], out["rate_across_mm_per_mm"] = float(rate_before), float(rate_across)
-    out["growth_ratio"] = float(rate_across / rate_before) if rate_before > 0 else np.inf
     out["amplitude_ratio"] = float(p / b) if b > 0 else np.inf
-    out["confirmed"] = bool(p > eps_mm and out["growth_ratio"] >= 5.0)
+    out["confirmed"] = bool(p > eps_mm and out["amplitude_ratio"] >= 5.0)
     return out
 
 
