@@ -36,6 +36,8 @@ never test a term's class):
   differentiate its generalized force numerically in the few body
   coordinates; ``None`` -- no Hessian (the exact Newton solver refuses the
   term by name and ``relax(solver="auto")`` reports its fallback);
+* ``one_body``: True for a ``"magnets"`` term that is a sum over magnets of a function of
+  each magnet's own pose and moment (external fields): its Hessian is block diagonal by body;
 * ``term.stiffness(state)``: (N,) upper bound of the stiffness (N/mm) the term
   adds to each atom, for the MD time-step guard (springs are counted from
   their Hessian).
@@ -197,6 +199,9 @@ class Term:
 
     #: "atoms", "magnets" or None (module docstring)
     hessian_kind = None
+
+    #: True for a "magnets" term with no body-body coupling (module docstring)
+    one_body = False
 
     #: True for a term whose (Gauss-Newton) Hessian preconditions L-BFGS (the springs)
     preconditions = False

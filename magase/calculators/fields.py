@@ -226,6 +226,8 @@ class ExternalField(Term):
         return {"z": self.z, "field": field_parameters(self.field)}
 
     hessian_kind = "magnets"
+    #: each magnet's energy depends on its own position and moment only (solvers.hessian)
+    one_body = True
 
     def __repr__(self):
         return f"ExternalField({type(self.field).__name__})"

@@ -21,7 +21,9 @@ It ends with one of these statuses, and only the first is a success:
   magnets' bodies overlap (closer than their radii of gyration: nothing but
   contact keeps point dipoles apart), or the energy became non-finite: a load
   past what the structure can carry;
-* ``"budget"``: the step budget ran out while still descending.
+* ``"budget"``: the step budget ran out while still descending;
+* ``"uncertified"``: (the iterative linear algebra of :mod:`~magase.solvers.iterative` only)
+  fmax below tolerance, but the eigensolver did not converge, so the state is not called a minimum.
 """
 from __future__ import annotations
 
@@ -44,6 +46,8 @@ class ExactNewton:
     diverge_mm : displacement from the start that counts as divergence (default: 10 x the
         structure's size).
     """
+
+    linear = "direct"  # the linear algebra, recorded in Relaxation.linear
 
     def __init__(self, atoms, fmax=1e-6, max_step=0.5, escape=True, escapes=6, stall_limit=4,
                  diverge_mm=None, coords=None):
@@ -122,17 +126,13 @@ class ExactNewton:
             H = self.hess.reduced(pos)
             scale = float(np.abs(H.diagonal()).mean()) or 1.0
             converged = self.fmax_now < self.fmax
-            lam = (1e-10 if converged else max(lam_rel, 1e-10)) * scale
-            while True:
-                lu, neg = self.factor(H, lam)
-                if lu is not None and neg == 0:
-                    break
-                lam = max(lam * 10.0, 1e-8 * scale)
-            self.H, self.lu, self.lam = H, lu, lam
-            if not converged:  # start the next shift where this one ended (fewer factorizations)
-                lam_rel = max(lam_rel, lam / scale / 10)
+            lam_rel = self._prepare(H, scale, converged, lam_rel)
+            lam = self.lam
             if converged:
-                if lam <= 1e-9 * scale:
+                definite = self._definite(H, scale)
+                if definite is None:
+                    return self._stop("uncertified", self.message)
+                if definite:
                     return self._stop("minimum")
                 if not self.escape or escapes >= self.escapes:
                     return self._stop("saddle", self._saddle_message(H, scale, escapes))
@@ -141,7 +141,7 @@ class ExactNewton:
                     return self._stop("saddle", self._saddle_message(H, scale, escapes) +
                                       "; stepping along its mode (both signs) did not lower the energy")
                 continue
-            p = -lu.solve(g)
+            p = self._direction(H, g)
             big = co.fmax(p)
             if big > self.max_step:
                 p *= self.max_step / big
@@ -173,15 +173,41 @@ class ExactNewton:
                     lam_rel = lam / scale / 10 if lam / scale > 1e-9 else 0.0
         return self._stop("budget", f"fmax {self.fmax_now:.3g} N after {self.nsteps} steps")
 
+    # ------------------------------------------------------------ the linear algebra (iterative.py overrides)
+    def _prepare(self, H, scale, converged, lam_rel):
+        """Factor H + lam I with lam growing from ``lam_rel`` x ``scale`` until positive definite;
+        returns the next step's relative shift."""
+        lam = (1e-10 if converged else max(lam_rel, 1e-10)) * scale
+        while True:
+            lu, neg = self.factor(H, lam)
+            if lu is not None and neg == 0:
+                break
+            lam = max(lam * 10.0, 1e-8 * scale)
+        self.H, self.lu, self.lam = H, lu, lam
+        if not converged:  # start the next shift where this one ended (fewer factorizations)
+            lam_rel = max(lam_rel, lam / scale / 10)
+        return lam_rel
+
+    def _definite(self, H, scale):
+        """At fmax below tolerance: is H positive definite (None: could not tell)?"""
+        return self.lam <= 1e-9 * scale
+
+    def _direction(self, H, g):
+        return -self.lu.solve(g)
+
+    def _lowest(self, H):
+        """(eigenvalues, vectors) of the lowest mode of H."""
+        return lowest_modes(H, k=1, lu=None)
+
     def _saddle_message(self, H, scale, escapes):
-        vals, _ = lowest_modes(H, k=1, lu=None)
+        vals, _ = self._lowest(H)
         lo = f"{vals[0]:.3g} N/mm" if len(vals) else "negative (by the factorization's inertia)"
         return f"gradient below fmax at a saddle: lowest eigenvalue {lo} after {escapes} escape(s)"
 
     def _escape(self, H, g, pos, e0):
         """Leave a saddle along the most negative curvature direction; True if the energy fell."""
         co = self.coords
-        vals, vecs = lowest_modes(H, k=1, lu=None)
+        vals, vecs = self._lowest(H)
         if not len(vals) or vals[0] >= 0:
             return False
         v = vecs[:, 0]

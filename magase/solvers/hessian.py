@@ -104,11 +104,15 @@ class HessianAssembler:
         return out
 
     def magnet_hessian(self, pos):
-        """(3K, 3K) Hessian of the magnet terms in the bodies' (cx, cy, L theta), central differences."""
+        """(3K, 3K) Hessian of the magnet terms in the bodies' (cx, cy, L theta), central differences:
+        sparse block diagonal, from 6 evaluations in all, when every magnet term is ``one_body``
+        (each magnet's energy depends on its own pose only: external fields); else dense, 6 per body."""
         co = self.coords
-        Hb = np.zeros((3 * co.K, 3 * co.K))
         if not self.mterms or not co.magnets.size or not co.K:
-            return Hb
+            return np.zeros((3 * co.K, 3 * co.K))
+        if all(getattr(t, "one_body", False) for t in self.mterms):
+            return self._block_magnet_hessian(pos)
+        Hb = np.zeros((3 * co.K, 3 * co.K))
         b = co.fix.bodies
         c, th = b.poses(pos)
         for k in np.unique(b.body[co.magnets]):
@@ -124,6 +128,33 @@ class HessianAssembler:
                     b.place(p, c + s * dc, th + s * dth)
                     fs.append(self._magnet_force(p))
                 Hb[:, 3 * k + a] = (-(fs[0] - fs[1]) / (2 * FD_STEP)).reshape(-1)
+        return 0.5 * (Hb + Hb.T)
+
+    def _block_magnet_hessian(self, pos):
+        """magnet_hessian for one-body terms: every magnet body displaced at once along each of its
+        three coordinates; a body's response is its own diagonal block (no body feels another)."""
+        co = self.coords
+        b = co.fix.bodies
+        c, th = b.poses(pos)
+        ks = np.unique(b.body[co.magnets])
+        rows, cols, vals = [], [], []
+        for a in range(3):
+            dc, dth = np.zeros((co.K, 2)), np.zeros(co.K)
+            if a < 2:
+                dc[ks, a] = FD_STEP
+            else:
+                dth[ks] = FD_STEP / co.L[ks]
+            fs = []
+            for s in (1.0, -1.0):
+                p = pos.copy()
+                b.place(p, c + s * dc, th + s * dth)
+                fs.append(self._magnet_force(p))
+            col = -(fs[0] - fs[1])[ks] / (2 * FD_STEP)  # (k, 3): d force_k / d q_(k, a)
+            rows.append((3 * ks[:, None] + np.arange(3)).ravel())
+            cols.append(np.repeat(3 * ks + a, 3))
+            vals.append(col.ravel())
+        Hb = sp.coo_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))),
+                           shape=(3 * co.K, 3 * co.K)).tocsr()
         return 0.5 * (Hb + Hb.T)
 
     def atom_part(self, pos):

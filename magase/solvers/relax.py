@@ -16,6 +16,12 @@ Solvers (``solver=``):
   recorded in ``Relaxation.fallback`` and logged); then ``"lbfgs"`` from where it stopped if
   that failed short of diverging (every attempt recorded).
 
+The exact Newton iteration's linear algebra (``linear=``): ``"direct"`` (sparse LU, the
+inertia certifies a minimum), ``"iterative"`` (:mod:`~magase.solvers.iterative`: AMG-
+preconditioned truncated CG, a LOBPCG certificate; O(nnz) memory) or ``"auto"``: iterative
+from ``ITERATIVE_MIN_COORDS`` generalized coordinates (where it was measured faster,
+docs/scale.md) when pyamg is installed, else direct. ``Relaxation.linear`` records which ran.
+
 Every solver works in the generalized coordinates of
 :class:`~magase.solvers.coordinates.Coordinates` (grips and held bodies
 eliminated), so ``fmax`` (N) means the same for atoms, grips and bodies. The
@@ -40,6 +46,7 @@ from .exact import ExactNewton
 from .filter import RigidBodyFilter
 from .hessian import HessianAssembler, max_stiffness, missing_hessians, preconditioner
 from .inversion import inverted_triangles, model_of
+from .iterative import IterativeNewton, have_pyamg
 from .md import run_md
 from .ase_precon import SpringPrecon
 from .precon import SparseNewton
@@ -49,6 +56,9 @@ log = logging.getLogger("magase.solvers")
 
 SOLVERS = ("auto", "exact", "newton", "lbfgs", "bfgs", "fire", "fire2", "precon-lbfgs", "precon-fire", "md")
 BFGS_MAX_DOF = 3000
+LINEAR = ("auto", "direct", "iterative")
+# linear="auto": from this many coordinates the iterative step is faster (benchmarks/bench_scale.py)
+ITERATIVE_MIN_COORDS = 10**9
 LOG_EVERY_S = 5.0
 
 
@@ -68,9 +78,12 @@ class Relaxation:
     """Outcome of one relaxation.
 
     converged : at a checked minimum below fmax. status : minimum | saddle | stall | diverged |
-    budget | stopped | inverted (triangles turned inside out: :mod:`~magase.solvers.inversion`).
+    budget | stopped | inverted (triangles turned inside out: :mod:`~magase.solvers.inversion`) |
+    uncertified (iterative linear algebra: fmax met, the eigensolver did not converge).
     inverted_triangles : how many the relaxation turned inside out. fmax_N : largest generalized force reached (N). fallback : which solver
     stood in for which and why, or "". stability : :class:`~magase.solvers.stability.Stability`.
+    linear : the exact Newton's linear algebra, "direct" or "iterative" ("" for other solvers);
+    linear_iterations : CG iterations in all (iterative only).
     """
     converged: bool
     solver: str
@@ -84,6 +97,8 @@ class Relaxation:
     fallback: str = ""
     stability: Stability | None = None
     inverted_triangles: int = 0
+    linear: str = ""
+    linear_iterations: int = 0
 
     def todict(self):
         d = asdict(self)
@@ -110,6 +125,8 @@ ADVICE = {
     "saddle": "a symmetric structure at a bifurcation: perturb it along the unstable mode (the protocols' "
               "branch following does) or use solver='exact', which steps off saddles",
     "stopped": "stopped by the caller",
+    "uncertified": "the iterative eigensolver did not converge at the end: use linear='direct' (the "
+                   "factorization's inertia certifies) if memory allows, or a tighter fmax",
     "inverted": "elastic triangles turned inside out: a spring network's spurious minimum, not an "
                 "elastomer's state; load in smaller increments (or use a smaller maxstep)",
 }
@@ -247,9 +264,22 @@ def _minimize(atoms, co, solver, fmax, steps, maxstep, logfile, observer, prog, 
                       status=status, stability=stab)
 
 
-def _exact(atoms, co, fmax, steps, maxstep, observer, callback, prog, modes, escape=True):
+def choose_linear(linear, m):
+    """The linear algebra for ``m`` generalized coordinates: "direct" or "iterative"."""
+    if linear not in LINEAR:
+        raise ParameterError(f"linear: expected one of {LINEAR}, got {linear!r}")
+    if linear == "auto":
+        return "iterative" if m >= ITERATIVE_MIN_COORDS and have_pyamg() else "direct"
+    return linear
+
+
+def _exact(atoms, co, fmax, steps, maxstep, observer, callback, prog, modes, escape=True, linear="auto"):
     t0 = time.perf_counter()
-    nw = ExactNewton(atoms, fmax=fmax, max_step=maxstep or 0.5, coords=co, escape=escape)
+    kind = choose_linear(linear, co.m)
+    if kind == "iterative":
+        nw = IterativeNewton(atoms, fmax=fmax, max_step=maxstep or 0.5, coords=co, escape=escape, modes=modes)
+    else:
+        nw = ExactNewton(atoms, fmax=fmax, max_step=maxstep or 0.5, coords=co, escape=escape)
 
     def each(n):
         prog(n.nsteps, n.fmax_now, n.energy_now)
@@ -259,18 +289,22 @@ def _exact(atoms, co, fmax, steps, maxstep, observer, callback, prog, modes, esc
 
     nw.run(steps, callback=each)
     ok = nw.status == "minimum"
-    stab = analyse(co, nw.H, k=modes, lu=nw.lu, shift=-nw.lam) \
-        if nw.status in ("minimum", "saddle") and nw.H is not None else None
+    stab = None
+    if nw.status in ("minimum", "saddle") and nw.H is not None:
+        eig = getattr(nw, "eig", None)
+        stab = analyse(co, nw.H, k=modes, lu=nw.lu, shift=-nw.lam) if kind == "direct" else \
+            analyse(co, nw.H, k=modes, modes=eig[:2]) if eig is not None else None
     if ok and stab is not None and stab.verdict == "saddle":  # the inertia said otherwise: trust neither
         ok, nw.status, nw.message = False, "saddle", f"lowest eigenvalue {stab.eigenvalues[0]:.3g} N/mm"
     fm = nw.fmax_now
     return Relaxation(ok, "exact", int(nw.nsteps), fm, float(nw.energy_now), time.perf_counter() - t0,
                       "" if ok else _fail_message("exact", nw.status, fm, fmax, nw.nsteps, nw.message, steps),
-                      status=nw.status, stability=stab)
+                      status=nw.status, stability=stab, linear=kind,
+                      linear_iterations=int(getattr(nw, "cg_iterations", 0)))
 
 
 def relax(atoms, solver="auto", fmax=1e-5, steps=2000, maxstep=None, md=None, logfile=None, observer=None,
-          callback=None, modes=4, progress=None, escape=True):
+          callback=None, modes=4, progress=None, escape=True, linear="auto"):
     """Relax ``atoms`` (calculator and constraints) to a checked minimum with generalized fmax < ``fmax`` N.
 
     solver : one of SOLVERS (module docstring). steps : step budget (MD: md.steps).
@@ -281,13 +315,15 @@ def relax(atoms, solver="auto", fmax=1e-5, steps=2000, maxstep=None, md=None, lo
     progress : callable(dict with solver, steps, fmax_N, energy_mJ), every step.
     escape : step off saddles (default). False keeps a solver on the branch it started on and
         reports a saddle (status "saddle") -- how protocols find where a branch turns unstable.
+    linear : the exact Newton's linear algebra: "auto" (by size), "direct" or "iterative" (module docstring).
     Returns a :class:`Relaxation`; never raises on non-convergence (check ``.converged`` and
     ``.status``); raises ParameterError on bad input, BlowUpError on MD blow-up. A relaxation
     that turns elastic triangles inside out ends with status "inverted", not converged.
     """
     model = model_of(atoms)
     before = inverted_triangles(model, atoms.positions).size if model is not None else 0
-    r = _relax(atoms, solver, fmax, steps, maxstep, md, logfile, observer, callback, modes, progress, escape)
+    r = _relax(atoms, solver, fmax, steps, maxstep, md, logfile, observer, callback, modes, progress, escape,
+               linear)
     if model is None or r.status == "diverged":
         return r
     bad = inverted_triangles(model, atoms.positions)
@@ -300,9 +336,12 @@ def relax(atoms, solver="auto", fmax=1e-5, steps=2000, maxstep=None, md=None, lo
     return r
 
 
-def _relax(atoms, solver, fmax, steps, maxstep, md, logfile, observer, callback, modes, progress, escape):
+def _relax(atoms, solver, fmax, steps, maxstep, md, logfile, observer, callback, modes, progress, escape,
+           linear="auto"):
     if solver not in SOLVERS:
         raise ParameterError(f"unknown solver {solver!r}; expected one of {SOLVERS}")
+    if linear not in LINEAR:
+        raise ParameterError(f"linear: expected one of {LINEAR}, got {linear!r}")
     if not (fmax > 0):
         raise ParameterError(f"fmax: expected a force tolerance > 0 N, got {fmax!r}")
     # a grip moved since the last step acts only when positions are set: put its atoms in place
@@ -327,7 +366,7 @@ def _relax(atoms, solver, fmax, steps, maxstep, md, logfile, observer, callback,
                           "" if ok else _fail_message("md", status, out["fmax_N"], fmax, out["steps"], "", md.steps),
                           status=status, stability=stab)
     if solver == "exact" or (solver == "auto" and not missing):
-        first = _exact(atoms, co, fmax, steps, maxstep, observer, callback, prog, modes, escape)
+        first = _exact(atoms, co, fmax, steps, maxstep, observer, callback, prog, modes, escape, linear)
     elif solver == "auto":
         first = _minimize(atoms, co, "newton", fmax, steps, maxstep, logfile, observer, prog, modes, escape)
         first.fallback = f"exact -> newton: term(s) {missing} declare no Hessian"

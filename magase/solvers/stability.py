@@ -91,14 +91,15 @@ def step_off(coords, v, step, e0=None):
     return True
 
 
-def analyse(coords, H, k=4, lu=None, shift=None, tol=1e-8):
+def analyse(coords, H, k=4, lu=None, shift=None, tol=1e-8, modes=None):
     """:class:`Stability` of the reduced Hessian H at the coordinates' current state.
 
     An eigenvalue below -tol x (mean |diagonal|) counts as negative (round-off and the
-    finite-difference magnet Hessian leave noise far below that).
+    finite-difference magnet Hessian leave noise far below that). modes: (eigenvalues,
+    vectors) already computed (an iterative eigensolver's), instead of :func:`lowest_modes`.
     """
     scale = float(np.abs(H.diagonal()).mean()) or 1.0 if H.shape[0] else 1.0
-    w, v = lowest_modes(H, k=k, lu=lu, shift=shift)
+    w, v = lowest_modes(H, k=k, lu=lu, shift=shift) if modes is None else modes
     if not len(w):
         return Stability("unchecked: the eigensolver did not converge")
     neg = int((w < -tol * scale).sum())
