@@ -16,16 +16,18 @@ the sparse LU replaced by:
   Newton) or after ``cg_maxiter``: an inexact step is only a step, the fmax
   test decides convergence;
 * **the certificate**: without a factorization there is no inertia. At fmax
-  below tolerance the lowest ``modes`` eigenvalues of H are computed by
-  LOBPCG with the same AMG preconditioner from a fixed (seeded) start block,
-  to a residual of ``eig_tol`` x (mean |diagonal| of H). The state is a
-  minimum when the lowest is above -1e-8 x that scale (the tolerance of
-  :func:`~magase.solvers.stability.analyse`); a negative one is a saddle
-  (stepped off along its mode, as ExactNewton does). What this certifies:
-  the lowest eigenvalue LOBPCG converged to, not an inertia count -- a block
+  below tolerance the lowest ``modes`` (default 1) eigenvalues of H are
+  computed by LOBPCG with the same AMG preconditioner from a fixed (seeded)
+  start block, to a residual of ``eig_tol`` x (mean |diagonal| of H). The
+  state is a minimum when the lowest Ritz value is above -1e-8 x that scale
+  (the tolerance of :func:`~magase.solvers.stability.analyse`); a negative
+  one is a saddle (stepped off along its mode, as ExactNewton does). A Ritz
+  value is never below the lowest eigenvalue, so a negative one proves a
+  saddle; a positive one certifies only the eigenvalue LOBPCG converged to
+  (one lies within the residual of it), not an inertia count -- a block
   iteration from one start can in principle miss a lower, nearly orthogonal
   mode. If LOBPCG does not reach its tolerance the status is "uncertified",
-  never "minimum".
+  never "minimum". Stability then lists ``modes`` eigenvalues, not 4.
 
 Memory is O(nnz(H)): no fill-in, which is what lets it reach 1e6 nodes.
 """
@@ -40,6 +42,7 @@ from .exact import ExactNewton
 from .hessian import preconditioner
 
 EIG_SCALE_TOL = 1e-8  # relative (x mean |diagonal|) negative-eigenvalue tolerance, as stability.analyse
+REBUILD_CG = 20  # CG iterations per step below which a kept AMG hierarchy is good enough
 FORCING = 1e-2  # largest relative CG residual of a Newton step (CG is cheap next to a Hessian and its AMG setup)
 
 
@@ -74,10 +77,15 @@ def amg_preconditioner(P, B=None):
     except ImportError as err:  # pragma: no cover - depends on the install
         raise ParameterError("linear='iterative' needs pyamg: pip install 'magase[scale]' (or pip install pyamg)") \
             from err
-    # Gershgorin ("local") weights: the default spectral-radius estimate starts from an unseeded
-    # random vector, which made two identical runs differ at 1e-13 mm
-    ml = pyamg.smoothed_aggregation_solver(sp.csr_matrix(P), B=B, symmetry="symmetric", max_coarse=500,
-                                           smooth=("jacobi", {"weighting": "local"}))
+    # pyamg estimates spectral radii from numpy's global, unseeded random generator (two identical
+    # runs differed at 1e-13 mm): seed it for the setup, then give the caller's state back.
+    # (Its Gershgorin weighting, which needs no estimate, took 3x longer to set up.)
+    state = np.random.get_state()
+    np.random.seed(0)
+    try:
+        ml = pyamg.smoothed_aggregation_solver(sp.csr_matrix(P), B=B, symmetry="symmetric", max_coarse=500)
+    finally:
+        np.random.set_state(state)
     return ml.aspreconditioner(cycle="V")
 
 
@@ -122,13 +130,14 @@ def lowest_eigs(H, M, k, tol, maxiter, seed=0):
 class IterativeNewton(ExactNewton):
     """ExactNewton with truncated CG steps and a LOBPCG certificate (module docstring).
 
-    cg_maxiter : CG iterations per Newton step. modes : eigenvalues computed at convergence.
+    cg_maxiter : CG iterations per Newton step. modes : eigenvalues computed at convergence (LOBPCG's
+        block: at 1e5 nodes 1 took 5 s, 2 took 13 s, 4 took 37 s).
     eig_tol : LOBPCG residual tolerance relative to the mean |diagonal| of H (N/mm).
     """
 
     linear = "iterative"
 
-    def __init__(self, atoms, cg_maxiter=500, modes=4, eig_tol=1e-6, eig_maxiter=400, **kw):
+    def __init__(self, atoms, cg_maxiter=500, modes=1, eig_tol=1e-6, eig_maxiter=400, **kw):
         super().__init__(atoms, **kw)
         self.cg_maxiter, self.modes = int(cg_maxiter), int(modes)
         self.eig_tol, self.eig_maxiter = float(eig_tol), int(eig_maxiter)
@@ -136,10 +145,19 @@ class IterativeNewton(ExactNewton):
         self.eig = None  # (eigenvalues, vectors, residual) at the last certificate
         self._g0 = None
         self._M = None
+        self.amg_builds = 0
+        self._last_cg = self._fresh_cg = 0
 
     def _prepare(self, H, scale, converged, lam_rel):
         self.H, self.lu = H.tocsr(), None
         self.lam = 0.0 if converged else lam_rel * scale
+        # the spring Hessian changes little from step to step: keep its AMG hierarchy (the costliest
+        # part of a step) until CG needs more than REBUILD_CG iterations and twice as many as it did
+        # just after the last build
+        if self._M is not None and self._last_cg <= max(REBUILD_CG, 2 * self._fresh_cg):
+            return lam_rel
+        self._fresh_cg = None
+        self.amg_builds += 1
         P = preconditioner(self.coords, self.atoms.calc)
         d = P.diagonal()
         pscale = float(d.mean()) if d.size and d.mean() > 0 else scale
@@ -167,6 +185,9 @@ class IterativeNewton(ExactNewton):
             A = self.H + sp.identity(self.H.shape[0], format="csr") * self.lam
         p, it, _ = truncated_cg(A, g, self._M, rtol, self.cg_maxiter)
         self.cg_iterations += it
+        self._last_cg = it
+        if self._fresh_cg is None:
+            self._fresh_cg = it
         return p
 
     def _lowest(self, H):

@@ -277,7 +277,7 @@ def _exact(atoms, co, fmax, steps, maxstep, observer, callback, prog, modes, esc
     t0 = time.perf_counter()
     kind = choose_linear(linear, co.m)
     if kind == "iterative":
-        nw = IterativeNewton(atoms, fmax=fmax, max_step=maxstep or 0.5, coords=co, escape=escape, modes=modes)
+        nw = IterativeNewton(atoms, fmax=fmax, max_step=maxstep or 0.5, coords=co, escape=escape)
     else:
         nw = ExactNewton(atoms, fmax=fmax, max_step=maxstep or 0.5, coords=co, escape=escape)
 
