@@ -69,7 +69,7 @@ def test_grips_and_held_bodies_agree():
     assert np.degrees(RigidBodyFilter(wheel).fix.poses(wheel)[1][0]) == pytest.approx(pinwheel_angle(50.0), abs=1e-6)
 
 
-def _compressed_strip(u=3.0, nx=61, ny=5):
+def _compressed_strip(u=3.0, nx=31, ny=5):
     model, atoms, left, right = clamped_strip(nx=nx, ny=ny)
     atoms.set_positions(atoms.positions)
     x = model.positions[:, 0]

@@ -33,6 +33,8 @@ Memory is O(nnz(H)): no fill-in, which is what lets it reach 1e6 nodes.
 """
 from __future__ import annotations
 
+import contextlib
+
 import numpy as np
 import scipy.sparse as sp
 from scipy.sparse.linalg import lobpcg
@@ -42,6 +44,17 @@ from .exact import ExactNewton
 from .hessian import preconditioner
 
 EIG_SCALE_TOL = 1e-8  # relative (x mean |diagonal|) negative-eigenvalue tolerance, as stability.analyse
+def one_blas_thread():
+    """Context: BLAS on one thread (threadpoolctl, when installed). CG, pyamg and LOBPCG make many
+    small level-1/2 BLAS calls; on a loaded 2-core machine OpenBLAS's threads made each AMG V-cycle
+    7x slower (74 against 10 ms at 1e4 nodes) and a test 12x slower."""
+    try:
+        from threadpoolctl import threadpool_limits
+    except ImportError:  # pragma: no cover - depends on the install
+        return contextlib.nullcontext()
+    return threadpool_limits(limits=1, user_api="blas")
+
+
 REBUILD_CG = 20  # CG iterations per step below which a kept AMG hierarchy is good enough
 FORCING = 1e-2  # largest relative CG residual of a Newton step (CG is cheap next to a Hessian and its AMG setup)
 
@@ -149,6 +162,18 @@ class IterativeNewton(ExactNewton):
         self._last_cg = self._fresh_cg = 0
 
     def _prepare(self, H, scale, converged, lam_rel):
+        with one_blas_thread():
+            return self._prepare_amg(H, scale, converged, lam_rel)
+
+    def _definite(self, H, scale):
+        with one_blas_thread():
+            return self._certify(scale)
+
+    def _direction(self, H, g):
+        with one_blas_thread():
+            return self._cg_step(g)
+
+    def _prepare_amg(self, H, scale, converged, lam_rel):
         self.H, self.lu = H.tocsr(), None
         self.lam = 0.0 if converged else lam_rel * scale
         # the spring Hessian changes little from step to step: keep its AMG hierarchy (the costliest
@@ -156,7 +181,7 @@ class IterativeNewton(ExactNewton):
         # just after the last build
         if self._M is not None and self._last_cg <= max(REBUILD_CG, 2 * self._fresh_cg):
             return lam_rel
-        self._fresh_cg = None
+        self._fresh_cg = -1  # not measured yet
         self.amg_builds += 1
         P = preconditioner(self.coords, self.atoms.calc)
         d = P.diagonal()
@@ -165,7 +190,7 @@ class IterativeNewton(ExactNewton):
         self._M = amg_preconditioner(shifted, rigid_modes(self.coords, self.coords.positions()))
         return lam_rel
 
-    def _definite(self, H, scale):
+    def _certify(self, scale):
         self.eig = lowest_eigs(self.H, self._M, self.modes, self.eig_tol * scale, self.eig_maxiter)
         w, _, res = self.eig
         if not res <= self.eig_tol * scale:
@@ -175,7 +200,7 @@ class IterativeNewton(ExactNewton):
             return None
         return bool(w[0] >= -EIG_SCALE_TOL * scale)
 
-    def _direction(self, H, g):
+    def _cg_step(self, g):
         gn = float(np.linalg.norm(g))
         if self._g0 is None:
             self._g0 = gn
@@ -186,7 +211,7 @@ class IterativeNewton(ExactNewton):
         p, it, _ = truncated_cg(A, g, self._M, rtol, self.cg_maxiter)
         self.cg_iterations += it
         self._last_cg = it
-        if self._fresh_cg is None:
+        if self._fresh_cg < 0:
             self._fresh_cg = it
         return p
 
