@@ -6,7 +6,7 @@ import math
 import numpy as np
 
 from .errors import MissingGroupError, ModelError
-from .model import Elastic, Magnet, Rigid, magnet_moment
+from .model import Elastic, Magnet, Rigid, magnet_moment, members
 
 
 def _material_table(mesh, materials):
@@ -206,12 +206,15 @@ def _rigid_masses(masses, pos, body, node_mass, node_body, points, keep, n_mesh,
     nodes; n, D: count and sum of squared distances of the sites). Without
     sites, or where that has no positive solution, only M is matched.
     """
+    # each body's members, ascending (as a mask would select them), found once: a mask per body
+    # was O(K x N), an hour for 1e4 magnets in 1e6 nodes
+    full_of, mine_of = members(node_body, K), members(body, K)
     for k in range(K):
-        full = node_body == k
+        full = full_of[k]
         M = node_mass[full].sum()
         c = (node_mass[full, None] * points[full]).sum(0) / M
         I = (node_mass[full] * ((points[full] - c) ** 2).sum(1)).sum()
-        mine = np.flatnonzero(body == k)
+        mine = mine_of[k]
         nodes = mine[mine < n_mesh]
         sites = mine[mine >= n_mesh]
         A = masses[nodes].sum()

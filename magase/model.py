@@ -166,8 +166,7 @@ class Model:
         nb = int(self.body.max()) + 1 if n and self.body.max() >= 0 else 0
         if len(self.body_names) != nb:
             raise ModelError(f"{nb} rigid bodies but {len(self.body_names)} body names")
-        for k in range(nb):
-            idx = np.flatnonzero(self.body == k)
+        for k, idx in enumerate(members(self.body, nb)):
             if len(idx) == 0:
                 raise ModelError(f"rigid body {k} ({self.body_names[k]!r}) has no atoms")
             inplane = np.abs(self.dipole[idx, :2]).sum() > 0
@@ -378,6 +377,15 @@ class Model:
     def __repr__(self):
         return (f"Model({self.n_atoms} atoms, {len(self.bonds)} bonds, {len(self.body_names)} bodies "
                 f"{self.body_names}, {len(self.magnets)} magnets)")
+
+
+def members(labels, K):
+    """[indices i (ascending, as a mask selects them) with labels[i] == k, for k in range(K)]: one sort,
+    where a mask per label is O(K x N) (an hour for 1e4 bodies in 1e6 atoms)."""
+    labels = np.asarray(labels)
+    order = np.argsort(labels, kind="stable")
+    bounds = np.searchsorted(labels[order], np.arange(K + 1))
+    return [order[bounds[k]:bounds[k + 1]] for k in range(K)]
 
 
 def coincident_magnets(positions, magnets):
