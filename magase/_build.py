@@ -75,8 +75,10 @@ def build_model(cls, mesh, materials, springs="regular", keep_interior=False):
         d = np.asarray(m.direction, float).reshape(-1)
         if d.shape != (3,) or not np.isfinite(d).all() or np.linalg.norm(d) == 0:
             raise ModelError(f"magnet {name!r}: direction {m.direction!r} must be a nonzero 3-vector")
-        for b in np.unique(tri_body[gid == g]):  # one site per separate magnet of the group
-            ts = np.flatnonzero((gid == g) & (tri_body == b))
+        in_g = np.flatnonzero(gid == g)
+        of_body = members(tri_body[in_g], len(body_names))  # one sort, not a mask per magnet
+        for b in np.unique(tri_body[in_g]):  # one site per separate magnet of the group
+            ts = in_g[of_body[b]]
             area = mesh.areas[ts].sum()
             cent = (mesh.areas[ts, None] * mesh.points[tri[ts]].mean(1)).sum(0) / area
             mom = magnet_moment(m, area, name) * d / np.linalg.norm(d)
