@@ -96,7 +96,8 @@ def amg_preconditioner(P, B=None):
     state = np.random.get_state()
     np.random.seed(0)
     try:
-        ml = pyamg.smoothed_aggregation_solver(sp.csr_matrix(P), B=B, symmetry="symmetric", max_coarse=500)
+        ml = pyamg.smoothed_aggregation_solver(sp.csr_matrix(P), B=B, symmetry="symmetric", max_coarse=500,
+                                               coarse_solver="splu")  # P is definite: no dense pinv (SVD)
     finally:
         np.random.set_state(state)
     return ml.aspreconditioner(cycle="V")
