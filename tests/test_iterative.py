@@ -118,6 +118,8 @@ def test_auto_picks_by_size_and_bad_linear_is_refused(monkeypatch):
     _, atoms = _sheet()
     r = relax(atoms, "auto", fmax=1e-8)
     assert r.converged and r.linear == "iterative"
+    _, atoms = _sheet()
+    assert relax(atoms, "auto", fmax=1e-8, escape=False).linear == "direct"  # branch following stays direct
     with pytest.raises(ParameterError, match="linear"):
         relax(atoms, "exact", linear="cholesky")
 

@@ -19,8 +19,8 @@ Solvers (``solver=``):
 The exact Newton iteration's linear algebra (``linear=``): ``"direct"`` (sparse LU, the
 inertia certifies a minimum), ``"iterative"`` (:mod:`~magase.solvers.iterative`: AMG-
 preconditioned truncated CG, a LOBPCG certificate; O(nnz) memory) or ``"auto"``: iterative
-from ``ITERATIVE_MIN_COORDS`` generalized coordinates (where it was measured faster,
-docs/scale.md) when pyamg is installed, else direct. ``Relaxation.linear`` records which ran.
+from ``ITERATIVE_MIN_COORDS`` generalized coordinates (docs/scale.md) when pyamg is installed
+and ``escape`` is True (branch following keeps the direct step: :func:`choose_linear`), else direct. ``Relaxation.linear`` records which ran.
 
 Every solver works in the generalized coordinates of
 :class:`~magase.solvers.coordinates.Coordinates` (grips and held bodies
@@ -57,8 +57,10 @@ log = logging.getLogger("magase.solvers")
 SOLVERS = ("auto", "exact", "newton", "lbfgs", "bfgs", "fire", "fire2", "precon-lbfgs", "precon-fire", "md")
 BFGS_MAX_DOF = 3000
 LINEAR = ("auto", "direct", "iterative")
-# linear="auto": from this many coordinates the iterative step is faster (benchmarks/bench_scale.py)
-ITERATIVE_MIN_COORDS = 10**9
+# linear="auto": iterative from this many coordinates. On the generated sheet (benchmarks/bench_scale.py,
+# docs/scale.md) it was as fast as the direct solve at 18,700 and faster from 53,805 on; 1e5 keeps every
+# published scene (the largest, the S4 chain, has 61,546) on the direct solve it was validated with
+ITERATIVE_MIN_COORDS = 100_000
 LOG_EVERY_S = 5.0
 
 
@@ -264,18 +266,22 @@ def _minimize(atoms, co, solver, fmax, steps, maxstep, logfile, observer, prog, 
                       status=status, stability=stab)
 
 
-def choose_linear(linear, m):
-    """The linear algebra for ``m`` generalized coordinates: "direct" or "iterative"."""
+def choose_linear(linear, m, escape=True):
+    """The linear algebra for ``m`` generalized coordinates: "direct" or "iterative".
+
+    "auto" stays direct when ``escape`` is False: a protocol then follows a branch and needs the
+    step to keep its symmetry, which the AMG aggregates do not (an iterative run can leave a
+    symmetric saddle branch by itself and so step over the bifurcation the protocol brackets)."""
     if linear not in LINEAR:
         raise ParameterError(f"linear: expected one of {LINEAR}, got {linear!r}")
     if linear == "auto":
-        return "iterative" if m >= ITERATIVE_MIN_COORDS and have_pyamg() else "direct"
+        return "iterative" if escape and m >= ITERATIVE_MIN_COORDS and have_pyamg() else "direct"
     return linear
 
 
 def _exact(atoms, co, fmax, steps, maxstep, observer, callback, prog, modes, escape=True, linear="auto"):
     t0 = time.perf_counter()
-    kind = choose_linear(linear, co.m)
+    kind = choose_linear(linear, co.m, escape)
     if kind == "iterative":
         nw = IterativeNewton(atoms, fmax=fmax, max_step=maxstep or 0.5, coords=co, escape=escape)
     else:
