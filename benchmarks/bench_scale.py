@@ -5,8 +5,8 @@
 
 The model (:func:`magase.structures.grid.magnet_grid`): an elastic sheet of square
 cells (10 node spacings of 1 mm, E = 1 MPa, 1 mm thick), a rigid 2 x 2 mm magnet
-(1e6 A/m along +x) in each, the bottom edge held, relaxed from rest under a uniform
-100 mT field along +y (every magnet turns, the sheet bends) by ``relax(atoms, "exact",
+(1e6 A/m along +x or -x in a checkerboard) in each, the bottom edge held, relaxed from rest under a uniform
+100 mT field along +y (neighbouring magnets turn opposite ways) by ``relax(atoms, "exact",
 fmax=1e-6, linear=...)``. Each (size, linear) runs in its own process so its peak
 resident memory (``ru_maxrss``) is its own; ``--mem-gb`` caps each process's address
 space, so a direct solve that does not fit fails instead of swapping the machine.

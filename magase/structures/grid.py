@@ -5,7 +5,12 @@ is built in well under a second and has the same kind of network: an
 elastic sheet of ``cells = (cx, cy)`` square cells of ``cell_nodes`` node
 spacings, each holding a rigid square magnet of ``magnet_nodes`` spacings at
 its centre (one rigid body per magnet). Quads are split along alternating
-diagonals so the network has no preferred shear direction.
+diagonals so the network has no preferred shear direction. Magnets point
+along ``direction`` in a checkerboard of signs (group ``Magnet`` +, ``MagnetB`` -),
+so a uniform field turns neighbours oppositely: the deformation stays local
+and the Newton iteration's work does not grow with the sheet's size (with
+all moments alike the sheet bends as a whole and its far edge moves tens of mm
+at 1e6 nodes: many length-capped steps).
 """
 from __future__ import annotations
 
@@ -23,7 +28,7 @@ def _positive_int(v, name, least=1):
 
 
 def grid_mesh(cells=(4, 4), cell_nodes=10, magnet_nodes=2, spacing=1.0):
-    """(Mesh with groups ``Elastic`` and ``Magnet``, node count). spacing: mm between nodes."""
+    """Mesh with groups ``Elastic``, ``Magnet`` and ``MagnetB`` (module docstring). spacing: mm between nodes."""
     cx, cy = (_positive_int(c, "cells") for c in cells)
     c = _positive_int(cell_nodes, "cell_nodes", 3)
     a = _positive_int(magnet_nodes, "magnet_nodes")
@@ -44,8 +49,10 @@ def grid_mesh(cells=(4, 4), cell_nodes=10, magnet_nodes=2, spacing=1.0):
     tri = np.vstack([t1, t2])
     lo = (c - a) // 2  # the magnet's quads within its cell
     quad_magnet = ((i % c) >= lo) & ((i % c) < lo + a) & ((j % c) >= lo) & ((j % c) < lo + a)
-    group = np.where(np.r_[quad_magnet, quad_magnet], 2, 1)
-    return Mesh.from_arrays(pts, tri, group, groups={"Elastic": 1, "Magnet": 2}, source="<grid>")
+    sign_b = (i // c + j // c) % 2 == 1
+    group = np.where(quad_magnet, np.where(sign_b, 3, 2), 1)
+    return Mesh.from_arrays(pts, tri, np.r_[group, group], groups={"Elastic": 1, "Magnet": 2, "MagnetB": 3},
+                            source="<grid>")
 
 
 def magnet_grid(cells=(4, 4), cell_nodes=10, magnet_nodes=2, spacing=1.0, E=1.0, thickness=1.0,
@@ -54,13 +61,16 @@ def magnet_grid(cells=(4, 4), cell_nodes=10, magnet_nodes=2, spacing=1.0, E=1.0,
 
     cells : (cx, cy) magnets along x and y. cell_nodes : node spacings per cell side (>= 3).
     magnet_nodes : node spacings per magnet side. spacing : mm. E : MPa. thickness : mm.
-    magnetization : A/m (moment = magnetization x magnet area x thickness). direction : every
-    magnet's rest moment direction.
+    magnetization : A/m (moment = magnetization x magnet area x thickness). direction : the rest
+    moment of group ``Magnet``; ``MagnetB`` points the other way.
     """
     mesh = grid_mesh(cells, cell_nodes, magnet_nodes, spacing)
+    d = np.asarray(direction, float)
+    mag = {"thickness": float(thickness), "magnetization": float(magnetization)}
     materials = {"Elastic": Elastic(E=float(E), thickness=float(thickness)),
-                 "Magnet": Magnet(body="Magnet", thickness=float(thickness), magnetization=float(magnetization),
-                                  direction=tuple(direction))}
+                 "Magnet": Magnet(body="Magnet", direction=tuple(d), **mag)}
+    if (mesh.tri_group == 3).any():
+        materials["MagnetB"] = Magnet(body="MagnetB", direction=tuple(-d), **mag)
     return Model.from_mesh(mesh, materials)
 
 
