@@ -268,16 +268,23 @@ class Coordinates:
         mags = self.magnets
         if mags.size < 2 or not self.K:
             return None
+        from scipy.spatial import cKDTree
+
         pos = self.positions() if pos is None else pos
         k = self.fix.bodies.body[mags]
-        p = pos[mags]
-        d = np.sqrt(((p[:, None, :] - p[None, :, :]) ** 2).sum(-1))
-        lim = 0.5 * (self.L[k][:, None] + self.L[k][None, :])
-        bad = (d < lim) & (k[:, None] != k[None, :])
-        if not bad.any():
+        p = np.ascontiguousarray(pos[mags, :2])
+        # candidate pairs within the largest limit from a k-d tree: the all-pairs table was
+        # O(magnets^2) memory (3 GB for 1e4 magnets)
+        ij = cKDTree(p).query_pairs(float(self.L[k].max()), output_type="ndarray")
+        if not len(ij):
             return None
-        a, b = np.unravel_index(np.argmax(bad), bad.shape)
-        return int(mags[a]), int(mags[b]), float(d[a, b])
+        i, j = ij[:, 0], ij[:, 1]
+        d = np.sqrt(((p[i] - p[j]) ** 2).sum(-1))
+        bad = np.flatnonzero((d < 0.5 * (self.L[k[i]] + self.L[k[j]])) & (k[i] != k[j]))
+        if not bad.size:
+            return None
+        first = bad[np.lexsort((j[bad], i[bad]))[0]]  # the first pair in row order, as before
+        return int(mags[i[first]]), int(mags[j[first]]), float(d[first])
 
     def field(self, v, pos=None):
         """Atom displacements (N, 2) of a generalized vector v (m,), linearized at ``pos``."""
