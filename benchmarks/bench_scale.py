@@ -2,6 +2,7 @@
 
     python benchmarks/bench_scale.py [--sizes 1e3 1e4 1e5 1e6] [--direct-max 3e5] [--markdown]
         [--chart docs/img/scale.png] [--json out.json] [--mem-gb 10] [--timeout 1800]
+    python benchmarks/bench_scale.py --from-json a.json b.json --markdown --chart docs/img/scale.png
 
 The model (:func:`magase.structures.grid.magnet_grid`): an elastic sheet of square
 cells (10 node spacings of 1 mm, E = 1 MPa, 1 mm thick), a rigid 2 x 2 mm magnet
@@ -135,13 +136,17 @@ def main(argv=None):
     ap.add_argument("--markdown", action="store_true")
     ap.add_argument("--chart", help="PNG path for the log-log chart")
     ap.add_argument("--json", help="write the rows as JSON")
+    ap.add_argument("--from-json", nargs="+", help="no runs: table and chart from rows saved with --json")
     ap.add_argument("--one", nargs=2, metavar=("NODES", "LINEAR"), help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
     if args.one:
         print(json.dumps(one(int(float(args.one[0])), args.one[1])), flush=True)
         return
     rows = []
-    for n in args.sizes:
+    for path in args.from_json or []:
+        rows += json.loads(Path(path).read_text())
+    rows.sort(key=lambda r: (r["nodes"], r["linear"]))
+    for n in [] if args.from_json else args.sizes:
         for lin in args.linear:
             if lin == "direct" and n > args.direct_max:
                 continue
