@@ -16,7 +16,7 @@ pytest.importorskip("pyamg", reason="the iterative Newton step needs pyamg (extr
 relax_mod = __import__("magase.solvers.relax", fromlist=["relax"])
 
 
-def _sheet(terms=("springs", "dipoles"), B=(0.0, 20.0, 0.0), cells=(3, 2)):
+def _sheet(terms=("springs", "dipoles"), B=(0.0, 80.0, 0.0), cells=(3, 2)):
     """A magnet grid held along its bottom edge, its magnets turned by a field across them."""
     model = magnet_grid(cells, cell_nodes=8, magnet_nodes=2, magnetization=3e5)
     atoms = model.to_atoms()
