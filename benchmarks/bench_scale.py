@@ -78,11 +78,12 @@ def _child(nodes, linear, mem_gb, timeout):
         p = subprocess.run([sys.executable, __file__, "--one", str(nodes), linear], env=env, capture_output=True,
                            text=True, timeout=timeout, preexec_fn=limit)
     except subprocess.TimeoutExpired:
-        return {"nodes": nodes, "linear": linear, "status": f"timeout after {timeout} s"}
+        return {"nodes": nodes, "linear": linear, "status": f"timeout after {timeout} s", "mem_cap_GB": mem_gb}
     lines = [ln for ln in p.stdout.splitlines() if ln.startswith("{")]
     if p.returncode or not lines:
         tail = (p.stderr.strip().splitlines() or ["?"])[-1]
-        return {"nodes": nodes, "linear": linear, "status": f"failed after {time.perf_counter() - t0:.0f} s: {tail}"}
+        return {"nodes": nodes, "linear": linear, "status": f"failed after {time.perf_counter() - t0:.0f} s: {tail}",
+                "mem_cap_GB": mem_gb}
     return json.loads(lines[-1])
 
 
@@ -113,6 +114,12 @@ def chart(rows, path):
         n = [r["nodes"] for r in ok]
         a.loglog(n, [r["relax_s"] for r in ok], mark, label=f"{lin}")
         b.loglog(n, [r["rss_peak_MB"] / 1024 for r in ok], mark, label=lin)
+    for r in rows:  # runs that did not finish: where, and why
+        if "relax_s" not in r:
+            for ax in (a, b):
+                ax.axvline(r["nodes"], color="C0" if r["linear"] == "direct" else "C1", ls=":")
+            b.annotate(f"{r['linear']}: {r['status'].split(': ')[-1]}\n(within {r.get('mem_cap_GB', 10):g} GB)", (r["nodes"], 0.5),
+                       xycoords=("data", "axes fraction"), fontsize=7, rotation=90, ha="right", va="center")
     a.set_xlabel("mesh nodes")
     a.set_ylabel("relaxation wall time (s)")
     b.set_xlabel("mesh nodes")
