@@ -2,6 +2,8 @@
 refused, the choice by size recorded; the block-diagonal magnet Hessian equal to the per-body one."""
 from __future__ import annotations
 
+import importlib
+
 import numpy as np
 import pytest
 
@@ -13,7 +15,7 @@ from magase.structures.grid import cells_for_nodes, grid_mesh, magnet_grid
 from protocol_models import clamped_strip, pinwheel_angle, pinwheel_atoms
 
 pytest.importorskip("pyamg", reason="the iterative Newton step needs pyamg (extra 'scale')")
-relax_mod = __import__("magase.solvers.relax", fromlist=["relax"])
+relax_mod = importlib.import_module("magase.solvers.relax")  # the module (magase.solvers.relax is the function)
 
 
 def _sheet(terms=("springs", "dipoles"), B=(0.0, 80.0, 0.0), cells=(3, 2)):
