@@ -148,3 +148,12 @@ def test_grid_builder_sizes_and_errors():
         grid_mesh((2, 2), cell_nodes=4, magnet_nodes=3)
     with pytest.raises(ParameterError, match="cell_nodes"):
         grid_mesh((2, 2), cell_nodes=2)
+
+
+def test_unconverged_certificate_is_never_a_minimum():
+    """LOBPCG stopped after one iteration: fmax is met but the lowest eigenvalue is not resolved."""
+    from magase.solvers.iterative import IterativeNewton
+    _, atoms = _sheet(cells=(6, 6))
+    nw = IterativeNewton(atoms, fmax=1e-8, eig_maxiter=1, eig_tol=1e-12)
+    assert nw.run(50) is False
+    assert nw.status == "uncertified" and nw.fmax_now < 1e-8 and "not certified" in nw.message
