@@ -6,7 +6,7 @@ import math
 import numpy as np
 
 from .errors import MissingGroupError, ModelError
-from .model import Elastic, Magnet, Rigid, magnet_moment
+from .model import Elastic, Magnet, Rigid, magnet_moment, members
 
 
 def _material_table(mesh, materials):
@@ -75,8 +75,10 @@ def build_model(cls, mesh, materials, springs="regular", keep_interior=False):
         d = np.asarray(m.direction, float).reshape(-1)
         if d.shape != (3,) or not np.isfinite(d).all() or np.linalg.norm(d) == 0:
             raise ModelError(f"magnet {name!r}: direction {m.direction!r} must be a nonzero 3-vector")
-        for b in np.unique(tri_body[gid == g]):  # one site per separate magnet of the group
-            ts = np.flatnonzero((gid == g) & (tri_body == b))
+        in_g = np.flatnonzero(gid == g)
+        of_body = members(tri_body[in_g], len(body_names))  # one sort, not a mask per magnet
+        for b in np.unique(tri_body[in_g]):  # one site per separate magnet of the group
+            ts = in_g[of_body[b]]
             area = mesh.areas[ts].sum()
             cent = (mesh.areas[ts, None] * mesh.points[tri[ts]].mean(1)).sum(0) / area
             mom = magnet_moment(m, area, name) * d / np.linalg.norm(d)
@@ -206,12 +208,15 @@ def _rigid_masses(masses, pos, body, node_mass, node_body, points, keep, n_mesh,
     nodes; n, D: count and sum of squared distances of the sites). Without
     sites, or where that has no positive solution, only M is matched.
     """
+    # each body's members, ascending (as a mask would select them), found once: a mask per body
+    # was O(K x N), an hour for 1e4 magnets in 1e6 nodes
+    full_of, mine_of = members(node_body, K), members(body, K)
     for k in range(K):
-        full = node_body == k
+        full = full_of[k]
         M = node_mass[full].sum()
         c = (node_mass[full, None] * points[full]).sum(0) / M
         I = (node_mass[full] * ((points[full] - c) ** 2).sum(1)).sum()
-        mine = np.flatnonzero(body == k)
+        mine = mine_of[k]
         nodes = mine[mine < n_mesh]
         sites = mine[mine >= n_mesh]
         A = masses[nodes].sum()

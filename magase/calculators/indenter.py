@@ -93,7 +93,7 @@ class CylindricalIndenter(PlacedTerm):
     place_attr = "center"
 
     def parameters(self):
-        return {**super().parameters(), "radius": self.radius, "stiffness": self.K,
+        return {**super().parameters(), "radius": self.radius, "K": self.K,
                 "center0": self.center0, "velocity": self.velocity, "path": self.path}
 
     def compute(self, state):
