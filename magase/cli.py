@@ -6,6 +6,7 @@
     magase run SCENE --help                   # the scene's options, with units and defaults
     magase run SCENE [--quick] [--solver auto|exact|newton|lbfgs|bfgs|fire|fire2|md]
                      [--backend numba|lammps] [--out DIR] [--NAME VALUE | -o NAME=VALUE ...] [--json]
+                     [--jobs N]                # the sweep's independent tasks in N worker processes
     magase plot DIR                           # PNGs of every protocol folder in DIR
 
 Scenes come from ``magase.scenes.SCENES`` plus the main job ``beam-relax``
@@ -70,11 +71,28 @@ def _scene_parser(scene):
                     help="a scene option (see below)")
     ap.add_argument("--json", action="store_true", help="print the full results (JSON) instead of the summary")
     ap.add_argument("--quiet", "-q", action="store_true", help="no progress lines on stderr")
+    _jobs_argument(ap)
     grp = ap.add_argument_group(f"options of {scene.name}")
     for opt in scene.params:
         grp.add_argument(f"--{opt.name}", dest=f"opt:{opt.name}", default=None, metavar=_metavar(opt),
                          help=option_help(opt).replace("%", "%%"))
     return ap
+
+
+def _jobs(text):
+    try:
+        n = int(text)
+    except ValueError:
+        n = 0
+    if n < 1:
+        raise argparse.ArgumentTypeError(f"expected an integer >= 1, got {text!r}")
+    return n
+
+
+def _jobs_argument(ap):
+    ap.add_argument("--jobs", "-j", type=_jobs, default=1, metavar="N",
+                    help="worker processes for the independent parts of a sweep (default 1: serial; "
+                         "the results are the same)")
 
 
 def _scene_options(scene, ns):
@@ -123,7 +141,7 @@ def _run(argv):
     _progress.note(f"{scene.name}{' --quick' if ns.quick else ''}: writing into {out}")
     t0 = time.perf_counter()
     try:
-        res = scene.run(out, quick=ns.quick, solver=ns.solver, backend=ns.backend, **options)
+        res = scene.run(out, quick=ns.quick, solver=ns.solver, backend=ns.backend, jobs=ns.jobs, **options)
     finally:
         _progress.enable(False)
     if ns.json:
@@ -250,6 +268,7 @@ def _top_parser(scenes):
     study.add_argument("scene")
     study.add_argument("--quick", action="store_true", help="the knobs' quick values (for CI)")
     study.add_argument("--out", default=None, help="output folder (default out/study-SCENE)")
+    _jobs_argument(study)
     sub.add_parser("plot-model", add_help=False,
                    help="picture of a model: magase plot-model NAME|model.npz|frame.extxyz OUT.png")
     return ap
@@ -278,7 +297,7 @@ def _study(args):
         raise UsageError(f"no accuracy study for {args.scene!r}; studies: {', '.join(STUDIES)}")
     st = STUDIES[args.scene]
     out = Path(args.out or f"out/study-{args.scene}")
-    res = st.run(out, quick=args.quick, progress=lambda m: print(m, file=sys.stderr))
+    res = st.run(out, quick=args.quick, progress=lambda m: print(m, file=sys.stderr), jobs=args.jobs)
     print(f"{st.scene}: reference {res['reference']:.6g} {st.unit} ({res['reference_how']}); default "
           f"{res['default']} error {res['default_error']:.3g} (tolerance {st.tolerance:g}: "
           f"{'within' if res['default_within_tolerance'] else 'NOT within'}); chart {res['chart']}")
@@ -286,7 +305,7 @@ def _study(args):
 
 
 def _one_line(exc):
-    text = str(exc).strip() or type(exc).__name__
+    text = " ".join([str(exc).strip() or type(exc).__name__, *getattr(exc, "__notes__", [])])  # notes: a task named
     return " ".join(part.strip() for part in text.splitlines() if part.strip())
 
 

@@ -60,17 +60,22 @@ class Scene:
                 raise ParameterError(f"{self.name}: {msg}")
         return vals
 
-    def run(self, out_dir, quick=False, solver=None, backend="numba", **options):
+    def run(self, out_dir, quick=False, solver=None, backend="numba", jobs=None, **options):
+        """jobs: None or 1 (serial), N worker processes, or an executor (``magase.parallel``) for the
+        scene's independent sweeps; the results are the same whichever runs them."""
+        from .. import parallel
+        jobs = parallel.check_jobs(jobs, f"{self.name}: jobs")
         vals = self.values(quick, solver, backend, **options)
         solver = solver or self.default_solver
         out = Path(out_dir)
-        with folder(out):
+        with folder(out), parallel.using(jobs):
             t0 = time.perf_counter()
             res = self.func(out, quick=quick, solver=solver, backend=backend, **vals)
             record = {o.name: {"value": vals[o.name], "unit": o.unit} for o in self.params
                       if not o.solver or o.solver == solver}
             res = {"scene": self.name, "quick": bool(quick), "solver": solver, "backend": backend,
-                   "options": record, **res, "wall_time_s": time.perf_counter() - t0}
+                   "options": record, **res, "wall_time_s": time.perf_counter() - t0,
+                   "jobs": parallel.describe(jobs)}
             write_json(out / "results.json", res)
         return res
 

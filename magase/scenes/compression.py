@@ -52,6 +52,7 @@ and just past it (it grows into the buckled shape).
 from __future__ import annotations
 
 import time
+from functools import partial
 
 import numpy as np
 
@@ -59,6 +60,7 @@ from .. import analysis
 from ..calculators import ExternalField, HarmonicWall, SoftWall, Springs, UniformField
 from ..errors import ParameterError
 from ..grips import Grip
+from ..parallel import map_tasks
 from ..protocols import DisplacementLoading, FieldRamp
 from ..protocols.locking import lock_shape
 from ..solvers import relax
@@ -466,6 +468,19 @@ def compress_one(B, out, solver, backend, md, source, lc, wall, wall_stiffness, 
     return rec
 
 
+def _curve(pair, **kw):
+    """One (wall, B) curve of the sweep (a task of :func:`magase.parallel.map_tasks`), its progress line."""
+    wall, B = pair
+    rec = compress_one(B, wall=wall, **kw)
+    bk, mod = rec["buckling"] or {}, rec["effective_modulus_MPa"]
+    bad = f", {len(rec['failures'])} FAILED increments (results.json: failures)" if rec["failures"] else ""
+    note(f"B = {B:g} mT ({kw['source']}, {wall} walls): modulus "
+         + (f"{mod:.1f} MPa" if mod is not None else "not measured (no equilibrium rows in the strain range)")
+         + (f", buckles ({bk['kind'].split(' (')[0]}) at {100 * bk['strain']:.2f} % strain" if bk
+            else ", no buckling in the travel") + f", {rec['wall_time_s']:.1f} s" + bad)
+    return rec
+
+
 def _frame_positions(folder, k, default):
     from ase.io import read
     try:
@@ -489,23 +504,17 @@ def lattice_compression(out, quick, solver, backend, fields, source, walls, wall
     if source == "published-curved":  # every file needed, checked before the first curve
         for B in fields:
             _curved_file(B)
-    recs, by_wall = [], {}
-    for wall in walls:
-        curves = {}
-        for B in fields:
-            rec = compress_one(float(B), out, solver, backend, md, source, mesh_mm, wall, wall_stiffness,
-                               travel_mm, increments, (lo, hi), cross_check_buckling)
-            recs.append(rec)
-            bk = rec["buckling"] or {}
-            curves[f"{B:g} mT"] = {"strain": rec["strain"], "stress_MPa": rec["stress_MPa"],
-                                   "buckling_strain": bk.get("strain"), "buckling_stress_MPa": bk.get("stress_MPa")}
-            mod = rec["effective_modulus_MPa"]
-            bad = f", {len(rec['failures'])} FAILED increments (results.json: failures)" if rec["failures"] else ""
-            note(f"B = {B:g} mT ({source}, {wall} walls): modulus "
-                 + (f"{mod:.1f} MPa" if mod is not None else "not measured (no equilibrium rows in the strain range)")
-                 + (f", buckles ({bk['kind'].split(' (')[0]}) at {100 * bk['strain']:.2f} % strain" if bk
-                    else ", no buckling in the travel") + f", {rec['wall_time_s']:.1f} s" + bad)
-        by_wall[wall] = curves
+    pairs = [(wall, float(B)) for wall in walls for B in fields]  # one curve each, independent: tasks
+    task = partial(_curve, out=out, solver=solver, backend=backend, md=md, source=source, lc=mesh_mm,
+                   wall_stiffness=wall_stiffness, travel_mm=travel_mm, increments=increments,
+                   modulus_strain=(lo, hi), check=cross_check_buckling)
+    recs = map_tasks(task, pairs, labels=[f"B{B:g}mT-{w}" for w, B in pairs], what="curve")
+    by_wall = {}
+    for (wall, B), rec in zip(pairs, recs):
+        bk = rec["buckling"] or {}
+        by_wall.setdefault(wall, {})[f"{B:g} mT"] = {
+            "strain": rec["strain"], "stress_MPa": rec["stress_MPa"], "buckling_strain": bk.get("strain"),
+            "buckling_stress_MPa": bk.get("stress_MPa")}
     plots = {w: plot_curves(out / f"stress_strain-{source}-{w}.png", c,
                             f"compact 3x3, locked at 2.4 GPa, {w} walls ({source})") for w, c in by_wall.items()}
     if len(by_wall) > 1:

@@ -23,12 +23,14 @@ import json
 import math
 import time
 from dataclasses import dataclass, field
+from functools import partial
 from pathlib import Path
 from typing import Callable
 
 import numpy as np
 
 from ..errors import ParameterError
+from ..parallel import describe, map_tasks
 
 
 @dataclass
@@ -99,24 +101,23 @@ class AccuracyStudy:
                     out.append((k.name, v, s))
         return out
 
-    def run(self, out, quick=False, progress=None):
+    def run(self, out, quick=False, progress=None, jobs=None):
+        """jobs: None / 1 (serial), N worker processes or an executor (:mod:`magase.parallel`) for the
+        variants; wall times measured in parallel share the cores (charted as measured)."""
         out = Path(out)
         out.mkdir(parents=True, exist_ok=True)
         for k in self.knobs:
             if k.name not in self.base(quick):
                 raise ParameterError(f"study {self.scene}: knob {k.name!r} has no default")
-        rows = []
-        for knob, value, s in self.variants(quick):
-            t0 = time.perf_counter()
-            got = self.measure(s)
-            wall = time.perf_counter() - t0
-            value_key, info = (got if isinstance(got, tuple) else (got, {}))
-            wall = info.pop("wall_s", wall)  # a measure may time its solve alone (models built once, cached)
-            row = {"knob": knob, "value": value, "settings": s, "key": float(value_key),
-                   "wall_s": wall, "default": s == self.base(quick), **info}
-            rows.append(row)
+        variants = self.variants(quick)
+
+        def done(i, row):
             if progress:
-                progress(f"{self.scene}: {knob}={value}: {self.key} = {value_key:.6g} {self.unit} ({wall:.1f} s)")
+                knob, value, _ = variants[i]
+                progress(f"{self.scene}: {knob}={value}: {self.key} = {row['key']:.6g} {self.unit} "
+                         f"({row['wall_s']:.1f} s)")
+        rows = map_tasks(partial(_measure_row, self.measure, self.base(quick)), variants, jobs,
+                         labels=[f"{k}={v}" for k, v, _ in variants], what="variant", on_done=done)
         ref, how = self._reference(rows, quick)
         for r in rows:
             r["error"] = abs(r["key"] - ref) / abs(ref) if ref else abs(r["key"] - ref)
@@ -129,7 +130,7 @@ class AccuracyStudy:
                "tolerance_why": self.tolerance_why, "default": self.base(quick),
                "default_error": d["error"], "default_within_tolerance": d["error"] <= self.tolerance,
                "cheapest_within_tolerance": _cheapest(rows, self.tolerance),
-               "paper_model": self.paper_model, "variants": rows}
+               "paper_model": self.paper_model, "variants": rows, "jobs": describe(jobs)}
         res["chart"] = str(chart(out / f"accuracy-{self.scene}.png", res))
         (out / "results.json").write_text(json.dumps(res, indent=1, default=str))
         return res
@@ -152,6 +153,18 @@ class AccuracyStudy:
         best = {k.name: (k.quick if quick and k.quick else k.values)[-1] for k in self.knobs}
         hit = [r for r in rows if r["settings"] == {**self.base(quick), **best}]
         return (hit[0]["key"] if hit else rows[-1]["key"]), "the most faithful variant measured"
+
+
+def _measure_row(measure, base, variant):
+    """One variant measured (a task of :func:`magase.parallel.map_tasks`): its row of results.json."""
+    knob, value, s = variant
+    t0 = time.perf_counter()
+    got = measure(s)
+    wall = time.perf_counter() - t0
+    value_key, info = (got if isinstance(got, tuple) else (got, {}))
+    wall = info.pop("wall_s", wall)  # a measure may time its solve alone (models built once, cached)
+    return {"knob": knob, "value": value, "settings": s, "key": float(value_key),
+            "wall_s": wall, "default": s == base, **info}
 
 
 def pareto(rows):
