@@ -52,12 +52,33 @@ def describe(executor):
 
 
 @contextmanager
+def single_threaded():
+    """BLAS (numpy's and scipy's OpenBLAS, MKL) at one thread inside the block, as in our workers.
+
+    A thread count changes how OpenBLAS splits its sums, so the last digits of eigenvalues and of
+    everything downstream depend on it: one thread everywhere makes a sweep's numbers the same
+    whether it runs serially or in workers. (threadpoolctl limits the libraries loaded when it is
+    called, so scipy's are loaded first.)"""
+    try:
+        import scipy.linalg  # noqa: F401 -- loads scipy's own OpenBLAS now, so that it is limited too
+        import scipy.sparse.linalg  # noqa: F401
+        from threadpoolctl import threadpool_limits
+    except ImportError:  # no threadpoolctl: serial and parallel numbers may differ in the last digits
+        yield
+        return
+    with threadpool_limits(1):
+        yield
+
+
+@contextmanager
 def using(executor):
-    """Make ``executor`` (None, an int or an executor) the default of :func:`map_tasks` inside the block."""
+    """Make ``executor`` (None, an int or an executor) the default of :func:`map_tasks` inside the block,
+    with BLAS single-threaded (:func:`single_threaded`) so the results do not depend on ``executor``."""
     old = _current["executor"]
     _current["executor"] = check_jobs(executor)
     try:
-        yield
+        with single_threaded():
+            yield
     finally:
         _current["executor"] = old
 
@@ -91,7 +112,13 @@ def run_task(fn, item, label, progress):
         numba.set_num_threads(1)  # an external executor's worker may not have NUMBA_NUM_THREADS=1
     except (ImportError, ValueError):
         pass
-    return fn(item)
+    with single_threaded():
+        return fn(item)
+
+
+def star(fn, args, **kw):
+    """``fn(*args, **kw)``: with ``partial(star, fn, **kw)`` a task whose item is an argument tuple."""
+    return fn(*args, **kw)
 
 
 def _named(exc, label, k, n):

@@ -30,9 +30,12 @@ the file's (+x, -x); set both to +x to reproduce the deck.
 """
 from __future__ import annotations
 
+from functools import partial
+
 import numpy as np
 
 from ..calculators import Contact, CylindricalIndenter, HarmonicWall, Springs
+from ..parallel import map_tasks
 from ..protocols import GapScan, Indentation, bisect
 from ..structures import beam_with_magnets
 from . import shapes
@@ -115,64 +118,21 @@ def stability(out, quick, solver, backend, moduli, thickness, gap_open_mm, incre
                    on_state=lambda at, D: held.__setitem__(round(D - touch, 4), at.positions.copy()))
     hairpin = held[0.1]  # the fold, nodes just short of touching; the beam's shape is E-independent
     note(f"folded the hairpin ({len(held)} held gaps)")
+    # each modulus (and the 100 MPa opening threshold) is independent of the others: tasks
+    items = [("E", float(E)) for E in moduli] + ([("threshold", 100.0)] if open_threshold and 100.0 in moduli else [])
     rows = {}
-    for E in moduli:
-        model = scaled(base, E)
-        sub = out / f"E{E:g}MPa"
-        sub.mkdir(exist_ok=True)
-        row, frames = {}, []
-        # (a) straight, on its own
-        a = model.to_atoms()
-        a.calc = make_calc(model, beam_terms(model), backend)
-        r = _relax(a, solver, md)
-        row["straight"], row["straight_detail"] = classify(a)
-        row["straight_converged"] = r.converged
-        frames.append(frame(a))
-        note(f"E = {E:g} MPa: straight beam relaxed -> {row['straight']}")
-        # (b) folding test: indent under the wall, release, relax
-        a = model.to_atoms()
-        terms = beam_terms(model, indent=True)
-        a.calc = make_calc(model, terms, backend)
-        heights = np.linspace(0.0, 31.5, increments + 1)  # from 0: MD ramps from each value to the next
-        proto = Indentation(a, "indenter", heights, direction=(0.0, 1.0), release_terms=("indenter", "wall"),
-                            solver=solver, fmax=1e-6 if solver == "exact" else 1e-5, steps=3000, md=md,
-                            dynamic=solver == "md", maxstep=0.5 if solver == "exact" else None)
-        proto.released_calc = make_calc(model, [t for t in terms if t.name not in ("indenter", "wall")], backend)
-        res = proto.run(sub / f"indentation-{solver}-{backend}", progress=bars(), plot=False)
-        row["indented"], row["indented_detail"] = classify(a)
-        note(f"E = {E:g} MPa: indented ({increments} increments) and released -> {row['indented']}")
-        row["indentation_failures"] = len(res.failures)
-        frames.append(frame(a))
-        # (c) the folded hairpin released
-        a = model.to_atoms()
-        a.calc = make_calc(model, beam_terms(model), backend)
-        a.set_positions(hairpin, apply_constraint=False)
-        r = _release(a, solver, md)
-        row["folded"], row["folded_detail"] = classify(a)
-        frames.append(frame(a))
-        note(f"E = {E:g} MPa: fold released -> {row['folded']}")
-        # (d) the fold opened by gap_open_mm beyond contact (cases side by side, held while the
-        #     beam relaxes), released
-        a = model.to_atoms()
-        a.calc = make_calc(model, beam_terms(model), backend)
-        a.set_positions(held[round(gap_open_mm, 4)], apply_constraint=False)
-        r = _relax(a, solver, md)
-        row["opened"], row["opened_detail"] = classify(a)
-        frames.append(frame(a))
-        note(f"E = {E:g} MPa: fold opened by {gap_open_mm:g} mm, released -> {row['opened']}")
-        row["bistable"] = row["straight"] == "straight" and row["folded"] == "folded"
-        row["outcome"] = ("collapses" if row["straight"] == "folded" else "bistable" if row["bistable"]
-                          else "always straight" if row["folded"] == "straight" else "other")
-        save_frames(sub / "final_states.extxyz", frames)
-        side_by_side(sub / "final_states.png", frames, ["straight, relaxed", "indented, released",
-                                                         "folded, released", f"folded + {gap_open_mm} mm, released"],
-                     model, suptitle=f"S1 beam, E = {E:g} MPa, h = {thickness:g} mm: {row['outcome']}",
-                     outcomes=[row["straight"], row["indented"], row["folded"], row["opened"]])
-        rows[f"{E:g}"] = row
-        write_json(out / "partial.json", rows)
-    threshold = None
-    if open_threshold and 100.0 in moduli:
-        threshold = _open_threshold(scaled(base, 100.0), held, backend, out / f"open-threshold-{backend}")
+
+    def partial_rows(k, got):  # partial.json: the moduli finished so far, in the order asked
+        if items[k][0] == "E":
+            rows[f"{items[k][1]:g}"] = got
+            write_json(out / "partial.json", {f"{E:g}": rows[f"{E:g}"] for E in moduli if f"{E:g}" in rows})
+    got = map_tasks(partial(_stability_task, base=base, hairpin=hairpin, held=held, out=out, solver=solver,
+                            backend=backend, md=md, increments=increments, gap_open_mm=gap_open_mm,
+                            thickness=thickness), items,
+                    labels=[f"E{v:g}MPa" if kind == "E" else "open-threshold" for kind, v in items],
+                    what="test", on_done=partial_rows)
+    rows = {f"{v:g}": r for (kind, v), r in zip(items, got) if kind == "E"}
+    threshold = got[-1] if items[-1][0] == "threshold" else None
     params = {"moduli_MPa": list(moduli), "thickness_mm": base.describe()["thickness_mm"], "gap_open_mm": gap_open_mm,
               "indenter_increments": increments, "atoms": base.n_atoms,
               "contact": describe_terms([t for t in beam_terms(base) if isinstance(t, Contact)]),
@@ -180,6 +140,66 @@ def stability(out, quick, solver, backend, moduli, thickness, gap_open_mm, incre
     return {"paper": PAPER["outcomes"], "open_threshold_100MPa": threshold, "parameters": params, "outcomes": rows,
             "summary": {k: v["outcome"] for k, v in rows.items()} |
                        {f"{k}_opened_{gap_open_mm:g}mm": v["opened"] for k, v in rows.items()}}
+
+
+def _stability_task(item, base, hairpin, held, out, solver, backend, md, increments, gap_open_mm, thickness):
+    """One task of beam-stability: ("E", modulus) -> its four tests' row; ("threshold", 100.0) -> the
+    opening gap from which the fold straightens."""
+    kind, E = item
+    if kind == "threshold":
+        return _open_threshold(scaled(base, E), held, backend, out / f"open-threshold-{backend}")
+    model = scaled(base, E)
+    sub = out / f"E{E:g}MPa"
+    sub.mkdir(exist_ok=True)
+    row, frames = {}, []
+    # (a) straight, on its own
+    a = model.to_atoms()
+    a.calc = make_calc(model, beam_terms(model), backend)
+    r = _relax(a, solver, md)
+    row["straight"], row["straight_detail"] = classify(a)
+    row["straight_converged"] = r.converged
+    frames.append(frame(a))
+    note(f"E = {E:g} MPa: straight beam relaxed -> {row['straight']}")
+    # (b) folding test: indent under the wall, release, relax
+    a = model.to_atoms()
+    terms = beam_terms(model, indent=True)
+    a.calc = make_calc(model, terms, backend)
+    heights = np.linspace(0.0, 31.5, increments + 1)  # from 0: MD ramps from each value to the next
+    proto = Indentation(a, "indenter", heights, direction=(0.0, 1.0), release_terms=("indenter", "wall"),
+                        solver=solver, fmax=1e-6 if solver == "exact" else 1e-5, steps=3000, md=md,
+                        dynamic=solver == "md", maxstep=0.5 if solver == "exact" else None)
+    proto.released_calc = make_calc(model, [t for t in terms if t.name not in ("indenter", "wall")], backend)
+    res = proto.run(sub / f"indentation-{solver}-{backend}", progress=bars(), plot=False)
+    row["indented"], row["indented_detail"] = classify(a)
+    note(f"E = {E:g} MPa: indented ({increments} increments) and released -> {row['indented']}")
+    row["indentation_failures"] = len(res.failures)
+    frames.append(frame(a))
+    # (c) the folded hairpin released
+    a = model.to_atoms()
+    a.calc = make_calc(model, beam_terms(model), backend)
+    a.set_positions(hairpin, apply_constraint=False)
+    r = _release(a, solver, md)
+    row["folded"], row["folded_detail"] = classify(a)
+    frames.append(frame(a))
+    note(f"E = {E:g} MPa: fold released -> {row['folded']}")
+    # (d) the fold opened by gap_open_mm beyond contact (cases side by side, held while the
+    #     beam relaxes), released
+    a = model.to_atoms()
+    a.calc = make_calc(model, beam_terms(model), backend)
+    a.set_positions(held[round(gap_open_mm, 4)], apply_constraint=False)
+    r = _relax(a, solver, md)
+    row["opened"], row["opened_detail"] = classify(a)
+    frames.append(frame(a))
+    note(f"E = {E:g} MPa: fold opened by {gap_open_mm:g} mm, released -> {row['opened']}")
+    row["bistable"] = row["straight"] == "straight" and row["folded"] == "folded"
+    row["outcome"] = ("collapses" if row["straight"] == "folded" else "bistable" if row["bistable"]
+                      else "always straight" if row["folded"] == "straight" else "other")
+    save_frames(sub / "final_states.extxyz", frames)
+    side_by_side(sub / "final_states.png", frames, ["straight, relaxed", "indented, released",
+                                                     "folded, released", f"folded + {gap_open_mm} mm, released"],
+                 model, suptitle=f"S1 beam, E = {E:g} MPa, h = {thickness:g} mm: {row['outcome']}",
+                 outcomes=[row["straight"], row["indented"], row["folded"], row["opened"]])
+    return row
 
 
 def _open_threshold(model, held, backend, out):

@@ -25,10 +25,12 @@ equilibria at each displacement (``--solver md`` runs damped MD instead).
 from __future__ import annotations
 
 import math
+from functools import partial
 
 import numpy as np
 
 from .._progress import bars, note
+from ..parallel import map_tasks, star
 from ..protocols import DisplacementLoading
 from ..solvers.hessian import calculator_terms
 from . import chain_phases as phases
@@ -199,10 +201,10 @@ def tensile(out, quick, solver, backend, Q, arrangement, cells, lc_mm, coarse_lc
     cutoff = None if cutoff_mm == 0 else cutoff_mm
     taper = None if taper_mm == 0 else taper_mm
     runs = {}
-    for q in Q:
-        res = run_one(out / _qname(q), q, arrangement, cells, lc_mm, coarse_lc_mm, step_mm, strain_max,
-                         cutoff, taper, bracket_tol_mm, solver, backend, md, fmax=1e-5,
-                         mass_scale=md_density_scale if solver == "md" else 1.0, magnets=magnets)
+    args = [(out / _qname(q), q, arrangement, cells, lc_mm, coarse_lc_mm, step_mm, strain_max, cutoff, taper,
+             bracket_tol_mm, solver, backend, md) for q in Q]  # one chain per Q, independent: tasks
+    for q, res in zip(Q, map_tasks(partial(star, run_one, fmax=1e-5, magnets=magnets, mass_scale=md_density_scale
+                                           if solver == "md" else 1.0), args, labels=map(_qname, Q), what="chain")):
         runs[_qname(q)] = res
         note(f"{_qname(q)}: transitions {res['transitions_summary']}; {len(res['snaps'])} snaps; "
              f"{res['loading']['wall_time_s']:.0f} s")

@@ -30,7 +30,7 @@ from typing import Callable
 import numpy as np
 
 from ..errors import ParameterError
-from ..parallel import describe, map_tasks
+from ..parallel import describe, map_tasks, using
 
 
 @dataclass
@@ -116,8 +116,9 @@ class AccuracyStudy:
                 knob, value, _ = variants[i]
                 progress(f"{self.scene}: {knob}={value}: {self.key} = {row['key']:.6g} {self.unit} "
                          f"({row['wall_s']:.1f} s)")
-        rows = map_tasks(partial(_measure_row, self.measure, self.base(quick)), variants, jobs,
-                         labels=[f"{k}={v}" for k, v, _ in variants], what="variant", on_done=done)
+        with using(jobs):  # BLAS single-threaded, serial or not: the same numbers either way
+            rows = map_tasks(partial(_measure_row, self.measure, self.base(quick)), variants,
+                             labels=[f"{k}={v}" for k, v, _ in variants], what="variant", on_done=done)
         ref, how = self._reference(rows, quick)
         for r in rows:
             r["error"] = abs(r["key"] - ref) / abs(ref) if ref else abs(r["key"] - ref)
