@@ -31,6 +31,7 @@ from .errors import ParameterError
 # per-worker thread counts; read by OpenBLAS, MKL, OpenMP and numba when they load in a worker
 THREAD_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "NUMBA_NUM_THREADS",
                "VECLIB_MAXIMUM_THREADS")
+PRELOAD = ["magase.scenes", "magase.study", "scipy.sparse.linalg"]  # what the forkserver imports once
 _current = {"executor": None}
 
 
@@ -98,6 +99,17 @@ def _single_threaded_children():
                 os.environ[k] = v
 
 
+def _context():
+    """forkserver where there is one: a server that has imported magase once forks each worker
+    (no interpreter start and imports per worker); else spawn."""
+    import multiprocessing
+    if "forkserver" not in multiprocessing.get_all_start_methods():
+        return multiprocessing.get_context("spawn")
+    ctx = multiprocessing.get_context("forkserver")
+    ctx.set_forkserver_preload(PRELOAD)
+    return ctx
+
+
 def _label(item):
     text = repr(item)
     return text if len(text) <= 60 else text[:57] + "..."
@@ -156,9 +168,8 @@ def map_tasks(fn, items, executor=None, labels=None, what="task", on_done=None):
                 on_done(k, out[-1])
         return out
     if isinstance(executor, int):
-        import multiprocessing
-        with _single_threaded_children(), ProcessPoolExecutor(
-                max_workers=min(executor, n), mp_context=multiprocessing.get_context("spawn")) as pool:
+        with _single_threaded_children(), ProcessPoolExecutor(max_workers=min(executor, n),
+                                                              mp_context=_context()) as pool:
             return _gather(pool, fn, items, labels, what, on_done)
     return _gather(executor, fn, items, labels, what, on_done)
 
