@@ -124,8 +124,10 @@ def run_task(fn, item, label, progress):
         numba.set_num_threads(1)  # an external executor's worker may not have NUMBA_NUM_THREADS=1
     except (ImportError, ValueError):
         pass
+    cpu = time.process_time()
     with single_threaded():
-        return fn(item)
+        out = fn(item)
+    return out, time.process_time() - cpu  # the CPU time says how much of the wall time was waiting
 
 
 def star(fn, args, **kw):
@@ -188,10 +190,11 @@ def _gather(executor, fn, items, labels, what, on_done):
             for f in sorted(done, key=index.get):
                 done_count += 1
                 if f.exception() is None:
-                    _progress.note(f"{what} {index[f] + 1} of {n} ({labels[index[f]]}) finished; "
-                                   f"{done_count} of {n} done, {time.perf_counter() - t0:.1f} s")
+                    _progress.note(f"{what} {index[f] + 1} of {n} ({labels[index[f]]}) finished, "
+                                   f"{f.result()[1]:.1f} s CPU in its worker; {done_count} of {n} done, "
+                                   f"{time.perf_counter() - t0:.1f} s")
                     if on_done is not None:
-                        on_done(index[f], f.result())
+                        on_done(index[f], f.result()[0])
             if any(f.exception() is not None for f in done):
                 for f in pending:
                     f.cancel()  # not started: never runs; running ones finish (a serial run would not
@@ -205,4 +208,4 @@ def _gather(executor, fn, items, labels, what, on_done):
     if failed:
         k = min(index[f] for f in failed)
         raise _named(futures[k].exception(), labels[k], k, n)
-    return [f.result() for f in futures]
+    return [f.result()[0] for f in futures]
