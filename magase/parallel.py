@@ -9,12 +9,14 @@ share nothing but their inputs. ``executor`` is
   a ``ProcessPoolExecutor`` of your own, or a cluster engine's, e.g. dask.distributed's
   ``Client(...).get_executor()``. Tasks and results must pickle.
 
-Own workers are started by "spawn" (a fresh interpreter: no inherited gmsh or LAMMPS
-state, the same on every OS) with BLAS, OpenMP and numba threads set to 1, so N
-workers on N cores do not oversubscribe them; they load numba's compiled kernels from
-the on-disk cache (``magase._numba_cache_dir``), compiling only what the cache lacks.
+Own workers are forked from a forkserver that has imported magase once (no inherited
+gmsh or LAMMPS state of this process; "spawn", a fresh interpreter, where there is no
+forkserver), with BLAS, OpenMP and numba threads set to 1, so N workers on N cores do
+not oversubscribe them; they load numba's compiled kernels from the on-disk cache
+(``magase._numba_cache_dir``), compiling only what the cache lacks. Serial or not, BLAS
+runs single-threaded (:func:`single_threaded`): the numbers do not depend on the executor.
 A worker's progress lines carry its task's label; this process prints one line per
-finished task. A failing task stops the sweep: tasks not started are cancelled, and the
+finished task, with the CPU time its worker spent. A failing task stops the sweep: tasks not started are cancelled, and the
 exception of the earliest failed item (as a serial run would raise it) is raised with
 the item named in a note.
 """
@@ -161,13 +163,14 @@ def map_tasks(fn, items, executor=None, labels=None, what="task", on_done=None):
     n = len(items)
     if executor is None or executor == 1 or (isinstance(executor, int) and n <= 1):
         out = []
-        for k, (item, label) in enumerate(zip(items, labels)):
-            try:
-                out.append(fn(item))
-            except Exception as exc:
-                raise _named(exc, label, k, n)
-            if on_done is not None:
-                on_done(k, out[-1])
+        with single_threaded():  # as in a worker: the same numbers
+            for k, (item, label) in enumerate(zip(items, labels)):
+                try:
+                    out.append(fn(item))
+                except Exception as exc:
+                    raise _named(exc, label, k, n)
+                if on_done is not None:
+                    on_done(k, out[-1])
         return out
     if isinstance(executor, int):
         with _single_threaded_children(), ProcessPoolExecutor(max_workers=min(executor, n),
