@@ -35,9 +35,12 @@ def tool(name):
 
 
 def loop_time(log):
-    """LAMMPS' 'Loop time of X on N procs for S steps' of the last run (s, procs)."""
-    m = re.findall(r"Loop time of ([0-9.eE+-]+) on (\d+) procs", Path(log).read_text())
-    return float(m[-1][0]), int(m[-1][1])
+    """LAMMPS' 'Loop time of X on N procs' of the last run (s, procs) and its '% CPU use' (the CPU time
+    the ranks got per wall second: below 100 % they waited for a core)."""
+    text = Path(log).read_text()
+    m = re.findall(r"Loop time of ([0-9.eE+-]+) on (\d+) procs", text)
+    cpu = re.findall(r"([0-9.]+)% CPU use with", text)
+    return float(m[-1][0]), int(m[-1][1]), float(cpu[-1]) if cpu else float("nan")
 
 
 def main(argv=None):
@@ -68,11 +71,12 @@ def main(argv=None):
                 subprocess.run([mpirun, "-np", str(n), lmp, "-in", deck.name, "-log", str(log), "-screen", "none"],
                                cwd=tmp, check=True)
                 wall = time.perf_counter() - t0
-                loop, procs = loop_time(log)
+                loop, procs, cpu = loop_time(log)
                 assert procs == n, (procs, n)
                 times[n].append(loop)
                 print(f"np {n}, run {r + 1}: loop {loop:.2f} s ({1e3 * loop / a.steps:.3f} ms/step), "
-                      f"process {wall:.2f} s", flush=True)
+                      f"{cpu:.0f} % CPU use per rank, process {wall:.2f} s, load {open('/proc/loadavg').read()[:14]}",
+                      flush=True)
     base = statistics.median(times[a.ranks[0]])
     print(f"\n{a.file}: {model.n_atoms} atoms, {a.steps} steps, dt {dt:.3g} ms (LAMMPS loop time, median)")
     print("| ranks | loop s | ms/step | speedup | efficiency |\n|---|---|---|---|---|")
