@@ -175,17 +175,17 @@ def map_tasks(fn, items, executor=None, labels=None, what="task", on_done=None):
     if isinstance(executor, int):
         with _single_threaded_children(), ProcessPoolExecutor(max_workers=min(executor, n),
                                                               mp_context=_context()) as pool:
-            return _gather(pool, fn, items, labels, what, on_done)
-    return _gather(executor, fn, items, labels, what, on_done)
+            return _gather(pool, fn, items, labels, what, on_done, f"{min(executor, n)} worker processes")
+    return _gather(executor, fn, items, labels, what, on_done, f"a {type(executor).__name__}")
 
 
-def _gather(executor, fn, items, labels, what, on_done):
+def _gather(executor, fn, items, labels, what, on_done, name):
     n = len(items)
     progress = _progress.started() if _progress.enabled() else None
     t0 = time.perf_counter()
     futures = [executor.submit(run_task, fn, item, label, progress) for item, label in zip(items, labels)]
     index = {f: k for k, f in enumerate(futures)}
-    _progress.note(f"{n} {what}s submitted to {describe(executor)} workers")
+    _progress.note(f"{n} {what}s submitted to {name}")
     pending, done_count = set(futures), 0
     try:
         while pending:
