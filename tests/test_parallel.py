@@ -77,7 +77,8 @@ def test_cli_bad_jobs_is_one_line(capsys):
 def test_dask_local_cluster_executor():
     distributed = pytest.importorskip("distributed", reason="dask[distributed] (optional) gives the "
                                       "cluster executor this test drives")
-    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None,
+    # one worker process (each takes seconds to start), two threads in it: tasks still pickled, out of order
+    with distributed.LocalCluster(n_workers=1, threads_per_worker=2, processes=True, dashboard_address=None,
                                   silence_logs=40) as cluster, distributed.Client(cluster) as client:
         assert parallel.map_tasks(_slow_square, [0, 1, 2, 3], client.get_executor()) == [0, 1, 4, 9]
         with pytest.raises(ParameterError, match="bad item 2"):
