@@ -83,3 +83,10 @@ def test_dask_local_cluster_executor():
         assert parallel.map_tasks(_slow_square, [0, 1, 2, 3], client.get_executor()) == [0, 1, 4, 9]
         with pytest.raises(ParameterError, match="bad item 2"):
             parallel.map_tasks(_fails_on_two, [1, 2, 3], client.get_executor())
+
+
+def test_the_command_line_error_names_the_task():
+    from magase.cli import _one_line
+    with pytest.raises(ParameterError) as err:
+        parallel.map_tasks(_fails_on_two, [1, 2], 1, labels=["B0mT-flat", "B20mT-flat"])
+    assert _one_line(err.value) == "bad item 2 (in task 2 of 2: B20mT-flat)"
