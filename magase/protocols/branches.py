@@ -57,6 +57,10 @@ def _restore(atoms, snap):
         atoms.arrays[k][...] = v
 
 
+class _Bend(Exception):
+    """Raised in a snap's bisection by a trial that landed on the new branch without a jump: a bend."""
+
+
 class PathFollower:
     """Runs a protocol's quasi-static increments with stability (module docstring).
 
@@ -300,11 +304,25 @@ class PathFollower:
         gap = e_start - e_new
         return bool(gap > 1e-8 * max(abs(e_start), 1.0) and e_trial < e_new + 0.5 * gap)
 
+    def _landing(self, after, rel, release, scale, value):
+        """:meth:`_landed_on`, and a landing trial that released no more than a smooth step of its size
+        (its baseline known) raises :class:`_Bend`: across a snap every trial that lands releases the
+        jump, on a sharply bending branch the release falls with the step (the S2 lattices' buckling
+        bend: a dozen bisection trials, then the two-branch test found one branch)."""
+        landed = self._landed_on(after, rel, release, value)
+        if landed and len(self._baseline(scale[0])) >= 2 and not self._snapped(release, scale):
+            raise _Bend
+        return landed
+
     def _snap(self, i, value, rel, release, scale):
         a = self.p.atoms
         after = _snapshot(a)
         v0 = self.prev[0]
-        lo, hi, rel_hi = self._bisect(v0, float(value), lambda r, rl, sc, m: self._landed_on(after, r, rl, m))
+        try:
+            lo, hi, rel_hi = self._bisect(v0, float(value), lambda r, rl, sc, m: self._landing(after, r, rl, sc, m))
+        except _Bend:  # the jump shrinks with the step: one branch bending sharply, nothing to record
+            self._release(value, after, increment=i)
+            return
         # energy release at the top of the bracket: the old branch (relaxed at lo, carried to hi by the
         # same secant, through the last stable state where lo moved up from it) against the new one
         if lo != v0:
