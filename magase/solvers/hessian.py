@@ -118,43 +118,37 @@ class HessianAssembler:
         if all(getattr(t, "one_body", False) for t in self.mterms):
             return self._block_magnet_hessian(pos)
         Hb = np.zeros((3 * co.K, 3 * co.K))
-        b = co.fix.bodies
-        c, th = b.poses(pos)
-        for k in np.unique(b.body[co.magnets]):
+        c, th = co.fix.bodies.poses(pos)
+        for k in np.unique(co.fix.bodies.body[co.magnets]):
             for a in range(3):
-                dc, dth = np.zeros((co.K, 2)), np.zeros(co.K)
-                if a < 2:
-                    dc[k, a] = FD_STEP
-                else:
-                    dth[k] = FD_STEP / co.L[k]
-                fs = []
-                for s in (1.0, -1.0):
-                    p = pos.copy()
-                    b.place(p, c + s * dc, th + s * dth)
-                    fs.append(self._magnet_force(p))
-                Hb[:, 3 * k + a] = (-(fs[0] - fs[1]) / (2 * FD_STEP)).reshape(-1)
+                Hb[:, 3 * k + a] = self._force_derivative(pos, c, th, k, a).reshape(-1)
         return 0.5 * (Hb + Hb.T)
+
+    def _force_derivative(self, pos, c, th, ks, a):
+        """(K, 3) minus the derivative of the bodies' magnet forces along coordinate ``a`` (cx, cy or
+        L theta) of the bodies ``ks`` (one index or several, displaced together), central differences."""
+        co = self.coords
+        dc, dth = np.zeros((co.K, 2)), np.zeros(co.K)
+        if a < 2:
+            dc[ks, a] = FD_STEP
+        else:
+            dth[ks] = FD_STEP / co.L[ks]
+        fs = []
+        for s in (1.0, -1.0):
+            p = pos.copy()
+            co.fix.bodies.place(p, c + s * dc, th + s * dth)
+            fs.append(self._magnet_force(p))
+        return -(fs[0] - fs[1]) / (2 * FD_STEP)
 
     def _block_magnet_hessian(self, pos):
         """magnet_hessian for one-body terms: every magnet body displaced at once along each of its
         three coordinates; a body's response is its own diagonal block (no body feels another)."""
         co = self.coords
-        b = co.fix.bodies
-        c, th = b.poses(pos)
-        ks = np.unique(b.body[co.magnets])
+        c, th = co.fix.bodies.poses(pos)
+        ks = np.unique(co.fix.bodies.body[co.magnets])
         rows, cols, vals = [], [], []
         for a in range(3):
-            dc, dth = np.zeros((co.K, 2)), np.zeros(co.K)
-            if a < 2:
-                dc[ks, a] = FD_STEP
-            else:
-                dth[ks] = FD_STEP / co.L[ks]
-            fs = []
-            for s in (1.0, -1.0):
-                p = pos.copy()
-                b.place(p, c + s * dc, th + s * dth)
-                fs.append(self._magnet_force(p))
-            col = -(fs[0] - fs[1])[ks] / (2 * FD_STEP)  # (k, 3): d force_k / d q_(k, a)
+            col = self._force_derivative(pos, c, th, ks, a)[ks]  # (k, 3): d force_k / d q_(k, a)
             rows.append((3 * ks[:, None] + np.arange(3)).ravel())
             cols.append(np.repeat(3 * ks + a, 3))
             vals.append(col.ravel())
