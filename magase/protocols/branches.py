@@ -304,13 +304,16 @@ class PathFollower:
         gap = e_start - e_new
         return bool(gap > 1e-8 * max(abs(e_start), 1.0) and e_trial < e_new + 0.5 * gap)
 
-    def _landing(self, after, rel, release, scale, value):
-        """:meth:`_landed_on`, and a landing trial that released no more than a smooth step of its size
-        (its baseline known) raises :class:`_Bend`: across a snap every trial that lands releases the
-        jump, on a sharply bending branch the release falls with the step (the S2 lattices' buckling
-        bend: a dozen bisection trials, then the two-branch test found one branch)."""
+    def _landing(self, after, rel, release, value, increment):
+        """:meth:`_landed_on`, and a landing trial whose release fell at least in proportion to its
+        step raises :class:`_Bend`. ``increment``: (v0, v, release) of the suspected increment. Across a
+        snap every trial that lands releases the jump, whatever its step; on a branch that only bends
+        sharply the release falls with the step, as the predictors' misses do (as dv^2): the S2
+        lattices' buckling bends cost a dozen bisection trials each before the two-branch test found
+        a single branch."""
         landed = self._landed_on(after, rel, release, value)
-        if landed and len(self._baseline(scale[0])) >= 2 and not self._snapped(release, scale):
+        v0, v, full = increment
+        if landed and full > 0 and release < full * abs(value - v0) / abs(v - v0):
             raise _Bend
         return landed
 
@@ -319,7 +322,8 @@ class PathFollower:
         after = _snapshot(a)
         v0 = self.prev[0]
         try:
-            lo, hi, rel_hi = self._bisect(v0, float(value), lambda r, rl, sc, m: self._landing(after, r, rl, sc, m))
+            lo, hi, rel_hi = self._bisect(v0, float(value),
+                                          lambda r, rl, sc, m: self._landing(after, r, rl, m, (v0, value, release)))
         except _Bend:  # the jump shrinks with the step: one branch bending sharply, nothing to record
             self._release(value, after, increment=i)
             return
