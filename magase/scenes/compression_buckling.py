@@ -97,10 +97,22 @@ def buckling_onset(prot, rows, start, folder):
     a = prot.atoms
     cache = {}
 
+    path = {float(u[k]): positions(k) for k in (i - 1, i, i + 1)}  # the path's relaxed states around the dip
+
+    def start_at(x):
+        """The relaxed states nearest below and above x (the rows', the searches' own) interpolated
+        linearly: a start on the branch a few Newton steps from its state at x."""
+        pts = {**path, **{v: c[2] for v, c in cache.items()}}
+        lo_v = max((v for v in pts if v <= x), default=None)
+        hi_v = min((v for v in pts if v >= x), default=None)
+        if lo_v is None or hi_v is None or hi_v == lo_v:
+            return pts[hi_v if lo_v is None else lo_v]
+        f = (x - lo_v) / (hi_v - lo_v)
+        return pts[lo_v] + f * (pts[hi_v] - pts[lo_v])
+
     def lam_at(x):
-        if x not in cache:  # start from the nearest relaxed state below x: short steps along the path
-            below = [v for v in cache if v < x]
-            a.set_positions(cache[max(below)][2] if below else p_prev, apply_constraint=True)
+        if x not in cache:
+            a.set_positions(start_at(x), apply_constraint=True)
             prot.set_value(x)
             r = relax(a, prot.solver, prot.fmax, prot.steps, prot.maxstep, prot.md, escape=False)
             st = r.stability
