@@ -271,7 +271,7 @@ def test_beam_scaled_model_has_one_modulus():
 def test_backend_name_of_a_summed_lammps_calculator():
     from magase.calculators.lammps import lammps_available
     if not lammps_available():
-        pytest.skip("LAMMPS not installed")
+        pytest.skip(reason="the LAMMPS backend needs the lammps extra: pip install -e \".[lammps]\"")
     from magase.protocols.base import backend_name
     from magase.scenes.solve import make_calc
     model = pinwheel_model()

@@ -14,7 +14,7 @@ from magase.solvers import Coordinates, HessianAssembler, relax
 from magase.structures.grid import cells_for_nodes, grid_mesh, magnet_grid
 from protocol_models import clamped_strip, pinwheel_angle, pinwheel_atoms
 
-pytest.importorskip("pyamg", reason="the iterative Newton step needs pyamg (extra 'scale')")
+pytest.importorskip("pyamg", reason="the iterative Newton step needs pyamg (extras 'test' and 'scale': pip install -e \".[test]\")")
 relax_mod = importlib.import_module("magase.solvers.relax")  # the module (magase.solvers.relax is the function)
 
 

@@ -35,7 +35,9 @@ each increment so that both are found, not stumbled on:
    load); the snap is recorded, with its energy release (the old branch carried
    to the top of the bracket, minus the new branch there), only where the new
    branch, followed back to the bracket's stable end, ends apart from the old
-   one there (two branches: a jump, not a sharp bend of one branch).
+   one there (two branches: a jump, not a sharp bend of one branch). The bisection
+   ends early at a trial that lands with a release fallen at least in proportion
+   to its step: a jump does not shrink with the step, a bend's predictor miss does.
 
 Events are returned as dicts (kind, bracket, critical value, eigenvalues,
 energy release); the mode is kept as an (N, 2) array in ``event["mode"]``.

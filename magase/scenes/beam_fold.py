@@ -84,12 +84,11 @@ def move_together(atoms, move_mm, step_mm, solver, md):
     for _ in range(n):
         if cases_touch(atoms):
             break
-        keep = atoms.positions.copy(), atoms.arrays["dipole"].copy()
+        keep = atoms.positions.copy()  # a translation leaves the moments as they are
         for k in range(2):
             fix.move_body(atoms, k, np.array([sign[k] * move_mm / n, 0.0]), 0.0)
         if cases_touch(atoms):  # this step would push the cases into each other: undo it
-            atoms.set_positions(keep[0], apply_constraint=False)
-            atoms.arrays["dipole"][...] = keep[1]
+            atoms.set_positions(keep, apply_constraint=False)
             break
         runs.append(relax(atoms, solver, fmax=1e-6 if solver == "exact" else 1e-5, steps=3000, md=md))
         done += move_mm / n
