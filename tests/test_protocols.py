@@ -178,6 +178,27 @@ def test_resume_drops_frames_after_checkpoint(tmp_path):
     assert len(res.rows) == 3 and len(read(tmp_path / "trajectory.extxyz", index=":")) == 3
 
 
+def test_resume_drops_a_half_written_frame(tmp_path):
+    """Ctrl-C while a frame is being written leaves a frame no extxyz reader can parse (CI saw
+    "Frame has 619 atoms, expected 1380"): resume cuts the file back to its checkpointed length."""
+    B = [0.0, 30.0, 60.0]
+    _, a1 = pinwheel_atoms()
+    full = FieldRamp(a1, B_mT=B, angle_deg=90.0, fmax=1e-9).run(tmp_path / "full", plot=False)
+    _, a = pinwheel_atoms()
+    FieldRamp(a, B_mT=B, angle_deg=90.0, fmax=1e-9).run(tmp_path / "cut", stop_after=1, plot=False)
+    traj = tmp_path / "cut" / "trajectory.extxyz"
+    whole = traj.read_text()
+    traj.write_text(whole + whole[: len(whole) // 3])  # the next frame, cut off a third of the way
+    with pytest.raises(Exception):
+        read(traj, index=":")
+    _, b = pinwheel_atoms()
+    res = FieldRamp(b, B_mT=B, angle_deg=90.0, fmax=1e-9).run(tmp_path / "cut", plot=False)
+    assert _strip_rows(res.rows) == _strip_rows(full.rows)
+    frames = read(traj, index=":")
+    assert len(frames) == 3
+    np.testing.assert_array_equal(frames[-1].positions, read(tmp_path / "full" / "trajectory.extxyz").positions)
+
+
 def test_small_budget_is_recorded_as_failure(tmp_path):
     _, atoms = pinwheel_atoms()
     res = FieldRamp(atoms, B_mT=[80.0], angle_deg=90.0, solver="lbfgs", fmax=1e-9, steps=2).run(tmp_path)

@@ -281,7 +281,11 @@ class Protocol:
         a = self.atoms
         data = {"positions": a.positions, "momenta": a.get_momenta(), "next": np.array(nxt),
                 "rows": np.array(json.dumps(rows)), "failures": np.array(json.dumps(failures)),
-                "wall": np.array(wall), "fingerprint": np.array(self._fingerprint())}
+                "wall": np.array(wall), "fingerprint": np.array(self._fingerprint()),
+                # the frame files' lengths now: a resume cuts them back to these, which also drops
+                # a frame half written when the run was interrupted
+                **{f"bytes_{f}": np.array((out / f).stat().st_size if (out / f).exists() else 0)
+                   for f in (TRAJ, EVENTS)}}
         for k in ("dipole", "dipole_angle"):
             if k in a.arrays:
                 data[k] = a.arrays[k]
@@ -325,7 +329,8 @@ class Protocol:
         if not self.dynamic:
             self.follower = PathFollower(self, **self.path)
             self.follower.load_state(d)
-        return nxt, json.loads(str(d["rows"])), json.loads(str(d["failures"])), float(d["wall"])
+        nbytes = {f: int(d[f"bytes_{f}"]) for f in (TRAJ, EVENTS) if f"bytes_{f}" in d}
+        return nxt, json.loads(str(d["rows"])), json.loads(str(d["failures"])), float(d["wall"]), nbytes
 
     def _results(self, rows, failures, wall, complete):
         a = self.atoms
@@ -382,8 +387,10 @@ class Protocol:
                 for f in (TRAJ, CSV, RESULTS, CHECKPOINT, EVENTS):
                     (out / f).unlink(missing_ok=True)
             else:
-                start, rows, failures, wall0 = got
-                _truncate_frames(out / TRAJ, start)
+                start, rows, failures, wall0, nbytes = got
+                _truncate_frames(out / TRAJ, start, nbytes.get(TRAJ))
+                if EVENTS in nbytes:  # events written after the checkpoint are found and written again
+                    _cut_to(out / EVENTS, nbytes[EVENTS])
         t0 = time.perf_counter()
         show = sys.stderr.isatty() if progress is None else progress
         bar = tqdm(total=len(self.values), initial=start, desc=self.name, disable=not show, leave=False)
@@ -479,12 +486,38 @@ def read_trajectory(path, index=":"):
     return frames
 
 
-def _truncate_frames(path, n):
-    """Keep the first n frames of an extxyz file (frames written after the last checkpoint go)."""
+def _cut_to(path, nbytes):
+    """Cut ``path`` back to its first ``nbytes`` bytes (0: remove it); False if it is shorter."""
+    if not path.exists():
+        return nbytes == 0
+    if path.stat().st_size < nbytes:
+        return False
+    if nbytes == 0:
+        path.unlink()
+    else:
+        with open(path, "r+b") as f:
+            f.truncate(nbytes)
+    return True
+
+
+def _truncate_frames(path, n, nbytes=None):
+    """Keep the first n frames of an extxyz file (frames written after the last checkpoint go).
+
+    nbytes : the file's length when the checkpoint was taken; the file is cut back to it, which
+    also drops a frame half written by an interrupted run (which no extxyz reader can parse).
+    """
     if not path.exists():
         return
+    if nbytes is not None and _cut_to(path, nbytes):
+        return
     from ase.io import write
-    frames = read_trajectory(path)
+    try:
+        frames = read_trajectory(path)
+    except Exception as exc:  # damaged (a checkpoint of an older magase, or edited): kept aside
+        path.replace(path.with_name(path.name + ".damaged"))
+        warnings.warn(f"{path} is unreadable ({exc}); moved to {path.name}.damaged, the resumed run "
+                      "writes its frames from the checkpoint on", StaleCheckpointWarning, stacklevel=3)
+        return
     if len(frames) != n:
         path.unlink()
         for a in frames[:n]:
