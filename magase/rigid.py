@@ -236,7 +236,9 @@ class RigidBodies:
                np.ascontiguousarray(angles, float))
 
     def project(self, vectors, positions, tmask, tdir, rmask):
-        pos = np.ascontiguousarray(np.asarray(positions, float)[:, :2])
+        # the kernel reads columns 0 and 1: (N, 3) positions as they are (a copy of [:, :2] cost
+        # more than the projection)
+        pos = np.ascontiguousarray(positions, dtype=float)
         _project(vectors, pos, self.order, self.starts, self.w, tmask, tdir, rmask)
 
     def add_torque_forces(self, forces2d, torque_on_body, positions2d):

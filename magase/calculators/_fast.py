@@ -6,6 +6,8 @@ the spring kernel itself; these do each job in one pass.
 import numba
 import numpy as np
 
+from ..rigid import turn_moments
+
 
 def same_array(a, b):
     """Exact equality of two arrays of the same dtype (NaN != NaN, as a cache should)."""
@@ -54,3 +56,107 @@ def xy_checked(pos, out):
     return bad
 
 
+
+
+# ---------------------------------------------------------------- the calculator's snapshot
+# The cache compares exactly what a result depends on: every position; for atoms in a body their
+# moment and the angle it is synced to; for atoms in no body, that their moment is zero (else the
+# calculation must refuse it). Angles of atoms in no body are never read, so they are not compared,
+# and the snapshot keeps moments and angles of body rows only.
+
+@numba.njit(cache=True)
+def _loose(dip, body):
+    """First atom in no body with a nonzero moment, or -1 (a branch-free pass, then the search)."""
+    d = dip.reshape(-1)
+    any_loose = False
+    for i in range(body.shape[0]):
+        any_loose |= (body[i] < 0) & ((d[3 * i] != 0.0) | (d[3 * i + 1] != 0.0) | (d[3 * i + 2] != 0.0))
+    if not any_loose:
+        return -1
+    for i in range(body.shape[0]):
+        if body[i] < 0 and (dip[i, 0] != 0.0 or dip[i, 1] != 0.0 or dip[i, 2] != 0.0):
+            return i
+    return -1
+
+
+@numba.njit(cache=True)
+def same_state(pos, snap_pos, dip, snap_dip, ang, snap_ang, order, body):
+    """True when ``pos`` equals ``snap_pos`` exactly (NaN never does) and the moments are unchanged:
+    rows ``order`` (atoms in bodies) of dip and ang equal the snapshot's, the rest of dip is zero.
+    Exits at the first difference: after a move that is the first position."""
+    p = pos.reshape(-1)
+    q = snap_pos.reshape(-1)
+    m = p.size
+    for s in range(0, m, 32):  # blocks: the inner loop has no exit, so it stays cheap
+        d = False
+        for t in range(s, min(s + 32, m)):
+            d |= p[t] != q[t]
+        if d:
+            return False
+    for a in range(order.shape[0]):
+        i = order[a]
+        if (dip[i, 0] != snap_dip[i, 0] or dip[i, 1] != snap_dip[i, 1] or dip[i, 2] != snap_dip[i, 2]
+                or ang[i] != snap_ang[i]):
+            return False
+    return _loose(dip, body) < 0
+
+
+@numba.njit(cache=True)
+def take_state(pos, pos2, snap_pos, dip, snap_dip, ang, snap_ang, order, body):
+    """pos2 = pos[:, :2]; the snapshot takes pos and rows ``order`` of dip and ang. Returns (first
+    atom with a non-finite position, first atom in no body with a nonzero moment), -1 for none."""
+    bad = -1
+    for i in range(pos.shape[0]):
+        x = pos[i, 0]
+        y = pos[i, 1]
+        z = pos[i, 2]
+        pos2[i, 0] = x
+        pos2[i, 1] = y
+        snap_pos[i, 0] = x
+        snap_pos[i, 1] = y
+        snap_pos[i, 2] = z
+        if bad < 0 and not (np.isfinite(x) and np.isfinite(y) and np.isfinite(z)):
+            bad = i
+    for a in range(order.shape[0]):
+        i = order[a]
+        snap_dip[i, 0] = dip[i, 0]
+        snap_dip[i, 1] = dip[i, 1]
+        snap_dip[i, 2] = dip[i, 2]
+        snap_ang[i] = ang[i]
+    return bad, _loose(dip, body)
+
+
+@numba.njit(cache=True)
+def write_back(dip, ang, snap_dip, snap_ang, mu, mu_ang, magnets, order):
+    """The moments turned with their bodies back into the atoms' arrays and the snapshot."""
+    for a in range(magnets.shape[0]):
+        i = magnets[a]
+        for c in range(3):
+            dip[i, c] = mu[i, c]
+            snap_dip[i, c] = mu[i, c]
+    for a in range(order.shape[0]):
+        i = order[a]
+        ang[i] = mu_ang[i]
+        snap_ang[i] = mu_ang[i]
+
+
+@numba.njit(cache=True)
+def body_torques(tau, order, body_of, n_bodies):
+    """Per-body sum of the atoms' dipole torques (N,) -> (K,)."""
+    out = np.zeros(n_bodies)
+    for a in range(order.shape[0]):
+        out[body_of[a]] += tau[order[a]]
+    return out
+
+
+@numba.njit(cache=True)
+def turned_moments(dip, order, body_of, th, ang, mu, mu_ang):
+    """mu (N, 3) = the moments dip turned with their bodies (angles th, synced at ang), mu_ang = the
+    body angle of each body row; rows outside bodies are left as they are (zero: the caller keeps
+    them so). Returns the magnets (body rows with a nonzero moment)."""
+    for a in range(order.shape[0]):
+        i = order[a]
+        mu[i, 0] = 0.0
+        mu[i, 1] = 0.0
+        mu[i, 2] = dip[i, 2]  # turn_moments turns x and y; z is the copy's
+    return turn_moments(dip, order, body_of, th, ang, mu, mu_ang)

@@ -90,6 +90,18 @@ def dipole_field(points, src, mom):
     return B, G
 
 
+@numba.njit(cache=True)
+def uniform_field_torques(mu, idx, B, torques):
+    """A uniform field B (mT) on the moments mu[idx] (A m^2): adds the z-torques m x B (N mm);
+    returns the energy -sum m . B (mJ)."""
+    e = 0.0
+    for a in range(idx.shape[0]):
+        i = idx[a]
+        torques[i] += mu[i, 0] * B[1] - mu[i, 1] * B[0]
+        e -= mu[i, 0] * B[0] + mu[i, 1] * B[1] + mu[i, 2] * B[2]
+    return e
+
+
 class DipoleSource:
     """A point-dipole source, e.g. an electromagnet (paper Sec. 3.3).
 
@@ -211,6 +223,8 @@ class ExternalField(Term):
         idx = state.magnets
         if len(idx) == 0:
             return 0.0
+        if type(self.field) is UniformField:  # torque only: one compiled pass over the magnets
+            return uniform_field_torques(state.dipoles, idx, np.asarray(self.field.B, dtype=float), state.torques)
         pts = np.empty((len(idx), 3))
         pts[:, :2] = state.positions[idx]
         pts[:, 2] = self.z

@@ -27,7 +27,8 @@ from ase.calculators.calculator import Calculator, PropertyNotImplementedError, 
 from ..errors import NonFiniteError, ParameterError
 from ..rigid import RigidBodies
 from ..rigid import turn_moments
-from ._fast import first_loose_dipole, same_array, to_xyz, xy_checked
+from ._fast import (body_torques, first_loose_dipole, same_array, same_state, take_state, to_xyz,
+                    turned_moments, write_back)
 from .base import State, Term
 from .dipoles import Dipoles
 from .fields import ExternalField
@@ -99,29 +100,44 @@ class MagnetoMechanical(Calculator):
     # ASE's default cache copies the whole Atoms twice per evaluation and
     # compares arrays with isclose; for 1e4-1e5 atoms that costs more than
     # the physics. The cache here is a snapshot of exactly what the result
-    # depends on: positions, moments and their angles, the atom count, and
-    # the terms' own parameters, compared exactly.
-    def _snapshot(self, atoms):
-        return (len(atoms), atoms.positions.copy(),
-                None if "dipole" not in atoms.arrays else atoms.arrays["dipole"].copy(),
-                None if "dipole_angle" not in atoms.arrays else atoms.arrays["dipole_angle"].copy(),
-                self._term_keys())
+    # depends on (positions; for atoms in a body the moment and its synced
+    # angle; for the rest, that their moment is zero; the atom count; the
+    # terms' own parameters), compared exactly in one compiled pass that
+    # stops at the first difference (_fast.same_state).
+    def _arrays(self, atoms):
+        """(positions, dipole, dipole_angle) as float64 C arrays, or None where the snapshot cannot
+        be compared against them (missing, other dtype or layout: then the state counts as changed)."""
+        pos = atoms.arrays["positions"]
+        dip = atoms.arrays.get("dipole")
+        ang = atoms.arrays.get("dipole_angle")
+        ok = (pos.dtype == np.float64 and pos.flags.c_contiguous and dip is not None and ang is not None
+              and dip.dtype == np.float64 and dip.flags.c_contiguous and dip.shape == (len(pos), 3)
+              and ang.dtype == np.float64 and ang.flags.c_contiguous and ang.shape == (len(pos),))
+        return (pos, dip, ang) if ok else None
+
+    def _unchanged(self, atoms, keys):
+        snap = getattr(self, "_snap", None)
+        if snap is None or len(atoms) != snap[0].shape[0]:
+            return False
+        arr = self._arrays(atoms)
+        if arr is None or not _same(snap[3], keys):
+            return False
+        return same_state(arr[0], snap[0], arr[1], snap[1], arr[2], snap[2], self.bodies.order, self.bodies.body)
 
     def check_state(self, atoms, tol=1e-15):
+        if self._unchanged(atoms, self._term_keys()):
+            return []
         snap = getattr(self, "_snap", None)
-        if snap is None:
+        if snap is None or len(atoms) != snap[0].shape[0]:
             return list(all_changes)
         changes = []
-        if len(atoms) != snap[0]:
-            return list(all_changes)
-        if not same_array(atoms.positions, snap[1]):
+        if not same_array(atoms.positions, snap[0]):
             changes.append("positions")
-        for k, name in ((2, "dipole"), (3, "dipole_angle")):
-            if not same_array(atoms.arrays.get(name), snap[k]):
-                changes.append(name)
-        if not _same(snap[4], self._term_keys()):
+        if self._arrays(atoms) is None:
+            changes += ["dipole", "dipole_angle"]
+        if not _same(snap[3], self._term_keys()):
             changes.append("terms")
-        return changes
+        return changes or ["dipole"]
 
     def get_property(self, name, atoms=None, allow_calculation=True):
         if name not in self.implemented_properties:
@@ -130,15 +146,17 @@ class MagnetoMechanical(Calculator):
             atoms = self.atoms
             if atoms is None:
                 raise ValueError("no atoms given and none calculated before")
-            changes = []
+            keys = None
         else:
-            changes = self.check_state(atoms)
-            if changes:
+            keys = self._term_keys()
+            if not self._unchanged(atoms, keys):
                 self.results = {}
+                self._snap = None
         if name not in self.results:
             if not allow_calculation:
                 return None
-            self.calculate(atoms, [name], changes or all_changes)
+            self._keys = keys  # the keys this state is computed for (calculate stores them)
+            self.calculate(atoms, [name], all_changes)
         result = self.results[name]
         return result.copy() if isinstance(result, np.ndarray) else result
 
@@ -173,35 +191,62 @@ class MagnetoMechanical(Calculator):
         n = len(atoms)
         if n != self.model.n_atoms:
             raise ParameterError(f"atoms has {n} atoms but the model {self.model.n_atoms}")
-        pos3 = np.ascontiguousarray(atoms.positions)
-        pos = np.empty((n, 2))
-        bad = xy_checked(pos3, pos)
+        keys = getattr(self, "_keys", None)
+        self._keys = None
+        keys = self._term_keys() if keys is None else keys
+        self._snap = None  # until this call succeeds
+        arr = self._arrays(atoms)
+        if arr is None:  # missing or odd moment arrays: the model's at rest, angle 0, float64 copies
+            dip = atoms.arrays.get("dipole")
+            ang = atoms.arrays.get("dipole_angle")
+            if dip is None or np.shape(dip) != (n, 3):
+                dip = self.model.dipole
+            if ang is None or np.shape(ang) != (n,):
+                ang = np.zeros(n)
+            atoms.arrays["dipole"] = np.array(dip, dtype=float, order="C")
+            atoms.arrays["dipole_angle"] = np.array(ang, dtype=float, order="C")
+            if not (atoms.positions.dtype == np.float64 and atoms.positions.flags.c_contiguous):
+                atoms.arrays["positions"] = np.ascontiguousarray(atoms.positions, dtype=float)
+            arr = self._arrays(atoms)
+        pos3, dip, ang = arr
+        buf = getattr(self, "_buffers", None)  # reused: fresh arrays cost more than filling these
+        if buf is None or buf[0].shape[0] != n:
+            buf = self._buffers = (np.empty((n, 3)), np.empty((n, 3)), np.empty(n),  # the snapshot
+                                   np.empty((n, 2)), np.zeros((n, 3)), np.zeros(n),  # pos, moments, angles
+                                   np.empty((n, 2)), np.empty(n))  # forces, torques
+        snap, (pos, mu, mu_ang, f2, tau) = buf[:3], buf[3:]
+        bad, loose = take_state(pos3, pos, snap[0], dip, snap[1], ang, snap[2], self.bodies.order,
+                                self.bodies.body)
         if bad >= 0:
             raise NonFiniteError(f"atom {bad} has non-finite position {pos3[bad].tolist()}")
-        snap = getattr(self, "_snap", None)
-        dip = atoms.arrays.get("dipole")
-        # the O(N) search for misplaced dipoles only when the moments changed (check_state
-        # has compared them when it handed over its list of changes)
-        if snap is None or dip is None or snap[2] is None:
-            check = True
-        elif system_changes is all_changes or "numbers" in system_changes:
-            check = not (same_array(dip, snap[2]) and same_array(atoms.arrays.get("dipole_angle"), snap[3]))
+        if loose >= 0:
+            raise ParameterError(f"atom {loose} carries a dipole {dip[loose].tolist()} A m^2 "
+                                 "but belongs to no rigid body; a magnet must be a rigid body")
+        b = self.bodies
+        # the moments turned with their bodies; rows outside bodies are zero (checked above) and
+        # stay zero in mu
+        if b.n_bodies:
+            _, th = b.poses(pos)
+            magnets = turned_moments(dip, b.order, b.body_of, th, ang, mu, mu_ang)
         else:
-            check = "dipole" in system_changes or "dipole_angle" in system_changes
-        mu, ang, magnets = self.current_dipoles(atoms, check=check, pos2d=pos)
+            magnets = np.zeros(0, np.int64)
+        f2.fill(0.0)
+        tau.fill(0.0)
         vel = None
         if any(t.needs_velocities for t in self.terms) and atoms.has("momenta"):
             vel = np.ascontiguousarray(atoms.get_velocities()[:, :2])
-        state = State(positions=pos, dipoles=mu, velocities=vel, forces=np.zeros((n, 2)),
-                      torques=np.zeros(n), magnets=magnets, time=self.time)
+        state = State(positions=pos, dipoles=mu, velocities=vel, forces=f2, torques=tau, magnets=magnets,
+                      time=self.time)
         energies = {}
         extra = {}
         for t in self.terms:
             energies[t.name] = float(t.compute(state))
             extra.update(t.results())
-        tau_body = self.bodies.body_torques(state.torques) if self.bodies.n_bodies else np.zeros(0)
-        if self.bodies.n_bodies:
-            self.bodies.add_torque_forces(state.forces, tau_body, pos)
+        if b.n_bodies:
+            tau_body = body_torques(state.torques, b.order, b.body_of, b.n_bodies)
+            b.add_torque_forces(state.forces, tau_body, pos)
+        else:
+            tau_body = np.zeros(0)
         forces = np.empty((n, 3))
         atom = to_xyz(state.forces, forces)
         energy = float(sum(energies.values()))
@@ -214,24 +259,11 @@ class MagnetoMechanical(Calculator):
         self.results = {"energy": energy, "free_energy": energy, "forces": forces,
                         "term_energies": energies, "torques": torques, "body_torques": tau_body,
                         **extra}
-        # keep the arrays in step with the bodies, for trajectories and viewers
-        if dip is None or dip.shape != mu.shape:
-            atoms.arrays["dipole"] = mu.copy()
-        else:
-            dip[magnets] = mu[magnets]
-        if "dipole_angle" in atoms.arrays:
-            atoms.arrays["dipole_angle"][self.bodies.order] = ang[self.bodies.order]
-        else:
-            atoms.arrays["dipole_angle"] = ang.copy()
+        # keep the arrays in step with the bodies, for trajectories and viewers (and the snapshot
+        # with them: these writes are this call's own)
+        write_back(dip, ang, snap[1], snap[2], mu, mu_ang, magnets, b.order)
         self.atoms = atoms  # for get_property(name) without atoms; the cache is the snapshot
-        if check or snap is None or snap[3] is None or "dipole_angle" not in atoms.arrays:
-            self._snap = self._snapshot(atoms)
-        else:  # only positions and the rows this call wrote have changed since the last snapshot
-            np.copyto(snap[1], atoms.positions)
-            snap[2][magnets] = atoms.arrays["dipole"][magnets]
-            order = self.bodies.order
-            snap[3][order] = atoms.arrays["dipole_angle"][order]
-            self._snap = (snap[0], snap[1], snap[2], snap[3], self._term_keys())
+        self._snap = snap + (keys,)
 
     # ------------------------------------------------------------ conveniences
     def get_term_energies(self, atoms=None):
