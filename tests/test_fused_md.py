@@ -57,8 +57,13 @@ def test_fused_refuses_what_it_cannot_fuse(lattice):
     with pytest.raises(ParameterError, match="term 'contact'"):  # dissipative contact: not fused
         FusedViscousVerlet(atoms, timestep=1e-4, friction=1.0)
     atoms = lattice_atoms(lattice)
-    Grip([0, 1], name="clamp").attach(atoms)
-    with pytest.raises(ParameterError, match="constraint Grip"):
+    atoms.set_constraint(list(atoms.constraints) + [Grip([0, 1], name="clamp")])  # after FixRigid
+    with pytest.raises(ParameterError, match="grip 'clamp' comes after FixRigid"):
+        FusedViscousVerlet(atoms, timestep=1e-4, friction=1.0)
+    from ase.constraints import FixAtoms
+    atoms = lattice_atoms(lattice)
+    atoms.set_constraint([FixAtoms([0])] + list(atoms.constraints))
+    with pytest.raises(ParameterError, match="constraint FixAtoms"):
         FusedViscousVerlet(atoms, timestep=1e-4, friction=1.0)
 
 
@@ -112,3 +117,58 @@ def test_fused_contact_equals_viscous_verlet():
     for (_, p0, e0), (_, p1, e1) in zip(ref, got):
         assert np.abs(p1 - p0).max() <= 1e-12 * max(1.0, np.abs(p0).max())
         assert e1 == pytest.approx(e0, rel=1e-10, abs=1e-14)
+
+
+def _gripped(model, kind):
+    """The lattice with its bottom row in a grip of ``kind`` and a magnet body held by another,
+    both moving: each grip form the fused loop has (held, per-atom line, shared line)."""
+    atoms = lattice_atoms(model)
+    pos = model.positions
+    body = model.body
+    bottom = np.flatnonzero((pos[:, 1] < pos[:, 1].min() + 1e-6) & (body < 0))
+    fix = rigid_fix(atoms)
+    k = 0
+    members = fix.bodies.order[fix.bodies.starts[k]:fix.bodies.starts[k + 1]]
+    if kind == "held":
+        Grip(bottom, name="floor", velocity=(0.0, 2e-3)).attach(atoms)
+    elif kind == "line":
+        Grip(bottom, name="rollers", direction=(1.0, 0.0), velocity=(0.3e-3, 1e-3)).attach(atoms)
+    else:
+        Grip(bottom, name="slide", direction=(1.0, 1.0), rigid=True, velocity=(0.0, 1e-3)).attach(atoms)
+    Grip(members, name="magnet", displacement=(0.0, 0.0)).attach(atoms)
+    return atoms
+
+
+@pytest.mark.parametrize("kind", ["held", "line", "shared"])
+def test_fused_grips_equal_viscous_verlet(lattice, kind):
+    """1000 steps with grips whose displacement is ramped between runs (as run_md's load does):
+    the fused trajectory is ViscousVerlet's to round-off."""
+    def run(cls):
+        atoms = _gripped(lattice, kind)
+        grips = [c for c in atoms.constraints if isinstance(c, Grip)]
+        md = cls(atoms, timestep=1e-4, friction=1.0)
+        seen = []
+        for chunk in range(4):
+            for g in grips:  # the load: the grips move between runs
+                g.displacement = g.displacement + np.array([0.0, 2e-3]) if g.name != "magnet" else \
+                    g.displacement + np.array([1e-3, 0.0])
+            md.run(250)
+            seen.append((atoms.positions.copy(), atoms.get_momenta(), atoms.get_potential_energy()))
+        return seen, atoms
+    ref, a0 = run(ViscousVerlet)
+    got, a1 = run(FusedViscousVerlet)
+    assert np.abs(a0.positions[:, :2] - lattice.positions[:, :2]).max() > 1e-3
+    for (p0, m0, e0), (p1, m1, e1) in zip(ref, got):
+        assert np.abs(p1 - p0).max() <= 1e-12 * max(1.0, np.abs(p0).max())
+        # momenta are (new - old) m / dt: a round-off change of a position changes them by that / dt
+        # (a shared grip sums its atoms in another order than numpy's pairwise sum)
+        dx = np.abs(m1 - m0)[:, :2] * 1e-4 / a1.get_masses()[:, None]
+        assert dx.max() <= 1e-12 * max(1.0, np.abs(p0).max())
+        assert e1 == pytest.approx(e0, rel=1e-10, abs=1e-14)
+    g = next(c for c in a1.constraints if isinstance(c, Grip) and c.name != "magnet")
+    held = a1.positions[g.index, :2] - (g.reference + g.displacement)
+    if kind == "held":
+        assert np.abs(held).max() < 1e-12
+    else:  # off the line by round-off only
+        d = g.direction
+        assert np.abs(held[:, 0] * d[1] - held[:, 1] * d[0]).max() < 1e-12

@@ -14,7 +14,10 @@ unfused driver would (equal to round-off: tested over 1000 steps).
 Fused terms: :class:`~magase.calculators.Springs`, :class:`~magase.calculators.Dipoles`
 (all pairs or a hard cutoff), :class:`~magase.calculators.ExternalField` of a
 :class:`~magase.calculators.UniformField`, conservative
-:class:`~magase.calculators.Contact` (Hooke, its Verlet list rebuilt by the same rule). Constraints: FixPlanar, one FixRigid.
+:class:`~magase.calculators.Contact` (Hooke, its Verlet list rebuilt by the same rule). Constraints: FixPlanar, one FixRigid,
+and :class:`~magase.grips.Grip` s ahead of it (held, on a line, or sliding together; a grip's
+displacement and velocity are read at each observer call, so a load ramped between runs acts as in
+ViscousVerlet).
 Anything else is refused by name (use ViscousVerlet): a silently dropped term
 would be a wrong trajectory.
 
@@ -35,6 +38,7 @@ from ..calculators.neighbors import cell_list_pairs, moved_too_far
 from ..calculators.springs import Springs, spring_energy_forces
 from ..constraints import FixPlanar, FixRigid
 from ..errors import ParameterError
+from ..grips import Grip
 from ..rigid import _increments, _place, _poses, _project, _torque_forces, turn_moments
 
 
@@ -42,7 +46,8 @@ from ..rigid import _increments, _place, _poses, _project, _torque_forces, turn_
 def _fused_steps(nsteps, dt, damp, pos, mom, masses, f,
                  order, starts, ref, w, body_of, tmask, tdir, rmask,
                  bi, bj, k, r0, mu, synced, magnets, use_dip, rc2, B, use_field, max_move,
-                 use_contact, c_idx, c_rad, c_setid, c_allow, c_body, c_excl, c_kmat, skin, pairs, cref):
+                 use_contact, c_idx, c_rad, c_setid, c_allow, c_body, c_excl, c_kmat, skin, pairs, cref,
+                 g_starts, g_idx, g_target, g_kind, g_dir, g_vel):
     """``nsteps`` damped Verlet steps in place on pos (N, 3), mom (N, 3), f (N, 2) raw forces,
     mu (N, 3) moments and synced (N,) their angles. Returns (energy of the last step (mJ), steps
     done): it stops before a step that would move an atom by more than ``max_move`` (mm) or
@@ -68,6 +73,8 @@ def _fused_steps(nsteps, dt, damp, pos, mom, masses, f,
             new[i, 2] = pos[i, 2]  # FixPlanar
         if far:  # nothing has been written yet: the state is the step before's
             return e, step, pairs
+        # grips act first (Grip.attach puts them ahead of FixRigid), as Grip.adjust_positions
+        _grip_positions(new, masses, g_starts, g_idx, g_target, g_kind, g_dir)
         # FixRigid.adjust_positions: the rigid increment of each body, applied exactly
         if K > 0:
             c0, th0 = _poses(pos, order, starts, ref, w)
@@ -132,9 +139,66 @@ def _fused_steps(nsteps, dt, damp, pos, mom, masses, f,
             for a in range(2):
                 mom[i, a] = (mom[i, a] + 0.5 * dt * f[i, a]) * damp
             mom[i, 2] = 0.0
+        _grip_momenta(mom, masses, g_starts, g_idx, g_kind, g_dir, g_vel)
         if K > 0:
             _project(mom, pos, order, starts, w, tmask, tdir, rmask)
     return e, nsteps, pairs
+
+
+@numba.njit(cache=True)
+def _grip_positions(new, masses, starts, idx, target, kind, gdir):
+    """Grip.adjust_positions for every grip: held (kind 0), each atom on its line (1), all along one
+    line by their mass-weighted common amount (2); target = reference + displacement (mm)."""
+    for g in range(starts.shape[0] - 1):
+        d0, d1 = gdir[g, 0], gdir[g, 1]
+        su = 0.0
+        if kind[g] == 2:
+            sm = 0.0
+            for a in range(starts[g], starts[g + 1]):
+                i = idx[a]
+                su += masses[i] * ((new[i, 0] - target[a, 0]) * d0 + (new[i, 1] - target[a, 1]) * d1)
+                sm += masses[i]
+            su /= sm
+        for a in range(starts[g], starts[g + 1]):
+            i = idx[a]
+            if kind[g] == 0:
+                new[i, 0] = target[a, 0]
+                new[i, 1] = target[a, 1]
+            else:
+                p = su if kind[g] == 2 else (new[i, 0] - target[a, 0]) * d0 + (new[i, 1] - target[a, 1]) * d1
+                new[i, 0] = target[a, 0] + p * d0
+                new[i, 1] = target[a, 1] + p * d1
+
+
+@numba.njit(cache=True)
+def _grip_momenta(mom, masses, starts, idx, kind, gdir, gvel):
+    """Grip.adjust_momenta: held atoms move with the grip's velocity; on a line, the part along it
+    is kept (per atom, or shared in proportion to mass) and the grip's velocity across it imposed."""
+    for g in range(starts.shape[0] - 1):
+        d0, d1 = gdir[g, 0], gdir[g, 1]
+        v0, v1 = gvel[g, 0], gvel[g, 1]
+        if kind[g] != 0:
+            vd = v0 * d0 + v1 * d1
+            v0 = v0 - vd * d0
+            v1 = v1 - vd * d1
+        sp = 0.0
+        sm = 0.0
+        if kind[g] == 2:
+            for a in range(starts[g], starts[g + 1]):
+                i = idx[a]
+                sp += mom[i, 0] * d0 + mom[i, 1] * d1
+                sm += masses[i]
+        for a in range(starts[g], starts[g + 1]):
+            i = idx[a]
+            m = masses[i]
+            if kind[g] == 0:
+                f = 0.0
+            elif kind[g] == 1:
+                f = mom[i, 0] * d0 + mom[i, 1] * d1
+            else:
+                f = m / sm * sp
+            mom[i, 0] = f * d0 + m * v0
+            mom[i, 1] = f * d1 + m * v1
 
 
 @numba.njit(cache=True)
@@ -175,9 +239,15 @@ def _plan(atoms):
             raise ParameterError(f"FusedViscousVerlet: term {t.name!r} ({t!r}) has no fused kernel; "
                                  "use ViscousVerlet for this calculator")
     fix = None
+    grips = []
     for c in atoms.constraints:
         if isinstance(c, FixRigid) and fix is None:
             fix = c
+        elif type(c) is Grip and fix is None:  # ahead of FixRigid (Grip.attach): the order ASE applies
+            grips.append(c)
+        elif type(c) is Grip:
+            raise ParameterError(f"FusedViscousVerlet: grip {c.name!r} comes after FixRigid in atoms.constraints; "
+                                 "attach grips with Grip.attach (ahead of FixRigid) or use ViscousVerlet")
         elif not isinstance(c, FixPlanar):
             raise ParameterError(f"FusedViscousVerlet: constraint {type(c).__name__} has no fused form; "
                                  "use ViscousVerlet")
@@ -185,7 +255,25 @@ def _plan(atoms):
         raise ParameterError("FusedViscousVerlet is planar: the atoms need FixPlanar (Model.to_atoms adds it)")
     if fix is not None and fix.bodies.n_atoms != len(atoms):
         raise ParameterError(f"FixRigid covers {fix.bodies.n_atoms} atoms but atoms has {len(atoms)}")
-    return springs, dip, field, contact, fix
+    return springs, dip, field, contact, fix, grips
+
+
+def _grip_arrays(atoms, grips):
+    """Flat arrays of the grips for the compiled loop (targets as Grip._target: reference + displacement)."""
+    starts = np.zeros(len(grips) + 1, np.int64)
+    idx, target = [np.zeros(0, np.int64)], [np.zeros((0, 2))]
+    kind = np.zeros(len(grips), np.int64)
+    gdir, gvel = np.zeros((len(grips), 2)), np.zeros((len(grips), 2))
+    for g, grip in enumerate(grips):
+        idx.append(grip.index)
+        target.append(np.asarray(grip._target(atoms), float))
+        starts[g + 1] = starts[g] + grip.index.size
+        kind[g] = 0 if grip.direction is None else (2 if grip.rigid else 1)
+        if grip.direction is not None:
+            gdir[g] = grip.direction
+        gvel[g] = grip.velocity
+    return (starts, np.ascontiguousarray(np.concatenate(idx), np.int64),
+            np.ascontiguousarray(np.concatenate(target), float), kind, gdir, gvel)
 
 
 class FusedViscousVerlet(MolecularDynamics):
@@ -224,7 +312,7 @@ class FusedViscousVerlet(MolecularDynamics):
 
     def _advance(self, nsteps):
         atoms = self.atoms
-        springs, dip, field, contact, fix = self._plan
+        springs, dip, field, contact, fix, grips = self._plan
         n = len(atoms)
         pos = np.ascontiguousarray(atoms.positions, dtype=float).copy()
         mom = np.ascontiguousarray(atoms.get_momenta(), dtype=float).copy()
@@ -262,7 +350,8 @@ class FusedViscousVerlet(MolecularDynamics):
         _, done, pairs = _fused_steps(int(nsteps), float(self.dt), damp, pos, mom, masses, f,
                                       order, starts, ref, w, body_of, tmask, tdir, rmask,
                                       bi, bj, k, r0, mu, synced, np.ascontiguousarray(magnets, np.int64),
-                                      dip is not None, rc2, B, field is not None, self.max_move, *cargs)
+                                      dip is not None, rc2, B, field is not None, self.max_move, *cargs,
+                                      *_grip_arrays(atoms, grips))
         if contact is not None:  # the list as the term would have it now
             nl.pairs, nl._ref = pairs, cargs[-1]
             contact._table_pairs = None
