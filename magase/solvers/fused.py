@@ -48,29 +48,36 @@ def _fused_steps(nsteps, dt, damp, pos, mom, masses, f,
                  bi, bj, k, r0, mu, synced, magnets, use_dip, rc2, B, use_field, max_move,
                  use_contact, c_idx, c_rad, c_setid, c_allow, c_body, c_excl, c_kmat, skin, pairs, cref,
                  g_starts, g_idx, g_target, g_kind, g_dir, g_vel):
-    """``nsteps`` damped Verlet steps in place on pos (N, 3), mom (N, 3), f (N, 2) raw forces,
+    """``nsteps`` damped Verlet steps in place on pos (N, 2), mom (N, 2), f (N, 2) raw forces,
     mu (N, 3) moments and synced (N,) their angles. Returns (energy of the last step (mJ), steps
     done): it stops before a step that would move an atom by more than ``max_move`` (mm) or
     to a non-finite place (a blow-up), leaving the state of the step before."""
     n = pos.shape[0]
     K = starts.shape[0] - 1
-    new = np.empty((n, 3))
+    new = np.empty((n, 2))
     ang = np.zeros(n)
     tau = np.zeros(n)
     e = 0.0
     tab_atoms, tab_reach, tab_stiff = _contact_table(pairs, c_idx, c_rad, c_setid, c_kmat)
+    hdt = 0.5 * dt  # the arithmetic below is ViscousVerlet's, operation for operation
+    # planar state (FixPlanar: z never moves, z momenta are zero after a step), as flat views so
+    # that the per-coordinate loops compile to vector code
+    P = pos.reshape(-1)
+    Q = mom.reshape(-1)
+    F = f.reshape(-1)
+    W = new.reshape(-1)
+    m2 = np.empty(2 * n)
+    for i in range(n):
+        m2[2 * i] = masses[i]
+        m2[2 * i + 1] = masses[i]
     for step in range(nsteps):
         # half kick (with the friction half step) and drift; the half-kicked momenta are not kept:
         # the step's momenta are those of the constrained move (below), as in ViscousVerlet
         far = False
-        for i in range(n):
-            for a in range(2):
-                ph = mom[i, a] * damp + 0.5 * dt * f[i, a]
-                new[i, a] = pos[i, a] + dt * ph / masses[i]
-                d = new[i, a] - pos[i, a]
-                if not (abs(d) <= max_move):  # NaN too
-                    far = True
-            new[i, 2] = pos[i, 2]  # FixPlanar
+        for t in range(2 * n):
+            x = P[t] + dt * (Q[t] * damp + hdt * F[t]) / m2[t]
+            W[t] = x
+            far |= not (abs(x - P[t]) <= max_move)  # NaN too
         if far:  # nothing has been written yet: the state is the step before's
             return e, step, pairs
         # grips act first (Grip.attach puts them ahead of FixRigid), as Grip.adjust_positions
@@ -96,23 +103,18 @@ def _fused_steps(nsteps, dt, damp, pos, mom, masses, f,
                 c0[b, 1] += dc[b, 1]
                 th0[b] += dth[b]
             _place(new, order, starts, ref, c0, th0)
-            for a in range(order.shape[0]):
-                new[order[a], 2] = pos[order[a], 2]
             if moved:  # the moments follow their bodies (RigidBodies.sync_moments), turned in place
                 _, th = _poses(new, order, starts, ref, w)
                 turn_moments(mu, order, body_of, th, synced, mu, ang)
                 for a in range(order.shape[0]):
                     synced[order[a]] = ang[order[a]]
         # momenta from the constrained move; positions updated
-        for i in range(n):
-            for a in range(3):
-                mom[i, a] = (new[i, a] - pos[i, a]) * masses[i] / dt
-                pos[i, a] = new[i, a]
-        # raw forces (the calculator's sum; ASE's get_forces(md=True) applies no constraint)
-        for i in range(n):
-            f[i, 0] = 0.0
-            f[i, 1] = 0.0
-            tau[i] = 0.0
+        # and the raw forces zeroed (the calculator's sum; ASE's get_forces(md=True) applies no constraint)
+        for t in range(2 * n):
+            Q[t] = (W[t] - P[t]) * m2[t] / dt
+            P[t] = W[t]
+            F[t] = 0.0
+        tau[:] = 0.0
         e = spring_energy_forces(pos, bi, bj, k, r0, f)
         if use_dip:
             e += dipole_energy_forces(pos, mu, magnets, rc2, f, tau)
@@ -135,10 +137,8 @@ def _fused_steps(nsteps, dt, damp, pos, mom, masses, f,
                 tb[body_of[a]] += tau[order[a]]
             _torque_forces(f, tb, pos, order, starts, w)
         # second half kick; set_momenta applies FixPlanar, then FixRigid's projection
-        for i in range(n):
-            for a in range(2):
-                mom[i, a] = (mom[i, a] + 0.5 * dt * f[i, a]) * damp
-            mom[i, 2] = 0.0
+        for t in range(2 * n):
+            Q[t] = (Q[t] + hdt * F[t]) * damp
         _grip_momenta(mom, masses, g_starts, g_idx, g_kind, g_dir, g_vel)
         if K > 0:
             _project(mom, pos, order, starts, w, tmask, tdir, rmask)
@@ -314,8 +314,8 @@ class FusedViscousVerlet(MolecularDynamics):
         atoms = self.atoms
         springs, dip, field, contact, fix, grips = self._plan
         n = len(atoms)
-        pos = np.ascontiguousarray(atoms.positions, dtype=float).copy()
-        mom = np.ascontiguousarray(atoms.get_momenta(), dtype=float).copy()
+        pos = np.ascontiguousarray(atoms.positions[:, :2], dtype=float)
+        mom = np.ascontiguousarray(atoms.get_momenta()[:, :2], dtype=float)
         f = np.ascontiguousarray(atoms.get_forces(md=True)[:, :2], dtype=float).copy()
         masses = np.ascontiguousarray(atoms.get_masses(), dtype=float)
         # the calculator turns the stored moments to the bodies' current angles: start from those
@@ -361,8 +361,12 @@ class FusedViscousVerlet(MolecularDynamics):
         else:
             atoms.arrays["dipole"] = mu
         atoms.arrays["dipole_angle"] = synced
-        atoms.set_positions(pos, apply_constraint=False)
-        atoms.set_momenta(mom, apply_constraint=False)
+        p3 = atoms.get_positions()
+        p3[:, :2] = pos
+        atoms.set_positions(p3, apply_constraint=False)
+        m3 = np.zeros((n, 3))
+        m3[:, :2] = mom
+        atoms.set_momenta(m3, apply_constraint=False)
         if done < nsteps or not np.isfinite(pos).all():
             from .md import BlowUpError
             self.nsteps += done  # the steps that were taken (irun adds them only on success)
