@@ -29,7 +29,7 @@ import numpy as np
 
 from ..errors import CoincidentMagnetsError, ParameterError
 from ..units import MU0_4PI
-from .base import State, Term
+from .base import State, Term, key_of
 
 
 @numba.njit(cache=True)
@@ -181,6 +181,9 @@ class Dipoles(Term):
 
     def parameters(self):
         return {"cutoff": self.cutoff} if self.taper is None else {"cutoff": self.cutoff, "taper": self.taper}
+
+    def state_key(self):  # key_of(parameters()) in short (scalars): it is compared on every evaluation
+        return ("dipoles", key_of(self.cutoff), key_of(self.taper))
 
     hessian_kind = "magnets"
 

@@ -18,7 +18,7 @@ import numpy as np
 
 from ..errors import ParameterError
 from ..units import MU0_4PI
-from .base import State, Term
+from .base import State, Term, key_of
 
 
 def _vec3(v, what):
@@ -238,6 +238,11 @@ class ExternalField(Term):
 
     def parameters(self):
         return {"z": self.z, "field": field_parameters(self.field)}
+
+    def state_key(self):  # compared on every evaluation: a uniform field's key in short
+        if type(self.field) is UniformField:
+            return ("uniform", key_of(self.z), key_of(self.field.B))
+        return key_of(self.parameters())
 
     hessian_kind = "magnets"
     #: each magnet's energy depends on its own position and moment only (solvers.hessian)

@@ -4,7 +4,7 @@ from __future__ import annotations
 import numba
 import numpy as np
 
-from .base import State, Term, frozen
+from .base import State, Term, _Identity, frozen, key_of
 from .blocks import pair_triplets, radial_blocks
 
 
@@ -82,3 +82,11 @@ class Springs(Term):
     def parameters(self):
         return {"bonds": getattr(self, "bonds", None), "k": getattr(self, "k", None),
                 "r0": getattr(self, "r0", None)}
+
+    def state_key(self):
+        # key_of(parameters()) in short, on every evaluation: the bound arrays are frozen, so the
+        # same objects are the same values; anything else (a new writeable array) goes the long way
+        a = (getattr(self, "bonds", None), getattr(self, "k", None), getattr(self, "r0", None))
+        if all(type(x) is np.ndarray and not x.flags.writeable for x in a):
+            return (_Identity(a[0]), _Identity(a[1]), _Identity(a[2]))
+        return key_of(self.parameters())
