@@ -207,17 +207,17 @@ def timed(run):
     return inner
 
 
-def native_md(model, kw, atoms, steps, blocks):
+def native_md(model, kw, atoms, steps, blocks, neighbor=None):
     dt = stable_dt(model, kw)
     with tempfile.TemporaryDirectory(prefix="magase-bench-") as tmp:
-        run_l, lmp = lammps_md_runner(model, kw, dt, tmp)
+        run_l, lmp = lammps_md_runner(model, kw, dt, tmp, neighbor)
         run_f = fused_runner(atoms, dt)
         f, l_ = interleave([run_f, timed(run_l)], steps, blocks)
         lmp.close()
     return dt, f, l_
 
 
-def lammps_md_runner(model, kw, dt_ms, folder):
+def lammps_md_runner(model, kw, dt_ms, folder, neighbor=None):
     """LAMMPS set up from magase's MD deck (the paper's fixes: fix rigid/nve molecule, fix nve, fix
     langevin at T = 0, fix efield) for ``kw``'s terms, 10 warm-up steps run; run(n) -> seconds."""
     deck = write_lammps_input(model, folder, terms=kw["terms"], field=kw["field"],
@@ -229,6 +229,9 @@ def lammps_md_runner(model, kw, dt_ms, folder):
         lmp.file(deck.name)
     finally:
         os.chdir(cwd)
+    if neighbor:
+        lmp.command(f"neighbor {neighbor}")
+        lmp.command("run 10")
 
     def run(n):
         t0 = time.perf_counter()
@@ -262,7 +265,9 @@ def md_chain(steps, blocks):
     Grip(b.order[b.starts[k]:b.starts[k + 1]], name="upper pin").attach(atoms)
     model.set_body_dof(lo, "fixed")  # for the deck only (the atoms' constraints are set above)
     model.set_body_dof(hi, "fixed")
-    return (model, kw) + native_md(model, kw, atoms, steps, blocks)
+    # LAMMPS: the published S4 deck's neighbour skin (0.2 cm; the deck magase writes takes the
+    # contact's 0.05 mm skin, which rebuilds the 24 mm dipole lists almost every step: 170-200 ms/step)
+    return (model, kw) + native_md(model, kw, atoms, steps, blocks, neighbor="0.2 multi")
 
 
 # ------------------------------------------------------------------ main

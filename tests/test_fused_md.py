@@ -172,3 +172,35 @@ def test_fused_grips_equal_viscous_verlet(lattice, kind):
     else:  # off the line by round-off only
         d = g.direction
         assert np.abs(held[:, 0] * d[1] - held[:, 1] * d[0]).max() < 1e-12
+
+
+def test_fused_walls_equal_viscous_verlet(lattice):
+    """A harmonic floor pressing the bottom row and a soft ceiling over the top, both moved between
+    runs (as a protocol's load moves them): 1000 fused steps give ViscousVerlet's trajectory."""
+    from magase.calculators import HarmonicWall, SoftWall
+    lo, hi = lattice.positions[:, 1].min(), lattice.positions[:, 1].max()
+
+    def make():
+        atoms = lattice.to_atoms()
+        walls = [HarmonicWall((0.0, lo + 0.2), (0.0, 1.0), 5.0, name="floor"),
+                 SoftWall((0.0, hi + 0.1), (0.0, -1.0), 1e-3, 0.5, name="ceiling")]
+        atoms.calc = MagnetoMechanical(lattice, terms=[Springs(), Dipoles(25.0)], extra_terms=walls,
+                                       field=UniformField((0.0, -80.0, 0.0)))
+        return atoms, walls
+
+    def run(cls):
+        atoms, walls = make()
+        md = cls(atoms, timestep=1e-4, friction=1.0)
+        seen = []
+        for chunk in range(4):
+            walls[0].position = walls[0].position + np.array([0.0, 0.05])
+            walls[1].position = walls[1].position - np.array([0.0, 0.05])
+            md.run(250)
+            seen.append((atoms.positions.copy(), atoms.get_potential_energy(),
+                         atoms.calc.results["floor_count"], atoms.calc.results["ceiling_count"]))
+        return seen
+    ref, got = run(ViscousVerlet), run(FusedViscousVerlet)
+    assert ref[-1][2] > 0 and ref[-1][3] > 0  # both walls act
+    for (p0, e0, _, _), (p1, e1, _, _) in zip(ref, got):
+        assert np.abs(p1 - p0).max() <= 1e-12 * max(1.0, np.abs(p0).max())
+        assert e1 == pytest.approx(e0, rel=1e-10, abs=1e-14)

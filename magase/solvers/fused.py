@@ -14,7 +14,9 @@ unfused driver would (equal to round-off: tested over 1000 steps).
 Fused terms: :class:`~magase.calculators.Springs`, :class:`~magase.calculators.Dipoles`
 (all pairs or a hard cutoff), :class:`~magase.calculators.ExternalField` of a
 :class:`~magase.calculators.UniformField`, conservative
-:class:`~magase.calculators.Contact` (Hooke, its Verlet list rebuilt by the same rule). Constraints: FixPlanar, one FixRigid,
+:class:`~magase.calculators.Contact` (Hooke, its Verlet list rebuilt by the same rule), flat walls
+(:class:`~magase.calculators.HarmonicWall`, :class:`~magase.calculators.SoftWall`, where they stand
+at each observer call: a wall the protocol moves between runs acts as in ViscousVerlet). Constraints: FixPlanar, one FixRigid,
 and :class:`~magase.grips.Grip` s ahead of it (held, on a line, or sliding together; a grip's
 displacement and velocity are read at each observer call, so a load ramped between runs acts as in
 ViscousVerlet).
@@ -36,6 +38,7 @@ from ..calculators.dipoles import Dipoles, dipole_energy_forces
 from ..calculators.fields import ExternalField, UniformField
 from ..calculators.neighbors import cell_list_pairs, moved_too_far
 from ..calculators.springs import Springs, spring_energy_forces
+from ..calculators.walls import HarmonicWall, SoftWall, harmonic_wall, soft_wall
 from ..constraints import FixPlanar, FixRigid
 from ..errors import ParameterError
 from ..grips import Grip
@@ -47,7 +50,8 @@ def _fused_steps(nsteps, dt, damp, pos, mom, masses, f,
                  order, starts, ref, w, body_of, tmask, tdir, rmask,
                  bi, bj, k, r0, mu, synced, magnets, use_dip, rc2, B, use_field, max_move,
                  use_contact, c_idx, c_rad, c_setid, c_allow, c_body, c_excl, c_kmat, skin, pairs, cref,
-                 g_starts, g_idx, g_target, g_kind, g_dir, g_vel):
+                 g_starts, g_idx, g_target, g_kind, g_dir, g_vel,
+                 w_starts, w_idx, w_point, w_normal, w_strength, w_cut, w_kind):
     """``nsteps`` damped Verlet steps in place on pos (N, 2), mom (N, 2), f (N, 2) raw forces,
     mu (N, 3) moments and synced (N,) their angles. Returns (energy of the last step (mJ), steps
     done): it stops before a step that would move an atom by more than ``max_move`` (mm) or
@@ -126,6 +130,12 @@ def _fused_steps(nsteps, dt, damp, pos, mom, masses, f,
                     cref[a, 1] = pos[c_idx[a], 1]
                 tab_atoms, tab_reach, tab_stiff = _contact_table(pairs, c_idx, c_rad, c_setid, c_kmat)
             e += hooke_contact(pos, tab_atoms, tab_reach, tab_stiff, f)[0]
+        for q in range(w_kind.shape[0]):  # flat walls, where the protocol put them for this run
+            sel = w_idx[w_starts[q]:w_starts[q + 1]]
+            if w_kind[q] == 0:
+                e += harmonic_wall(pos, sel, w_point[q], w_normal[q], w_strength[q], w_cut[q], f)[0]
+            else:
+                e += soft_wall(pos, sel, w_point[q], w_normal[q], w_strength[q], w_cut[q], f)[0]
         if use_field:
             for a in range(magnets.shape[0]):
                 i = magnets[a]
@@ -226,6 +236,7 @@ def _plan(atoms):
     if getattr(calc, "backend", "numba") != "numba":
         raise ParameterError(f"FusedViscousVerlet runs numba kernels; the calculator's backend is {calc.backend!r}")
     springs = dip = field = contact = None
+    walls = []
     for t in calc.term_list():
         if isinstance(t, Springs) and springs is None:
             springs = t
@@ -235,6 +246,8 @@ def _plan(atoms):
             field = t
         elif type(t) is Contact and not t.dissipative and contact is None:
             contact = t
+        elif type(t) in (HarmonicWall, SoftWall):
+            walls.append(t)
         else:
             raise ParameterError(f"FusedViscousVerlet: term {t.name!r} ({t!r}) has no fused kernel; "
                                  "use ViscousVerlet for this calculator")
@@ -255,7 +268,20 @@ def _plan(atoms):
         raise ParameterError("FusedViscousVerlet is planar: the atoms need FixPlanar (Model.to_atoms adds it)")
     if fix is not None and fix.bodies.n_atoms != len(atoms):
         raise ParameterError(f"FixRigid covers {fix.bodies.n_atoms} atoms but atoms has {len(atoms)}")
-    return springs, dip, field, contact, fix, grips
+    return springs, dip, field, contact, fix, grips, walls
+
+
+def _wall_arrays(walls):
+    """Flat arrays of the walls (each where it stands now: position, normal, strength, cutoff)."""
+    starts = np.zeros(len(walls) + 1, np.int64)
+    for q, wl in enumerate(walls):
+        starts[q + 1] = starts[q] + wl.idx.size
+    idx = np.concatenate([np.zeros(0, np.int64)] + [np.asarray(wl.idx, np.int64) for wl in walls])
+    point = np.array([wl._place() for wl in walls], float).reshape(-1, 2)
+    normal = np.array([wl.normal for wl in walls], float).reshape(-1, 2)
+    return (starts, np.ascontiguousarray(idx), point, normal, np.array([float(wl.strength) for wl in walls]),
+            np.array([float(wl.cutoff) for wl in walls]),
+            np.array([0 if type(wl) is HarmonicWall else 1 for wl in walls], np.int64))
 
 
 def _grip_arrays(atoms, grips):
@@ -312,7 +338,7 @@ class FusedViscousVerlet(MolecularDynamics):
 
     def _advance(self, nsteps):
         atoms = self.atoms
-        springs, dip, field, contact, fix, grips = self._plan
+        springs, dip, field, contact, fix, grips, walls = self._plan
         n = len(atoms)
         pos = np.ascontiguousarray(atoms.positions[:, :2], dtype=float)
         mom = np.ascontiguousarray(atoms.get_momenta()[:, :2], dtype=float)
@@ -351,7 +377,7 @@ class FusedViscousVerlet(MolecularDynamics):
                                       order, starts, ref, w, body_of, tmask, tdir, rmask,
                                       bi, bj, k, r0, mu, synced, np.ascontiguousarray(magnets, np.int64),
                                       dip is not None, rc2, B, field is not None, self.max_move, *cargs,
-                                      *_grip_arrays(atoms, grips))
+                                      *_grip_arrays(atoms, grips), *_wall_arrays(walls))
         if contact is not None:  # the list as the term would have it now
             nl.pairs, nl._ref = pairs, cargs[-1]
             contact._table_pairs = None
