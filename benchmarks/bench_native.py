@@ -11,8 +11,8 @@ interleaved so that a change in the machine's load hits both alike; medians per 
     python benchmarks/bench_native.py [--steps 200] [--blocks 3] [--files square-achiral.lam ...]
 
 magase runs twice: ViscousVerlet (one ASE round trip per step) and FusedViscousVerlet
-(the same steps inside one compiled loop between observer calls; files with contact have
-no fused kernel yet).
+(the same steps inside one compiled loop between observer calls). ``bench_backends.py`` reports
+the fused driver against LAMMPS' loop beside the evaluation comparisons, in one run.
 """
 from __future__ import annotations
 
@@ -107,7 +107,7 @@ def main(argv=None):
         with tempfile.TemporaryDirectory(prefix="magase-native-") as tmp:
             run_l, lmp = lammps_runner(model, dt, tmp)
             run_m = magase_runner(model, dt)
-            try:  # contact has no fused kernel yet: the fused driver refuses it by name
+            try:  # a term without a fused kernel: the fused driver refuses it by name
                 run_f = magase_runner(model, dt, FusedViscousVerlet)
             except ParameterError:
                 run_f = None
