@@ -145,11 +145,14 @@ class Dipoles(Term):
     cutoff: mm, or None for all pairs (the default: magnets are few).
     taper: mm, or None (a hard cutoff, as LAMMPS): width of the smooth switch that takes each
         pair's energy to zero between cutoff - taper and cutoff (module docstring).
+    skin: mm (default cutoff / 10): with a hard cutoff and at least ``dipole_list.LIST_MIN``
+        magnets, pairs come from a Verlet list of reach cutoff + skin, rebuilt once a magnet has
+        moved skin / 2 (:mod:`magase.calculators.dipole_list`; the same result bit for bit).
     """
 
     name = "dipoles"
 
-    def __init__(self, cutoff=None, taper=None):
+    def __init__(self, cutoff=None, taper=None, skin=None):
         if cutoff is not None and not (np.isfinite(cutoff) and cutoff > 0):
             raise ParameterError(f"dipole cutoff must be a positive distance in mm or None, got {cutoff!r}")
         if taper is not None:
@@ -161,11 +164,24 @@ class Dipoles(Term):
             taper = float(taper)
         self.cutoff = cutoff
         self.taper = taper
+        if skin is not None and not (np.isfinite(skin) and skin > 0):
+            raise ParameterError(f"dipoles: skin must be a positive distance in mm or None, got {skin!r}")
+        # the Verlet list's skin (mm; from LIST_MIN magnets on, hard cutoff only): it changes no result
+        self.skin = None if cutoff is None else float(skin if skin is not None else 0.1 * cutoff)
+        self._list = None
 
     def compute(self, state: State) -> float:
         rc2 = np.inf if self.cutoff is None else float(self.cutoff) ** 2
         bad = np.full(2, -1, np.int64)
-        if self.taper is None:
+        pairs = None
+        if self.taper is None and self.cutoff is not None and len(state.magnets) >= LIST_MIN:
+            if self._list is None or self._list.skin != self.skin:
+                self._list = DipoleVerletList(self.skin)
+            pairs = self._list.pairs_for(state.positions, np.asarray(state.magnets, np.int64), float(self.cutoff))
+        if pairs is not None:  # the same pairs in the same order as below, beyond-range ones skipped
+            e = listed_energy_forces(state.positions, state.dipoles, np.asarray(state.magnets, np.int64), pairs,
+                                     rc2, state.forces, state.torques, bad)
+        elif self.taper is None:
             e = dipole_energy_forces_checked(state.positions, state.dipoles, state.magnets, rc2,
                                              state.forces, state.torques, bad)
         else:
@@ -216,3 +232,6 @@ class Dipoles(Term):
     def __repr__(self):
         return f"Dipoles(cutoff={self.cutoff})" if self.taper is None else \
             f"Dipoles(cutoff={self.cutoff}, taper={self.taper})"
+
+
+from .dipole_list import LIST_MIN, DipoleVerletList, listed_energy_forces  # noqa: E402  (uses _pair above)
