@@ -164,7 +164,15 @@ SCENES: dict[str, Scene] = {s.name: s for s in (
                      "cutoff (0: a hard cutoff)", lo=0.0),
               _positive("bracket_tol_mm", 0.05, "mm", "how finely snaps and bifurcations are bracketed",
                         quick=0.1),
-              *_md(),
+              Option("md_timestep", "float", 0.0, "ms", "MD time step (0: the deck's, 0.01 ms for Q = 1, "
+                     "0.1 ms for the others)", lo=0.0, solver="md"),
+              _positive("md_damping", 100.0, "ms", "MD damping time (the decks' Langevin 0.1 s)", solver="md"),
+              Option("md_rate_mm_s", "float", 0.0, "mm/s", "pin speed (0: the deck's, 1 mm/s for Q = 1, "
+                     "0.1 for the others)", lo=0.0, solver="md"),
+              Option("md_hold_ms", "float", 20000.0, "ms", "hold at the top before unloading (the decks' 20 s)",
+                     lo=0.0, solver="md"),
+              Option("md_compare", "bool", True, "", "also run the quasi-static pull and compare the curves "
+                     "away from snaps", solver="md"),
               Option("md_density_scale", "float", 1e4, "", "density factor for MD (the decks' rho_factor 1e4)",
                      lo=0.0, lo_open=True, solver="md"), magnets.model_option()),
           checks=((lambda v: all(q in chain.QS for q in v["Q"]),

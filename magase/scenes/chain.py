@@ -33,10 +33,11 @@ from .._progress import bars, note
 from ..parallel import map_tasks, star
 from ..protocols import DisplacementLoading
 from ..solvers.hessian import calculator_terms
+from . import chain_md
 from . import chain_phases as phases
 from .chain_setup import (DECK_L0_MM, chain_atoms, chain_model, chain_terms, contact_stiffness,
-                          deepest_overlap, grip_upper, prestress, settle)
-from .common import describe_terms, frame, md_settings, side_by_side, write_json
+                          deepest_overlap, grip_upper, inverted, prestress, settle)
+from .common import describe_terms, frame, side_by_side, write_json
 
 QS = (1.0, 0.5, 0.0, -0.5, -1.0)
 PAPER = {"Q1_plateau_stress_kPa": 15.0, "experiment_Q1_plateau_stress_kPa": 12.5,
@@ -50,10 +51,14 @@ def _qname(Q):
     return {1.0: "Q1", 0.5: "Q0.5", 0.0: "Q0", -0.5: "Q-0.5", -1.0: "Q-1"}[float(Q)]
 
 
-def build(Q, arrangement, cells, lc, cutoff, taper, backend, prestretched=True, mass_scale=1.0, magnets="point"):
+def build(Q, arrangement, cells, lc, cutoff, taper, backend, prestretched=True, mass_scale=1.0, magnets="point",
+          driven_pin=False):
+    """driven_pin: the upper pin made heavy (:func:`.chain_md.heavy_pin`), for MD at a set velocity."""
     model = chain_model(Q, arrangement, cells, lc, prestretched)
     if mass_scale != 1.0:  # the decks' scaled density (rho_factor 1e4) for damped MD
         model.masses = model.masses * float(mass_scale)
+    if driven_pin:
+        chain_md.heavy_pin(model, model.info["pins"][1])
     terms = chain_terms(model, contact_stiffness(Q), cutoff, taper, magnets)
     return chain_atoms(model, terms, backend)
 
@@ -82,17 +87,58 @@ def observer(chain, area, L0):
             deep = deepest_overlap(chain)
             if deep is not None and deep[0] > through:
                 row["interpenetration_cell"], row["interpenetration_mm"] = deep[2], deep[0]
+        inv = inverted(chain)
+        if inv is not None:  # triangles inside out: where, recorded with the row's strain
+            row.update({"inverted_triangles": inv["count"], "inverted_cell": inv["cell"],
+                        "inverted_atoms": " ".join(map(str, inv["atoms"])),
+                        "inverted_x_mm": inv["xy_mm"][0], "inverted_y_mm": inv["xy_mm"][1]})
         c, th = chain.magnet_centres()
         row.update(phases.row_observables(chain, c, th))
         return row
     return obs
 
 
+def where_failed(rows, cells):
+    """Failure records for the rows where the chain passed through itself: interpenetration (boundary
+    nodes deeper than a contact radius) and inverted triangles, each with its cell (0 / cells + 1:
+    the lower / upper end block) and strain; one record per run of consecutive inverted rows."""
+    out, prev = [], None
+    for k, r in enumerate(rows):
+        if "interpenetration_cell" in r:
+            out.append({"kind": "interpenetration", "cell": r["interpenetration_cell"],
+                        "strain_deck": r["strain_deck"], "overlap_mm": r["interpenetration_mm"],
+                        "leg": r["leg"], "message": f"cells interpenetrate: boundary nodes of cell "
+                        f"{r['interpenetration_cell']} overlap by {r['interpenetration_mm']:.3g} mm "
+                        f"(more than a contact radius) at strain {r['strain_deck']:.4f}"})
+        if "inverted_triangles" in r:
+            if prev is not None and prev == k - 1 and out and out[-1]["kind"] == "inverted":
+                f = out[-1]
+                f["rows"] += 1
+                f["strain_deck_last"] = r["strain_deck"]
+                f["count_max"] = max(f["count_max"], r["inverted_triangles"])
+            else:
+                c = r["inverted_cell"]
+                where = ("the lower end block" if c == 0 else "the upper end block" if c == cells + 1
+                         else f"cell {c}")
+                out.append({"kind": "inverted", "cell": c, "strain_deck": r["strain_deck"],
+                            "strain_deck_last": r["strain_deck"], "rows": 1, "count_max": r["inverted_triangles"],
+                            "atoms": r["inverted_atoms"], "xy_mm": [r["inverted_x_mm"], r["inverted_y_mm"]], "leg": r["leg"],
+                            "loading": r.get("loading"),
+                            "message": f"{r['inverted_triangles']} elastic triangle(s) inside out in {where} "
+                            f"(atoms {r['inverted_atoms']}) at strain {r['strain_deck']:.4f} ({r['leg']})"})
+            prev = k
+    return out
+
+
 def run_one(out, Q, arrangement, cells, lc, coarse_lc, step_mm, strain_max, cutoff, taper, bracket_tol_mm,
-            solver, backend, md, fmax, plots=True, mass_scale=1.0, magnets="point"):
-    """Settle and pull one chain; returns its results dict (also written to out/results.json)."""
+            solver, backend, md, fmax, plots=True, mass_scale=1.0, magnets="point", md_pull=None):
+    """Settle and pull one chain; returns its results dict (also written to out/results.json).
+
+    solver "md": md_pull = dict(rate_mm_s, timestep (ms), friction (1/ms), hold_ms[, record_mm]) for
+    :func:`.chain_md.pull` (the deck's dynamics); md is then unused."""
     out.mkdir(parents=True, exist_ok=True)
-    chain = build(Q, arrangement, cells, lc, cutoff, taper, backend, mass_scale=mass_scale, magnets=magnets)
+    chain = build(Q, arrangement, cells, lc, cutoff, taper, backend, mass_scale=mass_scale, magnets=magnets,
+                  driven_pin=solver == "md")
     note(f"{_qname(Q)}: {len(chain.atoms)} atoms, {len(chain.model.bonds)} bonds, "
          f"{arrangement} arrangement, Q = {chain.model.info['Q']:.3g}")
     coarse = None
@@ -111,8 +157,11 @@ def run_one(out, Q, arrangement, cells, lc, coarse_lc, step_mm, strain_max, cuto
          + f"; end magnets {d0:.2f} mm apart (strain {d0 / L0 - 1:+.4f})")
     c, th = chain.magnet_centres()
     settled_obs = phases.row_observables(chain, c, th)
-    grip = grip_upper(chain)
     area = area_mm2(chain.model)
+    if solver == "md":
+        return _run_md(out, chain, Q, arrangement, cells, lc, strain_max, md_pull, start, stages, d0, L0, pre,
+                       settled_obs, area, plots)
+    grip = grip_upper(chain)
     kw = dict(direction=(0.0, 1.0), length0=d0, area=area, solver=solver, fmax=fmax, steps=500, md=md,
               dynamic=solver == "md", observables=[observer(chain, area, L0)], bracket_tol=bracket_tol_mm)
     R0 = float(grip.get_reaction(chain.atoms) @ np.array([0.0, 1.0]))
@@ -120,7 +169,8 @@ def run_one(out, Q, arrangement, cells, lc, coarse_lc, step_mm, strain_max, cuto
              "stress_kPa": R0 / area * 1e3, "energy_mJ": float(chain.atoms.get_potential_energy()),
              "phases": settled_obs["phases"], "loading": "settled", "leg": "settle", "status": rel.status,
              "steps": rel.steps, "relax_s": rel.wall_s,
-             "lambda_min_N_per_mm": rel.eigenvalues[0] if rel.eigenvalues else None}]
+             "lambda_min_N_per_mm": rel.eigenvalues[0] if rel.eigenvalues else None,
+             **{k: v for k, v in observer(chain, area, L0)(chain.atoms).items() if k.startswith("inverted")}}]
     events, failures, wall, legs = [], [], 0.0, []
 
     def leg(name, values, kind):
@@ -159,13 +209,7 @@ def run_one(out, Q, arrangement, cells, lc, coarse_lc, step_mm, strain_max, cuto
     n = max(1, math.ceil(u_now / step_mm))
     leg("unload", np.linspace(u_now, 0.0, n + 1)[1:], "unload")
     u_max = u_now
-    for r in rows:  # a recorded failure, with the cell and the strain, never a silent state
-        if "interpenetration_cell" in r:
-            failures.append({"kind": "interpenetration", "cell": r["interpenetration_cell"],
-                             "strain_deck": r["strain_deck"], "overlap_mm": r["interpenetration_mm"],
-                             "leg": r["leg"], "message": f"cells interpenetrate: boundary nodes of cell "
-                             f"{r['interpenetration_cell']} overlap by {r['interpenetration_mm']:.3g} mm "
-                             f"(more than a contact radius) at strain {r['strain_deck']:.4f}"})
+    failures.extend(where_failed(rows, cells))  # recorded failures with the cell and the strain, never silent
     summary = phases.summarize(rows, events, cells)
     last_up = [r for r in rows if r["loading"] == "load"][-1]
     result = {"Q": float(Q), "Q_of_arrangement": chain.model.info["Q"], "arrangement": arrangement,
@@ -184,7 +228,7 @@ def run_one(out, Q, arrangement, cells, lc, coarse_lc, step_mm, strain_max, cuto
               "rows": [{k: r[k] for k in ("increment", "displacement_mm", "strain_deck", "stress_kPa", "phases",
                                           "energy_mJ", "status", "steps", "relax_s", "loading", "leg",
                                           "contact_max_overlap_mm", "reaction_N", "released_mJ", "release_mJ",
-                                          "interpenetration_cell")
+                                          "interpenetration_cell", "inverted_triangles", "inverted_cell")
                         if k in r} | {"lambda_min_N_per_mm": r.get("lambda_min_N_per_mm")} for r in rows]}
     frames = [start, settled, frame(chain.atoms)]
     if plots:
@@ -194,22 +238,99 @@ def run_one(out, Q, arrangement, cells, lc, coarse_lc, step_mm, strain_max, cuto
     return result
 
 
+def _run_md(out, chain, Q, arrangement, cells, lc, strain_max, md_pull, start, stages, d0, L0, pre, settled_obs,
+            area, plots):
+    """The deck's damped pull of a settled chain (:func:`.chain_md.pull`); the result as run_one's."""
+    obs = observer(chain, area, L0)
+    rows, rec = chain_md.pull(chain, area, L0, strain_max, d0 / L0 - 1.0, observe=obs, **md_pull)
+    failures = where_failed(rows, cells)
+    tr = phases.transitions(rows, cells)
+    by = {}
+    for t in tr:
+        by.setdefault(f"{t['loading']}: {t['from']}->{t['to']}", []).append(round(float(np.mean(t["strain_deck"])), 4))
+    load = [r for r in rows if r["loading"] in ("settled", "load")]
+    top = load[-1]
+    result = {"Q": float(Q), "Q_of_arrangement": chain.model.info["Q"], "arrangement": arrangement, "solver": "md",
+              "atoms": len(chain.atoms), "bonds": int(len(chain.model.bonds)), "cells": cells, "lc_mm": lc,
+              "terms": describe_terms(calculator_terms(chain.atoms.calc)),
+              "settle": {"stages": stages, "end_distance_mm": d0, "strain_deck": d0 / L0 - 1.0, "L0_mm": L0,
+                         "prestress": pre, "phases": settled_obs["phases"]},
+              "md": rec,
+              "loading": {"u_max_mm": max(r["displacement_mm"] for r in rows), "strain_deck_max": top["strain_deck"],
+                          "stress_at_max_kPa": top["stress_kPa"], "area_mm2": area, "failures": failures,
+                          "converged": not failures,
+                          "wall_time_s": sum(x["cpu_s"] for x in rec["legs"]), "time_is": "CPU s"},
+              "transitions": tr, "transitions_summary": by, "snaps": [],
+              "snaps_note": "MD: no energy-balance snaps (the damping dissipates on every path); see the "
+                            "quasi-static run's",
+              "phases_first": rows[0]["phases"], "phases_at_max": top["phases"], "phases_last": rows[-1]["phases"],
+              "rows": [{k: r[k] for k in ("increment", "time_ms", "displacement_mm", "strain_deck", "stress_kPa",
+                                          "stress_upper_kPa", "phases", "energy_mJ", "kinetic_mJ", "loading", "leg",
+                                          "contact_max_overlap_mm", "reaction_N", "interpenetration_cell",
+                                          "inverted_triangles", "inverted_cell") if k in r} for r in rows]}
+    if plots:
+        side_by_side(out / "md_end.png", [start, frame(chain.atoms)], ["as meshed", "after the MD pull"], chain.model,
+                     suptitle=f"{_qname(Q)} MD")
+    write_json(out / "chain.json", result)
+    return result
+
+
 def tensile(out, quick, solver, backend, Q, arrangement, cells, lc_mm, coarse_lc_mm, step_mm, strain_max,
-            cutoff_mm, taper_mm, bracket_tol_mm, md_timestep, md_damping, md_steps, md_density_scale=1e4,
+            cutoff_mm, taper_mm, bracket_tol_mm, md_timestep=0.0, md_damping=chain_md.DECK_DAMPING_MS,
+            md_rate_mm_s=0.0, md_hold_ms=chain_md.DECK_HOLD_MS, md_compare=True, md_density_scale=1e4,
             magnets="point"):
-    md = md_settings(md_timestep, md_damping, md_steps) if solver == "md" else None
+    """solver "md": the deck's damped pull per Q (md_timestep, md_rate_mm_s 0: the deck's for that Q);
+    md_compare: also the quasi-static run of the same chain, and the two compared away from snaps."""
     cutoff = None if cutoff_mm == 0 else cutoff_mm
     taper = None if taper_mm == 0 else taper_mm
     runs = {}
+    md_of = {}
+    if solver == "md":
+        for q in Q:
+            rate = md_rate_mm_s or chain_md.deck_rate(q)
+            md_of[_qname(q)] = dict(rate_mm_s=rate, timestep=md_timestep or chain_md.deck_timestep(q),
+                                    friction=1.0 / md_damping, hold_ms=md_hold_ms)
+    scale = md_density_scale if solver == "md" else 1.0
     args = [(out / _qname(q), q, arrangement, cells, lc_mm, coarse_lc_mm, step_mm, strain_max, cutoff, taper,
-             bracket_tol_mm, solver, backend, md) for q in Q]  # one chain per Q, independent: tasks
-    for q, res in zip(Q, map_tasks(partial(star, run_one, fmax=1e-5, magnets=magnets, mass_scale=md_density_scale
-                                           if solver == "md" else 1.0), args, labels=map(_qname, Q), what="chain")):
+             bracket_tol_mm, solver, backend, None, 1e-5, True, scale, magnets, md_of.get(_qname(q)))
+            for q in Q]  # one chain per Q, independent: tasks
+    for q, res in zip(Q, map_tasks(partial(star, run_one), args, labels=map(_qname, Q), what="chain")):
         runs[_qname(q)] = res
         note(f"{_qname(q)}: transitions {res['transitions_summary']}; {len(res['snaps'])} snaps; "
              f"{res['loading']['wall_time_s']:.0f} s")
+    comparisons = {}
+    if solver == "md" and md_compare:
+        for q in Q:
+            name = _qname(q)
+            qs = run_one(out / name / "quasi-static", q, arrangement, cells, lc_mm, coarse_lc_mm, step_mm, strain_max,
+                         cutoff, taper, bracket_tol_mm, "exact", backend, None, fmax=1e-5, magnets=magnets)
+            comparisons[name] = md_against_qs(out / name, name, qs, runs[name])
+            note(f"{name}: MD against quasi-static away from snaps: largest difference "
+                 f"{comparisons[name]['max_abs_difference_kPa']} kPa")
     phases.plot_all(out, runs)
     return {"paper": PAPER, "arrangement": arrangement, "dipole_cutoff_mm": cutoff, "taper_mm": taper,
             "magnets": magnets,
             "runs": {k: {kk: vv for kk, vv in v.items() if kk != "rows"} for k, v in runs.items()},
-            "plots": ["stress_strain.png", "phase_map.png"]}
+            "plots": ["stress_strain.png", "phase_map.png"] + [f"{k}/md_vs_qs.png" for k in comparisons],
+            **({"md_vs_quasi_static": comparisons} if comparisons else {})}
+
+
+def md_against_qs(out, name, qs, md):
+    """The MD curve against the quasi-static one (:func:`.chain_md.compare`) and md_vs_qs.png."""
+    rec = md["md"]
+    snaps = qs["snaps"] + [{"strain_deck": e["strain_deck"], "loading": e.get("loading")}
+                           for e in qs.get("follower_snaps", []) if "strain_deck" in e]
+    window = chain_md.snap_window(qs["rows"], qs["settle"]["L0_mm"], rec["rate_mm_s"], rec["friction_per_ms"])
+    cmp = chain_md.compare(qs["rows"], md["rows"], snaps, window)
+    cmp.update({"rule": "quasi-static increments farther in strain than window_strain from both ends of every "
+                        "snap bracket of the same direction (energy-balance snaps and PathFollower's); window = "
+                        "one quasi-static increment's strain + the strain of three damping times of pin travel; "
+                        "MD stress (the lower pin's force, as the deck) interpolated in strain at those increments",
+                "snaps_left_out": snaps, "drag_estimate_kPa": rec["drag_estimate_kPa"],
+                "md_rate_mm_s": rec["rate_mm_s"], "md_timestep_ms": rec["timestep_ms"],
+                "md_damping_ms": rec["damping_ms"], "md_cpu_s": md["loading"]["wall_time_s"],
+                "qs_wall_s": qs["loading"]["wall_time_s"]})
+    chain_md.plot(out / "md_vs_qs.png", qs["rows"], md["rows"],
+                  f"{name}: quasi-static and MD ({rec['rate_mm_s']:g} mm/s, damping {rec['damping_ms'] or np.inf:g} ms); "
+                  f"largest difference away from snaps {cmp['max_abs_difference_kPa']:.2f} kPa", snaps)
+    return cmp

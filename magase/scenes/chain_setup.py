@@ -185,6 +185,36 @@ def deepest_overlap(chain):
     if ov[k] <= 0:
         return None
     y = 0.5 * (p[pairs[k, 0], 1] + p[pairs[k, 1], 1])
+    return float(ov[k]), (int(gi[k]), int(gj[k])), locate(chain, y)
+
+
+def locate(chain, y):
+    """The unit cell (1 ... cells, from the bottom) at height y (mm) in the current state, 0 for the
+    lower end block (the lower pin's) and cells + 1 for the upper one. Cell k reaches from its mean
+    magnet height down and up by the distance between its magnet rows (the meshed cell is 2 L tall,
+    its rows L apart); beyond the first and last cell's reach is the end block."""
     c, _ = chain.magnet_centres()
-    cell_y = c[..., 1].mean(1)  # each cell's mean magnet height
-    return float(ov[k]), (int(gi[k]), int(gj[k])), int(np.argmin(np.abs(cell_y - y))) + 1
+    ym = c[..., 1].mean(1)
+    h = c[:, :2, 1].mean(1) - c[:, 2:, 1].mean(1)  # upper row minus lower row (UR, UL; LL, LR)
+    if y < ym[0] - abs(h[0]):
+        return 0
+    if y > ym[-1] + abs(h[-1]):
+        return chain.cells + 1
+    return int(np.argmin(np.abs(ym - y))) + 1
+
+
+def inverted(chain):
+    """Elastic triangles turned inside out now (a spring network's spurious state: the elastomer
+    passing through itself or into a rigid part): None, or a dict with their count, the cell of the
+    one whose area flipped most (:func:`locate`), its atoms and its centroid (mm)."""
+    from ..solvers.inversion import inverted_triangles, signed_areas
+    m = chain.model
+    p = chain.atoms.positions[:, :2]
+    bad = inverted_triangles(m, p)
+    if bad.size == 0:
+        return None
+    t = m.triangles[bad]
+    k = int(np.argmax(np.abs(signed_areas(t, p))))
+    xy = p[t[k]].mean(0)
+    return {"count": int(bad.size), "cell": locate(chain, float(xy[1])), "atoms": [int(a) for a in t[k]],
+            "xy_mm": [float(xy[0]), float(xy[1])]}
