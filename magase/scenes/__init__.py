@@ -174,7 +174,10 @@ SCENES: dict[str, Scene] = {s.name: s for s in (
               Option("md_compare", "bool", True, "", "also run the quasi-static pull and compare the curves "
                      "away from snaps", solver="md"),
               Option("md_density_scale", "float", 1e4, "", "density factor for MD (the decks' rho_factor 1e4)",
-                     lo=0.0, lo_open=True, solver="md"), magnets.model_option()),
+                     lo=0.0, lo_open=True, solver="md"), magnets.model_option(),
+              Option("solid_pins", "bool", True, "", "keep the elastomer out of the pins (false: as the decks, "
+                     "where only a pin's skin exists and the cap above the upper pin is drawn into it at "
+                     "strain 0.37; with --solver md false also keeps the fast fused MD)")),
           checks=((lambda v: all(q in chain.QS for q in v["Q"]),
                    "option Q: expected values among 1, 0.5, 0, -0.5, -1 (the published arrangements)"),
                   (lambda v: v["taper_mm"] == 0 or 0 < v["taper_mm"] < v["cutoff_mm"],

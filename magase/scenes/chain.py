@@ -52,14 +52,14 @@ def _qname(Q):
 
 
 def build(Q, arrangement, cells, lc, cutoff, taper, backend, prestretched=True, mass_scale=1.0, magnets="point",
-          driven_pin=False):
+          driven_pin=False, solid_pins=True):
     """driven_pin: the upper pin made heavy (:func:`.chain_md.heavy_pin`), for MD at a set velocity."""
     model = chain_model(Q, arrangement, cells, lc, prestretched)
     if mass_scale != 1.0:  # the decks' scaled density (rho_factor 1e4) for damped MD
         model.masses = model.masses * float(mass_scale)
     if driven_pin:
         chain_md.heavy_pin(model, model.info["pins"][1])
-    terms = chain_terms(model, contact_stiffness(Q), cutoff, taper, magnets)
+    terms = chain_terms(model, contact_stiffness(Q), cutoff, taper, magnets, solid_pins)
     return chain_atoms(model, terms, backend)
 
 
@@ -131,19 +131,20 @@ def where_failed(rows, cells):
 
 
 def run_one(out, Q, arrangement, cells, lc, coarse_lc, step_mm, strain_max, cutoff, taper, bracket_tol_mm,
-            solver, backend, md, fmax, plots=True, mass_scale=1.0, magnets="point", md_pull=None):
+            solver, backend, md, fmax, plots=True, mass_scale=1.0, magnets="point", md_pull=None, solid_pins=True):
     """Settle and pull one chain; returns its results dict (also written to out/results.json).
 
     solver "md": md_pull = dict(rate_mm_s, timestep (ms), friction (1/ms), hold_ms[, record_mm]) for
     :func:`.chain_md.pull` (the deck's dynamics); md is then unused."""
     out.mkdir(parents=True, exist_ok=True)
     chain = build(Q, arrangement, cells, lc, cutoff, taper, backend, mass_scale=mass_scale, magnets=magnets,
-                  driven_pin=solver == "md")
+                  driven_pin=solver == "md", solid_pins=solid_pins)
     note(f"{_qname(Q)}: {len(chain.atoms)} atoms, {len(chain.model.bonds)} bonds, "
          f"{arrangement} arrangement, Q = {chain.model.info['Q']:.3g}")
     coarse = None
     if coarse_lc and coarse_lc > lc:
-        coarse = lambda: build(Q, arrangement, cells, coarse_lc, cutoff, taper, "numba", magnets=magnets)  # noqa: E731
+        coarse = lambda: build(Q, arrangement, cells, coarse_lc, cutoff, taper, "numba", magnets=magnets,  # noqa: E731
+                               solid_pins=solid_pins)
     start = frame(chain.atoms)
     rel, stages = settle(chain, coarse, fmax=fmax)
     if not rel.converged:
@@ -185,7 +186,8 @@ def run_one(out, Q, arrangement, cells, lc, coarse_lc, step_mm, strain_max, cuto
             r["leg"] = name
         rows.extend(res.rows)
         events.extend({**e, "leg": name} for e in (proto.follower.events if proto.follower else []))
-        failures.extend({**f, "leg": name} for f in res.failures)
+        failures.extend({**f, "leg": name, "displacement_mm": f.get("displacement_mm", 0.0) + offset}
+                        for f in res.failures)
         wall += res.wall_s
         legs.append({"leg": name, "increments": len(values), "wall_time_s": res.wall_s, "complete": res.complete})
         return res
@@ -278,7 +280,7 @@ def _run_md(out, chain, Q, arrangement, cells, lc, strain_max, md_pull, start, s
 def tensile(out, quick, solver, backend, Q, arrangement, cells, lc_mm, coarse_lc_mm, step_mm, strain_max,
             cutoff_mm, taper_mm, bracket_tol_mm, md_timestep=0.0, md_damping=chain_md.DECK_DAMPING_MS,
             md_rate_mm_s=0.0, md_hold_ms=chain_md.DECK_HOLD_MS, md_compare=True, md_density_scale=1e4,
-            magnets="point"):
+            magnets="point", solid_pins=True):
     """solver "md": the deck's damped pull per Q (md_timestep, md_rate_mm_s 0: the deck's for that Q);
     md_compare: also the quasi-static run of the same chain, and the two compared away from snaps."""
     cutoff = None if cutoff_mm == 0 else cutoff_mm
@@ -292,7 +294,7 @@ def tensile(out, quick, solver, backend, Q, arrangement, cells, lc_mm, coarse_lc
                                     friction=1.0 / md_damping, hold_ms=md_hold_ms)
     scale = md_density_scale if solver == "md" else 1.0
     args = [(out / _qname(q), q, arrangement, cells, lc_mm, coarse_lc_mm, step_mm, strain_max, cutoff, taper,
-             bracket_tol_mm, solver, backend, None, 1e-5, True, scale, magnets, md_of.get(_qname(q)))
+             bracket_tol_mm, solver, backend, None, 1e-5, True, scale, magnets, md_of.get(_qname(q)), solid_pins)
             for q in Q]  # one chain per Q, independent: tasks
     for q, res in zip(Q, map_tasks(partial(star, run_one), args, labels=map(_qname, Q), what="chain")):
         runs[_qname(q)] = res
@@ -303,12 +305,14 @@ def tensile(out, quick, solver, backend, Q, arrangement, cells, lc_mm, coarse_lc
         for q in Q:
             name = _qname(q)
             qs = run_one(out / name / "quasi-static", q, arrangement, cells, lc_mm, coarse_lc_mm, step_mm, strain_max,
-                         cutoff, taper, bracket_tol_mm, "exact", backend, None, fmax=1e-5, magnets=magnets)
+                         cutoff, taper, bracket_tol_mm, "exact", backend, None, fmax=1e-5, magnets=magnets,
+                         solid_pins=solid_pins)
             comparisons[name] = md_against_qs(out / name, name, qs, runs[name])
             note(f"{name}: MD against quasi-static away from snaps: largest difference "
                  f"{comparisons[name]['max_abs_difference_kPa']} kPa")
     phases.plot_all(out, runs)
     return {"paper": PAPER, "arrangement": arrangement, "dipole_cutoff_mm": cutoff, "taper_mm": taper,
+            "solid_pins": solid_pins,
             "magnets": magnets,
             "runs": {k: {kk: vv for kk, vv in v.items() if kk != "rows"} for k, v in runs.items()},
             "plots": ["stress_strain.png", "phase_map.png"] + [f"{k}/md_vs_qs.png" for k in comparisons],

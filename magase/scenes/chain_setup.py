@@ -75,9 +75,10 @@ def chain_model(Q, arrangement="published", cells=10, lc=0.2, prestretched=True)
     return prestretch(model) if prestretched else model
 
 
-def chain_terms(model, contact_N_per_mm, cutoff=None, taper=None, magnets="point"):
+def chain_terms(model, contact_N_per_mm, cutoff=None, taper=None, magnets="point", solid_pins=True):
     """Springs, the magnets' term and contact. magnets: "point" (Dipoles, optional taper) or a finite
-    model of :mod:`magase.magnets` (the 3.10 x 3.18 mm cylinders; no taper)."""
+    model of :mod:`magase.magnets` (the 3.10 x 3.18 mm cylinders; no taper). solid_pins: the elastomer
+    kept out of the pins (:mod:`.chain_pins`); False as the decks (nothing inside a pin's skin)."""
     if magnets != "point":
         if taper is not None:
             raise ParameterError(f"magnets={magnets!r}: the smooth cutoff (taper_mm) is for point dipoles only")
@@ -85,7 +86,11 @@ def chain_terms(model, contact_N_per_mm, cutoff=None, taper=None, magnets="point
         dip = disk_magnets_term(model, magnets, cutoff=cutoff)
     else:
         dip = Dipoles(cutoff) if taper is None else Dipoles(cutoff, taper=taper)
-    return [Springs(), dip, Contact(float(contact_N_per_mm))]
+    terms = [Springs(), dip, Contact(float(contact_N_per_mm))]
+    if solid_pins:
+        from .chain_pins import pin_cores
+        terms += pin_cores(model)
+    return terms
 
 
 def chain_atoms(model, terms, backend="numba"):

@@ -1,0 +1,112 @@
+"""S4 chain: solid pins (the elastomer kept out of a pin's disk), and where the chain passes through
+itself (inverted triangles, interpenetration) reported with the cell and the strain."""
+from __future__ import annotations
+
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+
+from magase.scenes.chain import where_failed
+from magase.scenes.chain_pins import PinCores, pin_cores
+from magase.scenes.chain_setup import chain_atoms, chain_model, chain_terms, inverted, locate
+
+
+def _chain(cells=2, lc=1.0, solid=True):
+    m = chain_model(1.0, "published", cells, lc)
+    return chain_atoms(m, chain_terms(m, 100.0, solid_pins=solid))
+
+
+def _pin_and_node(model, k=1):
+    """The upper pin's atoms, centre, radius and the elastomer node nearest above its top."""
+    b = model.body_names.index(model.info["pins"][k])
+    pin = np.flatnonzero(model.body == b)
+    c = model.positions[pin, :2].mean(0)
+    R = np.linalg.norm(model.positions[pin, :2] - c, axis=1).max()
+    el = np.flatnonzero(model.body < 0)
+    d = model.positions[el, :2] - c
+    above = el[(d[:, 1] > R + 0.1) & (np.abs(d[:, 0]) < 0.3)]
+    j = above[np.argmin(model.positions[above, 1])]
+    return pin, c, R, j
+
+
+def test_pin_core_forces_are_the_gradient_and_balance():
+    m = chain_model(1.0, "published", 1, 1.0)
+    pin, c, R, j = _pin_and_node(m)
+    term = pin_cores(m)[1]
+    term.bind(m)
+    assert j in term.idx and not np.isin(pin, term.idx).any()
+    pos = m.positions[:, :2].copy()
+    pos[j] = c + [0.1, R - 0.2]  # 0.2 mm inside the disk
+    pos[pin] += [0.05, 0.3]  # the pin moved: the disk follows it
+
+    def energy_forces(p):
+        st = SimpleNamespace(positions=p, forces=np.zeros_like(p))
+        return term.compute(st), st.forces
+    e, f = energy_forces(pos)
+    assert e > 0 and np.abs(f.sum(0)).max() < 1e-12 * np.abs(f).max()  # what pushes the node out pulls the pin
+    h = 1e-6
+    for i in (j, pin[0], pin[3]):
+        for d in range(2):
+            dp = np.zeros_like(pos)
+            dp[i, d] = h
+            fd = -(energy_forces(pos + dp)[0] - energy_forces(pos - dp)[0]) / (2 * h)
+            assert fd == pytest.approx(f[i, d], rel=1e-6, abs=1e-10)
+    assert f[j] @ (pos[j] - (c + [0.05, 0.3])) > 0  # outward
+
+
+@pytest.mark.parametrize("solid", [False, True], ids=["decks-pin", "solid-pin"])
+def test_upper_pin_draws_the_cap_in_unless_solid(tmp_path, solid):
+    """One cell, lc 0.5 mm, pulled to strain 0.42: with the decks' pin (its skin only) the cap above
+    the upper pin is drawn into it and 11 triangles turn inside out from strain 0.33 on (measured),
+    recorded as a failure in the upper end block with its strain; a solid pin holds the cap out."""
+    from magase.scenes.chain import run_one
+    r = run_one(tmp_path, 1.0, "published", 1, 0.5, 0.0, 0.5, 0.42, None, None, 0.2, "exact", "numba", None,
+                fmax=1e-5, plots=False, solid_pins=solid)
+    inv = [f for f in r["loading"]["failures"] if f.get("kind") == "inverted"]
+    if solid:
+        assert not inv and r["loading"]["strain_deck_max"] >= 0.42
+        assert not any(x.get("inverted_triangles") for x in r["rows"])
+    else:
+        assert inv and inv[0]["cell"] == 2 and "upper end block" in inv[0]["message"]  # cells + 1
+        assert 0.3 < inv[0]["strain_deck"] < 0.36 and inv[0]["count_max"] >= 4
+        assert inv[0]["xy_mm"][1] > max(x["strain_deck"] for x in r["rows"]) and abs(inv[0]["xy_mm"][0]) < 1.0
+
+
+def test_inverted_triangles_are_located_and_recorded_with_the_strain():
+    ch = _chain(2, 1.0, False)
+    assert inverted(ch) is None
+    m = ch.model
+    c, _ = ch.magnet_centres()
+    # a node of cell 2's elastomer pushed through its neighbours: a triangle inside out in cell 2
+    el = np.flatnonzero((m.body < 0) & (m.radius == 0))
+    i = el[np.argmin(np.linalg.norm(m.positions[el, :2] - [4.5, c[1, :, 1].mean()], axis=1))]
+    nb = m.bonds[(m.bonds == i).any(1)].ravel()
+    nb = nb[nb != i]
+    p = ch.atoms.get_positions()
+    p[i, :2] = 2 * m.positions[nb, :2].mean(0) - m.positions[i, :2] + 3.0 * (m.positions[nb[0], :2] - m.positions[i, :2])
+    ch.atoms.set_positions(p, apply_constraint=False)
+    inv = inverted(ch)
+    assert inv is not None and inv["cell"] == 2 and i in np.concatenate([m.triangles[(m.triangles == i).any(1)].ravel()])
+    assert locate(ch, c[0, :, 1].mean()) == 1 and locate(ch, -50.0) == 0 and locate(ch, 500.0) == 3
+    rows = [{"strain_deck": 0.1 * k, "leg": "load1", "loading": "load"} for k in range(4)]
+    for r in rows[1:3]:
+        r.update({"inverted_triangles": inv["count"], "inverted_cell": inv["cell"], "inverted_atoms": "1 2 3",
+                  "inverted_x_mm": 0.0, "inverted_y_mm": 1.0})
+    rows[3].update({"interpenetration_cell": 1, "interpenetration_mm": 0.2})
+    fails = where_failed(rows, 2)
+    assert [f["kind"] for f in fails] == ["inverted", "interpenetration"]
+    assert fails[0]["cell"] == 2 and fails[0]["strain_deck"] == 0.1 and fails[0]["strain_deck_last"] == 0.2
+    assert fails[0]["rows"] == 2 and "cell 2" in fails[0]["message"] and "0.1000" in fails[0]["message"]
+    assert fails[1]["cell"] == 1 and fails[1]["strain_deck"] == pytest.approx(0.3)
+
+
+def test_pin_cores_parameters_do_not_move_with_the_pin():
+    m = chain_model(1.0, "published", 1, 1.0)
+    t = pin_cores(m)[0]
+    assert isinstance(t, PinCores)
+    t.bind(m)
+    k0 = t.state_key()
+    st = SimpleNamespace(positions=m.positions[:, :2] + [0.0, 3.0], forces=np.zeros((len(m.positions), 2)))
+    t.compute(st)
+    assert t.state_key() == k0 and np.allclose(t.center, t.center0 + [0.0, 3.0])
