@@ -84,10 +84,11 @@ def test_inverted_triangles_are_located_and_recorded_with_the_strain():
     nb = m.bonds[(m.bonds == i).any(1)].ravel()
     nb = nb[nb != i]
     p = ch.atoms.get_positions()
-    p[i, :2] = 2 * m.positions[nb, :2].mean(0) - m.positions[i, :2] + 3.0 * (m.positions[nb[0], :2] - m.positions[i, :2])
+    rest = m.positions[:, :2]
+    p[i, :2] = 2 * rest[nb].mean(0) - rest[i] + 3.0 * (rest[nb[0]] - rest[i])  # far through its neighbours
     ch.atoms.set_positions(p, apply_constraint=False)
     inv = inverted(ch)
-    assert inv is not None and inv["cell"] == 2 and i in np.concatenate([m.triangles[(m.triangles == i).any(1)].ravel()])
+    assert inv is not None and inv["cell"] == 2
     assert locate(ch, c[0, :, 1].mean()) == 1 and locate(ch, -50.0) == 0 and locate(ch, 500.0) == 3
     rows = [{"strain_deck": 0.1 * k, "leg": "load1", "loading": "load"} for k in range(4)]
     for r in rows[1:3]:

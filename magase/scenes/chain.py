@@ -20,7 +20,13 @@
 4. per increment and unit cell, the phase (:mod:`.chain_phases`).
 
 Quasi-static: the deck's damped dynamics at 0.1-1 mm/s is replaced by
-equilibria at each displacement (``--solver md`` runs damped MD instead).
+equilibria at each displacement. ``--solver md`` runs the deck's dynamics
+(:mod:`.chain_md`: the pin at constant velocity, the lower pin's force) and,
+with ``md_compare``, the quasi-static pull too, compared away from snaps.
+The pins are solid (:mod:`.chain_pins`; ``solid_pins=False``: the decks' skin-only
+pins, into which the elastomer is drawn at large strain). Every row records
+where the chain passes through itself (inverted triangles, interpenetration)
+with the cell (:func:`.chain_setup.locate`) and the strain.
 """
 from __future__ import annotations
 
@@ -122,7 +128,8 @@ def where_failed(rows, cells):
                          else f"cell {c}")
                 out.append({"kind": "inverted", "cell": c, "strain_deck": r["strain_deck"],
                             "strain_deck_last": r["strain_deck"], "rows": 1, "count_max": r["inverted_triangles"],
-                            "atoms": r["inverted_atoms"], "xy_mm": [r["inverted_x_mm"], r["inverted_y_mm"]], "leg": r["leg"],
+                            "atoms": r["inverted_atoms"], "xy_mm": [r["inverted_x_mm"], r["inverted_y_mm"]],
+                            "leg": r["leg"],
                             "loading": r.get("loading"),
                             "message": f"{r['inverted_triangles']} elastic triangle(s) inside out in {where} "
                             f"(atoms {r['inverted_atoms']}) at strain {r['strain_deck']:.4f} ({r['leg']})"})
@@ -335,6 +342,7 @@ def md_against_qs(out, name, qs, md):
                 "md_damping_ms": rec["damping_ms"], "md_cpu_s": md["loading"]["wall_time_s"],
                 "qs_wall_s": qs["loading"]["wall_time_s"]})
     chain_md.plot(out / "md_vs_qs.png", qs["rows"], md["rows"],
-                  f"{name}: quasi-static and MD ({rec['rate_mm_s']:g} mm/s, damping {rec['damping_ms'] or np.inf:g} ms); "
+                  f"{name}: quasi-static and MD ({rec['rate_mm_s']:g} mm/s, damping "
+                  f"{rec['damping_ms'] or np.inf:g} ms); "
                   f"largest difference away from snaps {cmp['max_abs_difference_kPa']:.2f} kPa", snaps)
     return cmp

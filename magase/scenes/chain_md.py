@@ -167,7 +167,8 @@ def pull(chain, area, L0, strain_max, strain_back, *, rate_mm_s, timestep, frict
                     state["u"]))
     place(state["u"], 0.0)
     note("MD: " + ", ".join(f"{x['leg']} {x['steps']} steps {x['cpu_s']:.0f} s CPU" for x in legs))
-    return rows, {"legs": legs, "driver": driver, "rate_mm_s": rate_mm_s, "timestep_ms": timestep, "friction_per_ms": friction,
+    return rows, {"legs": legs, "driver": driver, "rate_mm_s": rate_mm_s, "timestep_ms": timestep,
+                  "friction_per_ms": friction,
                   "damping_ms": 1.0 / friction if friction > 0 else None, "record_mm": record_mm,
                   "hold_ms": hold_ms, "check_every": CHECK_EVERY, "pin_mass_factor": PIN_MASS_FACTOR,
                   "drag_estimate_kPa": drag_stress_kPa(chain, area, rate_mm_s, friction)}
