@@ -342,7 +342,7 @@ def md_against_qs(out, name, qs, md):
                 "md_damping_ms": rec["damping_ms"], "md_cpu_s": md["loading"]["wall_time_s"],
                 "qs_wall_s": qs["loading"]["wall_time_s"]})
     chain_md.plot(out / "md_vs_qs.png", qs["rows"], md["rows"],
-                  f"{name}: quasi-static and MD ({rec['rate_mm_s']:g} mm/s, damping "
-                  f"{rec['damping_ms'] or np.inf:g} ms); "
-                  f"largest difference away from snaps {cmp['max_abs_difference_kPa']:.2f} kPa", snaps)
+                  f"{name}: quasi-static and MD ({rec['rate_mm_s']:g} mm/s, damping {rec['damping_ms'] or np.inf:g} "
+                  f"ms); largest difference away from snaps {cmp['max_abs_difference_kPa']:.2f} kPa "
+                  f"(damping estimate {rec['drag_estimate_kPa']:.2f})", snaps)
     return cmp

@@ -228,22 +228,28 @@ def compare(qs_rows, md_rows, snaps, window):
     return out
 
 
-def plot(path, qs_rows, md_rows, title, snaps=()):
+def plot(path, qs_rows, md_rows, title, snaps=(), zoom_strain=0.1):
+    """Both curves, load solid and unload dashed, snaps shaded: the whole pull, and strains below
+    zoom_strain (the plateau) on a finer stress scale."""
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    fig, ax = plt.subplots(figsize=(6.2, 4.3))
-    for rows, name, col in ((qs_rows, "quasi-static", "C0"), (md_rows, "MD (deck)", "C3")):
-        for legs, ls in ((("settled", "load"), "-"), (("unload",), "--")):
-            rr = [r for r in rows if r.get("loading") in legs]
-            ax.plot([r["strain_deck"] for r in rr], [r["stress_kPa"] for r in rr], ls, color=col, lw=1.1,
-                    marker="o" if rows is qs_rows else None, ms=2.5, label=f"{name} {legs[-1]}")
-    for s in snaps:
-        ax.axvspan(*sorted(s["strain_deck"]), color="grey", alpha=0.25, lw=0)
-    ax.set_xlabel("strain (end magnets)")
-    ax.set_ylabel("nominal stress (kPa)")
-    ax.set_title(title, fontsize=9)
-    ax.legend(fontsize=7)
+    fig, axes = plt.subplots(1, 2, figsize=(10, 4.2))
+    for ax, zoom in zip(axes, (False, True)):
+        for rows, name, col in ((qs_rows, "quasi-static", "C0"), (md_rows, "MD (deck)", "C3")):
+            for legs, ls in ((("settled", "load"), "-"), (("unload",), "--")):
+                rr = [r for r in rows if r.get("loading") in legs and (not zoom or r["strain_deck"] <= zoom_strain)]
+                ax.plot([r["strain_deck"] for r in rr], [r["stress_kPa"] for r in rr], ls, color=col, lw=1.1,
+                        marker="o" if rows is qs_rows else None, ms=2.5, label=f"{name} {legs[-1]}")
+        for s in snaps:
+            lo, hi = sorted(s["strain_deck"])
+            if not zoom or lo <= zoom_strain:
+                ax.axvspan(lo, hi, color="grey", alpha=0.25, lw=0)
+        ax.set_xlabel("strain (end magnets)")
+        ax.set_ylabel("nominal stress (kPa)")
+    axes[1].set_title(f"strain below {zoom_strain:g}", fontsize=9)
+    axes[0].legend(fontsize=7)
+    fig.suptitle(title, fontsize=9)
     fig.tight_layout()
-    fig.savefig(path, dpi=120)
+    fig.savefig(path, dpi=110)
     plt.close(fig)
