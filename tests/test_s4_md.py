@@ -27,8 +27,11 @@ DECK = dict(rate_mm_s=1.0, timestep=0.05, friction=1.0 / chain_md.DECK_DAMPING_M
 
 
 def _pull(out, solver, md_pull=None):
+    # the decks' skin-only pins: the fused MD driver has no kernel for solid pins (and at strain 0.15
+    # nothing reaches into a pin)
     return run_one(out, 1.0, "published", 1, 1.0, 0.0, 0.25, 0.15, None, None, 0.2, solver, "numba", None,
-                   fmax=1e-5, plots=False, mass_scale=1e4 if solver == "md" else 1.0, md_pull=md_pull)
+                   fmax=1e-5, plots=False, mass_scale=1e4 if solver == "md" else 1.0, md_pull=md_pull,
+                   solid_pins=False)
 
 
 @pytest.fixture(scope="module")
@@ -45,7 +48,7 @@ def _compare(tmp_path, qs, **change):
 def deck_drag():
     """The damping's share of the stress at the deck's rate and damping, for this chain (kPa)."""
     from magase.scenes.chain import area_mm2, build
-    ch = build(1.0, "published", 1, 1.0, None, None, "numba", mass_scale=1e4)
+    ch = build(1.0, "published", 1, 1.0, None, None, "numba", mass_scale=1e4, solid_pins=False)
     return chain_md.drag_stress_kPa(ch, area_mm2(ch.model), DECK["rate_mm_s"], DECK["friction"])
 
 

@@ -175,9 +175,10 @@ SCENES: dict[str, Scene] = {s.name: s for s in (
                      "away from snaps", solver="md"),
               Option("md_density_scale", "float", 1e4, "", "density factor for MD (the decks' rho_factor 1e4)",
                      lo=0.0, lo_open=True, solver="md"), magnets.model_option(),
-              Option("solid_pins", "bool", True, "", "keep the elastomer out of the pins (false: as the decks, "
-                     "where only a pin's skin exists and the cap above the upper pin is drawn into it at "
-                     "strain 0.37; with --solver md false also keeps the fast fused MD)")),
+              Option("solid_pins", "str", "auto", "", "keep the elastomer out of the pins: 'yes'; 'no' as the "
+                     "decks (only a pin's skin exists: the cap above the upper pin is drawn into it at strain "
+                     "0.37); 'auto': yes quasi-static, no with --solver md (the fused MD has no kernel for it)",
+                     choices=("auto", "yes", "no"))),
           checks=((lambda v: all(q in chain.QS for q in v["Q"]),
                    "option Q: expected values among 1, 0.5, 0, -0.5, -1 (the published arrangements)"),
                   (lambda v: v["taper_mm"] == 0 or 0 < v["taper_mm"] < v["cutoff_mm"],

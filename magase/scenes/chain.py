@@ -287,11 +287,12 @@ def _run_md(out, chain, Q, arrangement, cells, lc, strain_max, md_pull, start, s
 def tensile(out, quick, solver, backend, Q, arrangement, cells, lc_mm, coarse_lc_mm, step_mm, strain_max,
             cutoff_mm, taper_mm, bracket_tol_mm, md_timestep=0.0, md_damping=chain_md.DECK_DAMPING_MS,
             md_rate_mm_s=0.0, md_hold_ms=chain_md.DECK_HOLD_MS, md_compare=True, md_density_scale=1e4,
-            magnets="point", solid_pins=True):
+            magnets="point", solid_pins="auto"):
     """solver "md": the deck's damped pull per Q (md_timestep, md_rate_mm_s 0: the deck's for that Q);
     md_compare: also the quasi-static run of the same chain, and the two compared away from snaps."""
     cutoff = None if cutoff_mm == 0 else cutoff_mm
     taper = None if taper_mm == 0 else taper_mm
+    solid_pins = {"yes": True, "no": False}.get(solid_pins, solver != "md")  # "auto": see the option
     runs = {}
     md_of = {}
     if solver == "md":
