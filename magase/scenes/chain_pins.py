@@ -12,6 +12,10 @@ holds only a rigid body's skin too, so it did the same. A steel pin is solid:
 :class:`PinCores` pushes the elastomer nodes near each pin out of its disk
 (the indenter law F = K (R - r)^2, radial, its reaction put on the pin's
 atoms so that forces balance and the grip sees it), the disk following the pin.
+What it does not cure (measured, ten cells, Q = -1, strain 0.366-0.400): the cap
+pressed onto the pin folds through itself (its outer row of nodes passing its
+inner one), which a spring network without area stiffness allows; recorded as
+inverted triangles in the upper end block.
 """
 from __future__ import annotations
 
