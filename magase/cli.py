@@ -264,7 +264,7 @@ def _top_parser(scenes):
     plot.add_argument("dir")
     study = sub.add_parser("study", help="magase study accuracy SCENE [--quick] [--out DIR]: error against "
                            "wall time for each fidelity knob, a chart and results.json")
-    study.add_argument("kind", choices=["accuracy"])
+    study.add_argument("kind", choices=["accuracy", "stability"])
     study.add_argument("scene")
     study.add_argument("--quick", action="store_true", help="the knobs' quick values (for CI)")
     study.add_argument("--out", default=None, help="output folder (default out/study-SCENE)")
@@ -292,6 +292,12 @@ def _main(argv):
 
 
 def _study(args):
+    if args.kind == "stability":  # issue 17 item 4: every solver on the scene's hard steps
+        from .study.stability import run
+        res = run(args.scene, Path(args.out or f"out/stability-{args.scene}"), quick=args.quick,
+                  progress=lambda m: print(m, file=sys.stderr))
+        print(f"{args.scene}: stability map {res['table']}, chart {res['chart']} ({res['cpu_s']:.0f} s CPU)")
+        return 0
     from .study import STUDIES
     if args.scene not in STUDIES:
         raise UsageError(f"no accuracy study for {args.scene!r}; studies: {', '.join(STUDIES)}")

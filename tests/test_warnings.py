@@ -228,3 +228,30 @@ def test_md_increment_at_a_minimum_is_silent(tmp_path):
         res = _md_hold(0.1, tmp_path)
     row = res.rows[-1]
     assert row["status"] == "minimum" and row["converged"] == 1 and row["lambda_min_N_per_mm"] > 0
+
+
+# ------------------------------------------------------------------ (i b) ASE optimizers run by hand
+def test_ase_fire_and_lbfgs_by_hand_on_a_slender_strip_warn_as_relax_does():
+    from ase.optimize import FIRE, LBFGS
+    from magase.optimize import RigidBodyFilter
+    _, atoms, _, right = clamped_strip(nx=81, ny=3)
+    right.displacement = np.array([0.0, 0.5])
+    for opt, name in ((FIRE, "'fire'"), (LBFGS, "'lbfgs'")):
+        with pytest.warns(SlenderStructureWarning, match=name):
+            opt(RigidBodyFilter(atoms), logfile=None).run(fmax=1e-3, steps=2)
+
+
+def test_ase_optimizers_by_hand_silent_for_preconditioned_and_compact():
+    from ase.optimize import FIRE
+    from ase.optimize.precon import PreconLBFGS
+    from magase.optimize import RigidBodyFilter
+    from magase.solvers import SpringPrecon
+    _, atoms, _, right = clamped_strip(nx=81, ny=3)
+    right.displacement = np.array([0.0, 0.5])
+    block = strip_model(nx=9, ny=9)
+    b = block.to_atoms()
+    b.calc = MagnetoMechanical(block, terms=[Springs()])
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", SlenderStructureWarning)
+        PreconLBFGS(RigidBodyFilter(atoms), precon=SpringPrecon(), logfile=None).run(fmax=1e-3, steps=2)
+        FIRE(RigidBodyFilter(b), logfile=None).run(fmax=1e-3, steps=2)

@@ -59,6 +59,7 @@ class HardStep:
     what: str
     prepare: Callable
     label: Callable
+    in_quick: bool = True  # part of the quick map (CI)
 
 
 def solvers(quick):
@@ -88,7 +89,9 @@ def run_cell(make, solver, frac, fmax, steps, md_steps):
     except UnstableTimestepError as exc:
         rec.update(status="refused", converged=False, steps=0, message=str(exc)[:300])
     except (BlowUpError, FloatingPointError) as exc:
-        rec.update(status="blew up", converged=False, steps=None, message=str(exc)[:300])
+        import re
+        n = re.search(r"after (\d+) steps", str(exc))
+        rec.update(status="blew up", converged=False, steps=int(n.group(1)) if n else None, message=str(exc)[:300])
     except MagaseError as exc:  # non-finite forces and the like: the method ran away
         rec.update(status="blew up", converged=False, steps=None, message=f"{type(exc).__name__}: {exc}"[:300])
     rec["cpu_s"], rec["wall_s"] = time.process_time() - cpu, time.perf_counter() - t0
@@ -117,7 +120,7 @@ def verdict(rec, ref, label_of):
 
 def run_step(step, quick, fmax=1e-5, steps=None, md_steps=None, progress=None):
     steps = steps or (3000 if quick else 10000)
-    md_steps = md_steps or (10000 if quick else 40000)
+    md_steps = md_steps or (100000 if quick else 200000)  # fused MD: 0.04 ms per step on the quick beam
     t0 = time.process_time()
     make = step.prepare(quick)
     prep = time.process_time() - t0
@@ -155,7 +158,7 @@ def run(scene, out, quick=False, progress=None):
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     cpu, t0 = time.process_time(), time.perf_counter()
-    rows = [run_step(s, quick, progress=progress) for s in STEPS[scene]]
+    rows = [run_step(s, quick, progress=progress) for s in STEPS[scene] if s.in_quick or not quick]
     res = {"scene": scene, "quick": quick, "energy_tol_mJ": ENERGY_TOL_MJ, "steps": rows,
            "cpu_s": time.process_time() - cpu, "wall_s": time.perf_counter() - t0,
            "metric": f"right: converged, the scene's classification equal to the exact solver's and the energy "

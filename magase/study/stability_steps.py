@@ -293,7 +293,7 @@ STEPS = {
     "beam-stability": [
         HardStep("beam-stability", "release after indentation",
                  "100 MPa beam indented to 31.5 mm under the magnets' wall, indenter and wall removed", s1_release,
-                 s1_label),
+                 s1_label, in_quick=False),
         HardStep("beam-stability", "snap to folded", "100 MPa hairpin opened 2 mm beyond contact, released",
                  s1_snap, s1_label)],
     "lattice-compression": [
@@ -306,7 +306,7 @@ STEPS = {
                  s3_label)],
     "chain-tensile": [
         HardStep("chain-tensile", "first phase snap", "3-cell Q = 1 chain, settled (closed), pin pulled 0 -> 4 mm",
-                 s4_first, s4_label),
+                 s4_first, s4_label, in_quick=False),
         HardStep("chain-tensile", "last phase snap", "3-cell Q = 1 chain, pin pulled 4.5 -> 5 mm", s4_last,
                  s4_label)],
 }
