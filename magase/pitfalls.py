@@ -76,25 +76,46 @@ def warn_slender(model, solver, stacklevel=3):
 def magnet_cylinder(model, mags=None):
     """(d, h) mm of the model's magnets (atoms ``mags``, default all) where they are recorded cylinders
     (info) in the checked range, else None."""
+    shape = magnet_shape(model, mags)
+    return None if shape is None or shape[0] != "cylinder" else shape[1:]
+
+
+def _magnet_thickness(model):
+    for m in (getattr(model, "materials", None) or {}).values():
+        if getattr(m, "kind", "") == "magnet" and getattr(m, "thickness", None):
+            return float(m.thickness)
+    return None
+
+
+def magnet_shape(model, mags=None):
+    """("cylinder", d, h) or ("cuboid", a, h) (mm; a square a x a in the plane: the S2 lattices'
+    ``magnet_size_mm``, h the magnets' thickness) where the model records its magnets' shape, the aspect
+    is in the checked range 0.5 <= h / size <= 2 and the moments lie in the plane; else None."""
     info = getattr(model, "info", {}) or {}
-    d, h = info.get("magnet_diameter_mm"), info.get("thickness_mm")
-    if d is None or h is None or not (0.5 <= float(h) / float(d) <= 2.0):
+    if info.get("magnet_diameter_mm") is not None and info.get("thickness_mm") is not None:
+        kind, size, h = "cylinder", float(info["magnet_diameter_mm"]), float(info["thickness_mm"])
+    elif info.get("magnet_size_mm") is not None and _magnet_thickness(model) is not None:
+        kind, size, h = "cuboid", float(info["magnet_size_mm"]), _magnet_thickness(model)
+    else:
+        return None
+    if not (0.5 <= h / size <= 2.0):
         return None
     mu = np.asarray(model.dipole)[np.asarray(model.magnets if mags is None else mags, np.int64)]
     if mu.size and np.abs(mu[:, 2]).max() > 1e-9 * np.abs(mu).max():  # out-of-plane moments: not calibrated
         return None
-    return float(d), float(h)
+    return kind, size, h
 
 
 @lru_cache(maxsize=None)
-def point_dipole_limit(d, h, error=POINT_ERROR):
-    """Centre distance (mm) below which the point-dipole force between two cylinders d x h (mm, moments
-    across the axis) errs by more than ``error`` (relative) at the worse of head to tail and side by side,
-    against the Maxwell-stress reference; 0 when it never does beyond 1.02 d."""
+def point_dipole_limit(d, h, error=POINT_ERROR, kind="cylinder"):
+    """Centre distance (mm) below which the point-dipole force between two magnets errs by more than
+    ``error`` (relative) at the worse of head to tail and side by side (moments across the axis), against
+    the Maxwell-stress reference; 0 when it never does beyond 1.02 d. kind "cylinder": d x h cylinders;
+    "cuboid": a = b = d square in the plane, h thick (the S2 lattices' magnets), placed along a side."""
     from scipy.optimize import brentq
-    from .magnets import Cylinder, evaluate, pair_term
+    from .magnets import Cuboid, Cylinder, evaluate, pair_term
     from .magnets.reference import mst_force
-    shape = Cylinder(d, h)
+    shape = Cylinder(d, h) if kind == "cylinder" else Cuboid(d, d, h)
     Mi = 1e-3  # A m^2 / mm^3 (1e6 A/m): the relative error does not depend on it
 
     def excess(q):
@@ -118,21 +139,23 @@ def close_point_dipoles(model, positions, terms):
     (point dipoles: ``Dipoles`` or ``FiniteMagnets(model='point')``)."""
     if model is None or not any(_point_model(t) for t in terms):
         return None
-    if not (getattr(model, "info", None) or {}).get("magnet_diameter_mm"):
+    info = getattr(model, "info", None) or {}
+    if not (info.get("magnet_diameter_mm") or info.get("magnet_size_mm")):
         return None
     mags = np.asarray(model.magnets, np.int64)
-    cyl = magnet_cylinder(model, mags)
-    if cyl is None or mags.size < 2:
+    shape = magnet_shape(model, mags)
+    if shape is None or mags.size < 2:
         return None
+    kind, size, h = shape
     p = np.asarray(positions)[mags, :2]
     r = np.hypot(*(p[:, None, :] - p[None, :, :]).transpose(2, 0, 1))
     body = np.asarray(model.body)[mags]
     r[(body[:, None] == body[None, :]) & (body[:, None] >= 0)] = np.inf  # one body: no relative motion
     np.fill_diagonal(r, np.inf)
     i, j = np.unravel_index(np.argmin(r), r.shape)
-    if r[i, j] > 4.0 * cyl[0]:  # far beyond any measured limit (1.9 d at h / d = 1.25): skip the bisection
+    if r[i, j] > 4.0 * size:  # far beyond any measured limit (1.9 d at h / d = 1.25): skip the bisection
         return None
-    limit = point_dipole_limit(*cyl)
+    limit = point_dipole_limit(size, h, kind=kind)
     if not r[i, j] < limit:
         return None
     i, j = sorted((int(mags[i]), int(mags[j])))
@@ -153,9 +176,10 @@ def warn_close_dipoles(atoms, stacklevel=3):
     if hit is None:
         return None
     i, j, _, limit = hit
-    d, h = magnet_cylinder(model)
-    warnings.warn(f"point dipoles at atoms {i} and {j} come closer than {limit:.3g} mm = {limit / d:.2f} d "
-                  f"(cylinders {d:g} x {h:g} mm), where the point-dipole force error passes "
+    kind, d, h = magnet_shape(model)
+    what = f"cylinders {d:g} x {h:g} mm" if kind == "cylinder" else f"cuboids {d:g} x {d:g} x {h:g} mm"
+    warnings.warn(f"point dipoles at atoms {i} and {j} come closer than {limit:.3g} mm = {limit / d:.2f} "
+                  f"{'d' if kind == 'cylinder' else 'a'} ({what}), where the point-dipole force error passes "
                   f"{100 * POINT_ERROR:g} %; use magnets='tabulated' (exact at near point cost) or 'exact'",
                   PointDipoleRangeWarning, stacklevel=stacklevel)
     return hit

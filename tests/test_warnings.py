@@ -255,3 +255,34 @@ def test_ase_optimizers_by_hand_silent_for_preconditioned_and_compact():
         warnings.simplefilter("error", SlenderStructureWarning)
         PreconLBFGS(RigidBodyFilter(atoms), precon=SpringPrecon(), logfile=None).run(fmax=1e-3, steps=2)
         FIRE(RigidBodyFilter(b), logfile=None).run(fmax=1e-3, steps=2)
+
+
+# ------------------------------------------------------------------ (ii b) cuboid magnets (S2 lattices)
+def test_cuboid_point_dipoles_close_together_warn_and_at_rest_do_not():
+    from magase.calculators import Dipoles
+    from magase.pitfalls import magnet_shape, warn_close_dipoles
+    from magase.structures import compact_square_lattice
+    model = compact_square_lattice(lc=1.5)
+    kind, a, h = magnet_shape(model)
+    assert (kind, a, h) == ("cuboid", 3.0, 1.5)
+    limit = point_dipole_limit(a, h, kind="cuboid")
+    assert 1.3 * a < limit < 1.7 * a  # measured: 1.48 a for the 3 x 3 x 1.5 mm magnets
+    assert close_point_dipoles(model, model.positions, [Dipoles()]) is None  # 4.5 a apart at rest
+    i, j = (int(k) for k in model.magnets[:2])
+    pos = model.positions.copy()
+    moved = model.body == model.body[j]
+    pos[moved, :2] += (pos[i, :2] - pos[j, :2]) * (1.0 - 1.2 * a / np.linalg.norm(pos[i, :2] - pos[j, :2]))
+    hit = close_point_dipoles(model, pos, [Dipoles()])
+    assert hit is not None and {hit[0], hit[1]} == {i, j} and hit[2] == pytest.approx(1.2 * a)
+    atoms = model.to_atoms()
+    atoms.calc = MagnetoMechanical(model, terms=[Springs(), Dipoles()])
+    atoms.set_positions(np.c_[pos[:, :2], np.zeros(len(atoms))], apply_constraint=False)
+    with pytest.warns(PointDipoleRangeWarning, match="cuboids 3 x 3 x 1.5 mm"):
+        warn_close_dipoles(atoms)
+
+
+def test_five_percent_distance_of_the_a1_cylinders():
+    # docs/stability.md: the point-dipole force error passes 5 % at 2.28 d (d = h) and 20 % at 1.22 d
+    d = 10.0
+    assert point_dipole_limit(d, d, 0.05) == pytest.approx(2.275 * d, rel=0.01)
+    assert point_dipole_limit(d, d, 0.05) > point_dipole_limit(d, d) > d
