@@ -98,10 +98,12 @@ def magnet_shape(model, mags=None):
         kind, size, h = "cuboid", float(info["magnet_size_mm"]), _magnet_thickness(model)
     else:
         return None
-    if not (0.5 <= h / size <= 2.0):
-        return None
     mu = np.asarray(model.dipole)[np.asarray(model.magnets if mags is None else mags, np.int64)]
-    if mu.size and np.abs(mu[:, 2]).max() > 1e-9 * np.abs(mu).max():  # out-of-plane moments: not calibrated
+    if mu.size and np.abs(mu[:, 2]).max() > 1e-9 * np.abs(mu).max():
+        if kind == "cylinder" and np.abs(mu[:, :2]).max() <= 1e-9 * np.abs(mu).max():
+            return "axial", size, h  # moments along the cylinders' axes (S3): any h / d, see axial_limit
+        return None  # tilted out-of-plane moments: not calibrated
+    if not (0.5 <= h / size <= 2.0):
         return None
     return kind, size, h
 
@@ -133,6 +135,54 @@ def point_dipole_limit(d, h, error=POINT_ERROR, kind="cylinder"):
     return float(brentq(excess, lo, hi, xtol=2e-3)) * d
 
 
+def stack_force(d, h, n, L, m=1.0):
+    """Side-by-side force (N, repulsive > 0) between two cylinders d x h (mm) magnetized along their
+    (parallel, z) axes with moment m (A m^2) each, as ``n`` point sub-magnets at the centres of n equal
+    slices (n = 1: the planar point dipole; :class:`~magase.calculators.stacks.StackedDipoles`), axes L mm apart."""
+    from .units import MU0_4PI
+    z = (np.arange(n) + 0.5) * h / n
+    dz2 = (z[:, None] - z[None, :]) ** 2
+    mu = m / n
+    R2 = L * L + dz2
+    # U = mu0/4pi mu^2 (R^2 - 3 dz^2) / R^5 per pair; F_x = -dU/dL
+    return float((MU0_4PI * mu * mu * (3.0 * L / R2 ** 2.5 - 15.0 * L * dz2 / R2 ** 3.5)).sum())
+
+
+@lru_cache(maxsize=None)
+def axial_limit(d, h, n=1, error=POINT_ERROR):
+    """Axis distance (mm) below which ``n`` point sub-magnets per magnet (:func:`stack_force`) err by more
+    than ``error`` in the side-by-side force of two d x h cylinders magnetized along their axes, against the
+    Maxwell-stress reference; 0 when they never do beyond 1.02 d. S3's d 2.5 x h 15 mm magnets: one point
+    dipole each (n = 1) errs by +300 % at their rest spacing of 4 d and still +45 % at 10 d; five
+    sub-magnets by +1.6 % at 4 d and +15 % at 2 d (docs/stability.md)."""
+    from scipy.optimize import brentq
+    from .magnets import Cylinder
+    from .magnets.reference import mst_force
+    shape = Cylinder(d, h)
+    Mi = 1e-3  # A m^2 / mm^3: the relative error does not depend on it
+
+    def excess(q):
+        ref = mst_force(shape, np.array([0.0, 0.0, Mi]), q * d, n=6, fine=0.1)
+        return abs(stack_force(d, h, int(n), q * d, Mi * shape.volume) / ref - 1.0) - error
+    lo, hi = 1.02, 1.5
+    if excess(lo) <= 0:
+        return 0.0
+    while excess(hi) > 0:
+        lo, hi = hi, 2.0 * hi
+        if hi > 1e3:
+            return float("inf")
+    return float(brentq(excess, lo, hi, xtol=2e-3)) * d
+
+
+def _sub_magnets(terms):
+    """Point sub-magnets per magnet of the calculator's point-dipole term (1, or a stack's count)."""
+    from .calculators.stacks import StackedDipoles
+    for t in terms:
+        if isinstance(t, StackedDipoles):
+            return len(t.heights)
+    return 1
+
+
 def close_point_dipoles(model, positions, terms):
     """(atom i, atom j, distance mm, limit mm) of the closest pair of point dipoles of different bodies nearer
     than :func:`point_dipole_limit` of the model's cylinders, or None. terms: the calculator's terms
@@ -153,9 +203,12 @@ def close_point_dipoles(model, positions, terms):
     r[(body[:, None] == body[None, :]) & (body[:, None] >= 0)] = np.inf  # one body: no relative motion
     np.fill_diagonal(r, np.inf)
     i, j = np.unravel_index(np.argmin(r), r.shape)
-    if r[i, j] > 4.0 * size:  # far beyond any measured limit (1.9 d at h / d = 1.25): skip the bisection
+    if kind == "axial":
+        limit = axial_limit(size, h, _sub_magnets(terms))
+    elif r[i, j] > 4.0 * size:  # far beyond any measured limit (1.9 d at h / d = 1.25): skip the bisection
         return None
-    limit = point_dipole_limit(size, h, kind=kind)
+    else:
+        limit = point_dipole_limit(size, h, kind=kind)
     if not r[i, j] < limit:
         return None
     i, j = sorted((int(mags[i]), int(mags[j])))
@@ -164,7 +217,8 @@ def close_point_dipoles(model, positions, terms):
 
 def _point_model(term):
     from .calculators.dipoles import Dipoles
-    return isinstance(term, Dipoles) or (getattr(term, "model", None) == "point" and hasattr(term, "pair_models")
+    from .calculators.stacks import StackedDipoles
+    return isinstance(term, (Dipoles, StackedDipoles)) or (getattr(term, "model", None) == "point" and hasattr(term, "pair_models")
                                          and not term.pair_models)
 
 
@@ -177,6 +231,14 @@ def warn_close_dipoles(atoms, stacklevel=3):
         return None
     i, j, _, limit = hit
     kind, d, h = magnet_shape(model)
+    if kind == "axial":
+        n = _sub_magnets(calculator_terms(atoms.calc))
+        warnings.warn(f"point dipoles ({n} per magnet) at atoms {i} and {j} come closer than {limit:.3g} mm = "
+                      f"{limit / d:.2f} d (cylinders {d:g} x {h:g} mm magnetized along their axes), where their "
+                      f"side-by-side force errs by more than {100 * POINT_ERROR:g} %; use more sub-magnets "
+                      "(stack) or a finite model (magnets='tabulated' or 'exact')", PointDipoleRangeWarning,
+                      stacklevel=stacklevel)
+        return hit
     what = f"cylinders {d:g} x {h:g} mm" if kind == "cylinder" else f"cuboids {d:g} x {d:g} x {h:g} mm"
     warnings.warn(f"point dipoles at atoms {i} and {j} come closer than {limit:.3g} mm = {limit / d:.2f} "
                   f"{'d' if kind == 'cylinder' else 'a'} ({what}), where the point-dipole force error passes "

@@ -286,3 +286,41 @@ def test_five_percent_distance_of_the_a1_cylinders():
     d = 10.0
     assert point_dipole_limit(d, d, 0.05) == pytest.approx(2.275 * d, rel=0.01)
     assert point_dipole_limit(d, d, 0.05) > point_dipole_limit(d, d) > d
+
+
+# ------------------------------------------------------------------ (ii c) S3: magnets along z, planar or stacked
+@pytest.fixture(scope="module")
+def cell():
+    from magase.scenes.cell import cell_model
+    return cell_model("builder", 0.9, "halved")
+
+
+def test_axial_point_dipoles_warn_at_the_cells_rest_spacing_and_stacks_only_close(cell):
+    from magase.calculators import Dipoles
+    from magase.calculators.stacks import StackedDipoles, stack_heights
+    from magase.pitfalls import axial_limit, magnet_shape, warn_close_dipoles
+    kind, d, h = magnet_shape(cell)
+    assert kind == "axial" and h / d > 2  # S3: d 2.5 x 15 mm, moments along z
+    stacks = StackedDipoles(stack_heights(h, 5))
+    # one point per magnet: the side-by-side force is 4x too large at the 10 mm spacing; five sub-magnets: 1.6 %
+    assert axial_limit(d, h, 1) > 10.0 > axial_limit(d, h, 5) > 1.5 * d
+    atoms = cell.to_atoms()
+    atoms.calc = MagnetoMechanical(cell, terms=[Springs(), Dipoles()])
+    with pytest.warns(PointDipoleRangeWarning, match="1 per magnet.*along their axes"):
+        warn_close_dipoles(atoms)
+    assert close_point_dipoles(cell, cell.positions, [stacks]) is None
+    i, j = (int(k) for k in cell.magnets[:2])
+    pos = cell.positions.copy()
+    moved = cell.body == cell.body[j]
+    pos[moved, :2] += (pos[i, :2] - pos[j, :2]) * (1.0 - 1.5 * d / np.linalg.norm(pos[i, :2] - pos[j, :2]))
+    hit = close_point_dipoles(cell, pos, [stacks])
+    assert hit is not None and {hit[0], hit[1]} == {i, j} and hit[3] == axial_limit(d, h, 5)
+
+
+def test_stack_force_reduces_to_the_point_dipole_pair_and_converges():
+    from magase.pitfalls import stack_force
+    from magase.units import MU0_4PI
+    L, m = 7.0, 0.02
+    assert stack_force(2.5, 15.0, 1, L, m) == pytest.approx(3 * MU0_4PI * m * m / L ** 4, rel=1e-12)
+    f = [stack_force(2.5, 15.0, n, L, m) for n in (5, 20, 80)]
+    assert abs(f[2] - f[1]) < 0.1 * abs(f[1] - f[0])
