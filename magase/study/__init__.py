@@ -8,5 +8,6 @@
 """
 from .accuracy import AccuracyStudy, Knob, richardson
 from .definitions import STUDIES
+from . import more_studies  # noqa: F401,E402 (S4, A2: adds to STUDIES)
 
 __all__ = ["AccuracyStudy", "Knob", "richardson", "STUDIES"]

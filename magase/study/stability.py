@@ -47,6 +47,7 @@ from ..errors import MagaseError, MagaseWarning, ParameterError
 ENERGY_TOL_MJ = 1e-4  # mJ: two minima closer than this in energy (and of one class) are the same state
 QUASI = ("exact", "newton", "lbfgs", "bfgs", "fire", "precon-lbfgs", "precon-fire")
 MD_FRACTIONS = (0.25, 0.5, 0.9, 1.5)  # x stable_timestep; 1.5 runs with the guard lifted (safety 2)
+CPU_BUDGET_S = {True: 8.0, False: 30.0}  # CPU seconds per cell (quick, full); the exact reference has none
 VERDICTS = ("right", "wrong branch", "stalled", "blew up", "refused")
 
 
@@ -66,8 +67,13 @@ def solvers(quick):
     return [(s, None) for s in QUASI] + [("md", f) for f in MD_FRACTIONS]
 
 
-def run_cell(make, solver, frac, fmax, steps, md_steps):
-    """One solver on one start: its record (without the verdict)."""
+class _OutOfTime(Exception):
+    pass
+
+
+def run_cell(make, solver, frac, fmax, steps, md_steps, cpu_budget=np.inf):
+    """One solver on one start: its record (without the verdict). cpu_budget: CPU seconds, after which a
+    quasi-static solver is stopped and the cell recorded "budget" (dense BFGS costs O(n^3) per step)."""
     from ..solvers import relax, stable_timestep
     from ..solvers.md import BlowUpError, UnstableTimestepError
     from ..solvers.relax import MDSettings
@@ -79,19 +85,28 @@ def run_cell(make, solver, frac, fmax, steps, md_steps):
         md = MDSettings(timestep=frac * est, steps=md_steps, safety=2.0 if frac > 0.9 else 0.9)
         rec["timestep_ms"], rec["estimate_ms"] = frac * est, est
     cpu, t0 = time.process_time(), time.perf_counter()
+
+    def guard(info):
+        if time.process_time() - cpu > cpu_budget:
+            raise _OutOfTime(info["steps"])
     try:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", MagaseWarning)  # the map tries the failing methods on purpose
             warnings.simplefilter("ignore", RuntimeWarning)
-            r = relax(atoms, solver, fmax=fmax, steps=steps, md=md)
+            r = relax(atoms, solver, fmax=fmax, steps=steps, md=md, progress=None if solver == "md" else guard)
         rec.update(status=r.status, converged=bool(r.converged), steps=int(r.steps), energy_mJ=float(r.energy_mJ),
                    fmax_N=float(r.fmax_N), message=r.message[:300])
+    except _OutOfTime as exc:
+        rec.update(status="budget", converged=False, steps=int(exc.args[0]), energy_mJ=float(atoms.get_potential_energy()),
+                   message=f"stopped at the map's CPU budget of {cpu_budget:g} s per cell")
     except UnstableTimestepError as exc:
         rec.update(status="refused", converged=False, steps=0, message=str(exc)[:300])
     except (BlowUpError, FloatingPointError) as exc:
         import re
         n = re.search(r"after (\d+) steps", str(exc))
         rec.update(status="blew up", converged=False, steps=int(n.group(1)) if n else None, message=str(exc)[:300])
+    except ParameterError as exc:  # the solver refuses the problem (dense BFGS beyond 3000 coordinates)
+        rec.update(status="refused", converged=False, steps=0, message=f"{type(exc).__name__}: {exc}"[:300])
     except MagaseError as exc:  # non-finite forces and the like: the method ran away
         rec.update(status="blew up", converged=False, steps=None, message=f"{type(exc).__name__}: {exc}"[:300])
     rec["cpu_s"], rec["wall_s"] = time.process_time() - cpu, time.perf_counter() - t0
@@ -120,14 +135,17 @@ def verdict(rec, ref, label_of):
 
 def run_step(step, quick, fmax=1e-5, steps=None, md_steps=None, progress=None):
     steps = steps or (3000 if quick else 10000)
-    md_steps = md_steps or (100000 if quick else 200000)  # fused MD: 0.04 ms per step on the quick beam
+    md_steps = md_steps or (20000 if quick else 100000)  # MD steps: 0.04 (beam) to 0.5 ms (lattice) each
     t0 = time.process_time()
     make = step.prepare(quick)
     prep = time.process_time() - t0
+    start_label = step.label(make())  # the start's own class: a hard step changes it
     cells = []
     ref = None
+    budget = CPU_BUDGET_S[quick]
     for solver, frac in solvers(quick):
-        rec = run_cell(make, solver, frac, 1e-6 if solver == "exact" else fmax, steps, md_steps)
+        rec = run_cell(make, solver, frac, 1e-6 if solver == "exact" else fmax, steps, md_steps,
+                       np.inf if solver == "exact" else budget)
         if solver == "exact":
             if rec["status"] != "minimum":
                 raise RuntimeError(f"{step.scene} {step.name}: the exact solver ended {rec['status']!r} "
@@ -145,7 +163,8 @@ def run_step(step, quick, fmax=1e-5, steps=None, md_steps=None, progress=None):
     for c in cells:
         c.pop("positions")
         c.pop("atoms_obj")
-    return {"step": step.name, "what": step.what, "atoms": len(atoms), "reference_label": ref["label"],
+    return {"step": step.name, "what": step.what, "atoms": len(atoms), "start_label": start_label,
+            "reference_label": ref["label"],
             "reference_energy_mJ": ref["energy_mJ"], "prepare_cpu_s": prep, "fmax_N": fmax, "steps": steps,
             "md_steps": md_steps, "cells": cells}
 
@@ -173,17 +192,20 @@ def run(scene, out, quick=False, progress=None):
 
 def _cell_text(c):
     n = "-" if c["steps"] is None else str(c["steps"])
-    return f"{c['verdict']} ({c['status']}, {n} steps, {c['cpu_s']:.1f} s)"
+    extra = ""
+    if c["verdict"] == "wrong branch" and c.get("dE_mJ") is not None:  # another minimum: how far, which way
+        extra = f", {c['label']}, dE {c['dE_mJ']:+.3g} mJ, {c['rms_mm']:.2g} mm"
+    return f"{c['verdict']} ({c['status']}, {n} steps, {c['cpu_s']:.1f} s{extra})"
 
 
 def table(res):
     lines = [f"Stability map, {res['scene']}{' (quick)' if res['quick'] else ''}: {res['metric']}; "
              f"CPU time per cell; {res['cpu_s']:.0f} s CPU in all.", ""]
     names = [c["solver"] for c in res["steps"][0]["cells"]]
-    lines.append("| hard step | atoms | exact's state | " + " | ".join(names) + " |")
+    lines.append("| hard step | atoms | start -> exact's state | " + " | ".join(names) + " |")
     lines.append("|---|---|---|" + "---|" * len(names))
     for s in res["steps"]:
-        lines.append(f"| {s['step']} | {s['atoms']} | {s['reference_label']} | " +
+        lines.append(f"| {s['step']} | {s['atoms']} | {s.get('start_label', '?')} -> {s['reference_label']} | " +
                      " | ".join(_cell_text(c) for c in s["cells"]) + " |")
     md = [c for c in res["steps"][0]["cells"] if c["md_fraction"] is not None]
     if md:
@@ -216,7 +238,8 @@ def chart(path, res):
     ax.set_xticks(np.arange(len(names)) + 0.48)
     ax.set_xticklabels(names, rotation=40, ha="right", fontsize=7)
     ax.set_yticks(np.arange(len(steps)) + 0.45)
-    ax.set_yticklabels([f"{s['step']}\n({s['reference_label']})" for s in steps], fontsize=7)
+    ax.set_yticklabels([f"{s['step']}\n({s.get('start_label', '?')} -> {s['reference_label']})" for s in steps],
+                       fontsize=7)
     ax.legend(handles=[Patch(color=COLORS[v], label=v) for v in VERDICTS], fontsize=6, ncol=5,
               loc="lower center", bbox_to_anchor=(0.5, 1.0), frameon=False)
     ax.set_title(f"{res['scene']}: stability map{' (quick)' if res['quick'] else ''} (CPU s per cell)",

@@ -22,7 +22,7 @@ process.
 * S4 (``chain-tensile``, Q = 1, three cells, lc 0.5 mm): **the phase snaps** --
   the settled (all closed) chain pulled by 4 mm at its pin in one increment
   (start: the settled state stretched affinely; the exact solver opens the end
-  cells), and from the relaxed state at 4.5 mm to 5 mm (the middle cell opens).
+  cells), and from the state at 4.5 mm (reached in 1 mm increments) to 5 mm (the middle cell opens).
 """
 from __future__ import annotations
 
@@ -263,13 +263,17 @@ def _chain(u, positions, u0):
 
 @lru_cache(maxsize=None)
 def _chain_at(u):
+    """The chain relaxed at pin travel u (mm) along the path: 1 mm increments from the settled state."""
     from ..solvers import relax
     pos, _, _ = _chain_settled()
-    a = _chain(u, pos, 0.0)
-    r = relax(a, "exact", fmax=1e-5, steps=500)
-    if not r.converged:
-        raise RuntimeError(f"S4 stability map: the pull to {u} mm ended {r.status}: {r.message}")
-    return a.get_positions()
+    u0 = 0.0
+    for v in [*np.arange(1.0, u, 1.0), u]:
+        a = _chain(float(v), pos, u0)
+        r = relax(a, "exact", fmax=1e-5, steps=500)
+        if not r.converged:
+            raise RuntimeError(f"S4 stability map: the pull to {v} mm ended {r.status}: {r.message}")
+        pos, u0 = a.get_positions(), float(v)
+    return pos
 
 
 def s4_first(quick):
