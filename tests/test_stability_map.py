@@ -10,7 +10,7 @@ from magase.study.stability import HardStep, run_step, verdict
 from protocol_models import clamped_strip
 
 
-def _strip_past_buckling(quick=True, u=1.5):
+def _strip_past_buckling(quick=True, u=0.6):
     """A clamped 30 mm strip compressed (affinely, straight: a symmetric start) past its Euler load."""
     def make():
         model, atoms, _, right = clamped_strip(nx=31, ny=3)
@@ -50,14 +50,14 @@ def test_verdicts_name_each_outcome():
 def test_map_of_a_strip_past_buckling(tmp_path, monkeypatch):
     monkeypatch.setattr(stability, "QUASI", ("exact", "fire", "precon-lbfgs"))
     monkeypatch.setattr(stability, "MD_FRACTIONS", (0.9, 1.5))
-    step = HardStep("strip", "past buckling", "clamped strip, 1.5 mm past straight", _strip_past_buckling, _label)
+    step = HardStep("strip", "past buckling", "clamped strip compressed 0.6 mm (about 2 x its Euler load)", _strip_past_buckling, _label)
     res = run_step(step, quick=True, steps=400, md_steps=2000)
     cells = {c["solver"]: c for c in res["cells"]}
     assert res["start_label"] == "straight" and res["reference_label"] == "buckled"
     assert cells["exact"]["verdict"] == "right" and cells["exact"]["status"] == "minimum"
     # FIRE from the symmetric start: never pushed off the straight saddle within its budget
     assert cells["fire"]["verdict"] in ("stalled", "wrong branch")
-    assert cells["precon-lbfgs"]["verdict"] in ("right", "wrong branch", "stalled")
+    assert cells["precon-lbfgs"]["verdict"] == "right"  # the strip is not exactly symmetric in its mesh
     # MD at 1.5 x the estimate (guard lifted) blows up; at 0.9 x it runs (the guard's own limit)
     assert cells["md 1.5x"]["verdict"] == "blew up"
     assert cells["md 0.9x"]["verdict"] != "blew up"
