@@ -135,7 +135,7 @@ def verdict(rec, ref, label_of):
 
 def run_step(step, quick, fmax=1e-5, steps=None, md_steps=None, progress=None):
     steps = steps or (3000 if quick else 10000)
-    md_steps = md_steps or (20000 if quick else 100000)  # MD steps: 0.04 (beam) to 0.5 ms (lattice) each
+    md_steps = md_steps or (20000 if quick else 50000)  # MD steps: 0.04 (beam) to 0.5 ms (lattice) each
     t0 = time.process_time()
     make = step.prepare(quick)
     prep = time.process_time() - t0
