@@ -263,7 +263,8 @@ def _top_parser(scenes):
     plot = sub.add_parser("plot", help="draw the PNG plots of an output folder (and its subfolders)")
     plot.add_argument("dir")
     study = sub.add_parser("study", help="magase study accuracy SCENE [--quick] [--out DIR]: error against "
-                           "wall time for each fidelity knob, a chart and results.json")
+                           "wall time for each fidelity knob, a chart and results.json; magase study stability "
+                           "SCENE: every solver on the scene's hard steps (docs/stability.md)")
     study.add_argument("kind", choices=["accuracy", "stability"])
     study.add_argument("scene")
     study.add_argument("--quick", action="store_true", help="the knobs' quick values (for CI)")
