@@ -228,3 +228,99 @@ def test_md_increment_at_a_minimum_is_silent(tmp_path):
         res = _md_hold(0.1, tmp_path)
     row = res.rows[-1]
     assert row["status"] == "minimum" and row["converged"] == 1 and row["lambda_min_N_per_mm"] > 0
+
+
+# ------------------------------------------------------------------ (i b) ASE optimizers run by hand
+def test_ase_fire_and_lbfgs_by_hand_on_a_slender_strip_warn_as_relax_does():
+    from ase.optimize import FIRE, LBFGS
+    from magase.optimize import RigidBodyFilter
+    _, atoms, _, right = clamped_strip(nx=81, ny=3)
+    right.displacement = np.array([0.0, 0.5])
+    for opt, name in ((FIRE, "'fire'"), (LBFGS, "'lbfgs'")):
+        with pytest.warns(SlenderStructureWarning, match=name):
+            opt(RigidBodyFilter(atoms), logfile=None).run(fmax=1e-3, steps=2)
+
+
+def test_ase_optimizers_by_hand_silent_for_preconditioned_and_compact():
+    from ase.optimize import FIRE
+    from ase.optimize.precon import PreconLBFGS
+    from magase.optimize import RigidBodyFilter
+    from magase.solvers import SpringPrecon
+    _, atoms, _, right = clamped_strip(nx=81, ny=3)
+    right.displacement = np.array([0.0, 0.5])
+    block = strip_model(nx=9, ny=9)
+    b = block.to_atoms()
+    b.calc = MagnetoMechanical(block, terms=[Springs()])
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", SlenderStructureWarning)
+        PreconLBFGS(RigidBodyFilter(atoms), precon=SpringPrecon(), logfile=None).run(fmax=1e-3, steps=2)
+        FIRE(RigidBodyFilter(b), logfile=None).run(fmax=1e-3, steps=2)
+
+
+# ------------------------------------------------------------------ (ii b) cuboid magnets (S2 lattices)
+def test_cuboid_point_dipoles_close_together_warn_and_at_rest_do_not():
+    from magase.calculators import Dipoles
+    from magase.pitfalls import magnet_shape, warn_close_dipoles
+    from magase.structures import compact_square_lattice
+    model = compact_square_lattice(lc=1.5)
+    kind, a, h = magnet_shape(model)
+    assert (kind, a, h) == ("cuboid", 3.0, 1.5)
+    limit = point_dipole_limit(a, h, kind="cuboid")
+    assert 1.3 * a < limit < 1.7 * a  # measured: 1.48 a for the 3 x 3 x 1.5 mm magnets
+    assert close_point_dipoles(model, model.positions, [Dipoles()]) is None  # 4.5 a apart at rest
+    i, j = (int(k) for k in model.magnets[:2])
+    pos = model.positions.copy()
+    moved = model.body == model.body[j]
+    pos[moved, :2] += (pos[i, :2] - pos[j, :2]) * (1.0 - 1.2 * a / np.linalg.norm(pos[i, :2] - pos[j, :2]))
+    hit = close_point_dipoles(model, pos, [Dipoles()])
+    assert hit is not None and {hit[0], hit[1]} == {i, j} and hit[2] == pytest.approx(1.2 * a)
+    atoms = model.to_atoms()
+    atoms.calc = MagnetoMechanical(model, terms=[Springs(), Dipoles()])
+    atoms.set_positions(np.c_[pos[:, :2], np.zeros(len(atoms))], apply_constraint=False)
+    with pytest.warns(PointDipoleRangeWarning, match="cuboids 3 x 3 x 1.5 mm"):
+        warn_close_dipoles(atoms)
+
+
+def test_five_percent_distance_of_the_a1_cylinders():
+    # docs/stability.md: the point-dipole force error passes 5 % at 2.28 d (d = h) and 20 % at 1.22 d
+    d = 10.0
+    assert point_dipole_limit(d, d, 0.05) == pytest.approx(2.275 * d, rel=0.01)
+    assert point_dipole_limit(d, d, 0.05) > point_dipole_limit(d, d) > d
+
+
+# ------------------------------------------------------------------ (ii c) S3: magnets along z, planar or stacked
+@pytest.fixture(scope="module")
+def cell():
+    from magase.scenes.cell import cell_model
+    return cell_model("builder", 0.9, "halved")
+
+
+def test_axial_point_dipoles_warn_at_the_cells_rest_spacing_and_stacks_only_close(cell):
+    from magase.calculators import Dipoles
+    from magase.calculators.stacks import StackedDipoles, stack_heights
+    from magase.pitfalls import axial_limit, magnet_shape, warn_close_dipoles
+    kind, d, h = magnet_shape(cell)
+    assert kind == "axial" and h / d > 2  # S3: d 2.5 x 15 mm, moments along z
+    stacks = StackedDipoles(stack_heights(h, 5))
+    # one point per magnet: the side-by-side force is 4x too large at the 10 mm spacing; five sub-magnets: 1.6 %
+    assert axial_limit(d, h, 1) > 10.0 > axial_limit(d, h, 5) > 1.5 * d
+    atoms = cell.to_atoms()
+    atoms.calc = MagnetoMechanical(cell, terms=[Springs(), Dipoles()])
+    with pytest.warns(PointDipoleRangeWarning, match="1 per magnet.*along their axes"):
+        warn_close_dipoles(atoms)
+    assert close_point_dipoles(cell, cell.positions, [stacks]) is None
+    i, j = (int(k) for k in cell.magnets[:2])
+    pos = cell.positions.copy()
+    moved = cell.body == cell.body[j]
+    pos[moved, :2] += (pos[i, :2] - pos[j, :2]) * (1.0 - 1.5 * d / np.linalg.norm(pos[i, :2] - pos[j, :2]))
+    hit = close_point_dipoles(cell, pos, [stacks])
+    assert hit is not None and {hit[0], hit[1]} == {i, j} and hit[3] == axial_limit(d, h, 5)
+
+
+def test_stack_force_reduces_to_the_point_dipole_pair_and_converges():
+    from magase.pitfalls import stack_force
+    from magase.units import MU0_4PI
+    L, m = 7.0, 0.02
+    assert stack_force(2.5, 15.0, 1, L, m) == pytest.approx(3 * MU0_4PI * m * m / L ** 4, rel=1e-12)
+    f = [stack_force(2.5, 15.0, n, L, m) for n in (5, 20, 80)]
+    assert abs(f[2] - f[1]) < 0.1 * abs(f[1] - f[0])
