@@ -199,6 +199,18 @@ def test_resume_drops_a_half_written_frame(tmp_path):
     np.testing.assert_array_equal(frames[-1].positions, read(tmp_path / "full" / "trajectory.extxyz").positions)
 
 
+def test_a_checkpoint_of_a_longer_run_is_not_resumed(tmp_path):
+    """A folder checkpointed after 3 increments, reused by a 2-increment protocol: afresh, with a warning."""
+    from magase.errors import StaleCheckpointWarning
+    _, a = pinwheel_atoms()
+    FieldRamp(a, B_mT=[0.0, 30.0, 60.0, 90.0], angle_deg=90.0, fmax=1e-9).run(tmp_path, stop_after=3, plot=False)
+    _, b = pinwheel_atoms()
+    with pytest.warns(StaleCheckpointWarning, match="another run"):
+        res = FieldRamp(b, B_mT=[0.0, 30.0], angle_deg=90.0, fmax=1e-9).run(tmp_path, plot=False)
+    assert res.complete and len(res.rows) == 2
+    assert len(read(tmp_path / "trajectory.extxyz", index=":")) == 2
+
+
 def test_small_budget_is_recorded_as_failure(tmp_path):
     _, atoms = pinwheel_atoms()
     res = FieldRamp(atoms, B_mT=[80.0], angle_deg=90.0, solver="lbfgs", fmax=1e-9, steps=2).run(tmp_path)

@@ -308,6 +308,11 @@ class Protocol:
             warnings.warn(f"checkpoint in {out} is unreadable ({type(exc).__name__}: {exc}): starting afresh",
                           StaleCheckpointWarning, stacklevel=3)
             return None
+        if nxt > len(self.values):  # a run of more increments (its fingerprint cannot be taken here)
+            warnings.warn(f"checkpoint in {out} belongs to another run: starting afresh (it has {nxt} "
+                          f"increments done, this protocol {len(self.values)} in all)", StaleCheckpointWarning,
+                          stacklevel=3)
+            return None
         start = (a.calc, {k: a.arrays[k].copy() for k in ("positions", "momenta", "dipole", "dipole_angle")
                           if k in a.arrays})
         if nxt > 0:
