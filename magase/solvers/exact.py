@@ -3,8 +3,9 @@
 The scenes' beams are slender (w/L = 0.02, a few nodes across): bending is
 ~1e6 times softer than stretching, and first-order optimizers crawl. Newton
 with the exact Hessian (:mod:`magase.solvers.hessian`) converges in tens of
-steps instead. Each step solves (H + lambda I) p = -g with a sparse LU in
-symmetric mode, whose pivots give the inertia of H + lambda I (Sylvester):
+steps instead. Each step solves (H + lambda I) p = -g with a sparse symmetric
+factorization without pivoting (:mod:`magase.solvers.factor`: CHOLMOD's LDL^T or
+SuperLU in symmetric mode), whose pivots give the inertia of H + lambda I (Sylvester):
 lambda grows until it is positive definite (Levenberg-Marquardt), then a
 backtracking line search on the energy.
 
@@ -28,11 +29,9 @@ It ends with one of these statuses, and only the first is a success:
 from __future__ import annotations
 
 import numpy as np
-import scipy.sparse as sp
-from scipy.sparse.linalg import splu
-
 from ..errors import CoincidentMagnetsError, NonFiniteError
 from .coordinates import Coordinates
+from .factor import factor as factor_shifted
 from .hessian import HessianAssembler
 from .stability import lowest_modes, step_off
 
@@ -79,13 +78,9 @@ class ExactNewton:
 
     @staticmethod
     def factor(H, lam):
-        """(LU of H + lam I or None if singular, number of negative pivots)."""
-        A = (H + lam * sp.identity(H.shape[0], format="csc")).tocsc()
-        try:
-            lu = splu(A, permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0, options={"SymmetricMode": True})
-        except RuntimeError:  # exactly singular
-            return None, -1
-        return lu, int((lu.U.diagonal() <= 0).sum())
+        """(factorization of H + lam I with ``.solve``, or None if singular; number of negative pivots):
+        :func:`magase.solvers.factor.factor` (CHOLMOD's LDL^T where installed, else SuperLU)."""
+        return factor_shifted(H, lam)
 
     def _stop(self, status, message=""):
         self.status, self.message = status, message

@@ -1,0 +1,98 @@
+"""The shifted symmetric factorization (magase.solvers.factor): inertia, solves, the reused analysis."""
+import numpy as np
+import pytest
+import scipy.sparse as sp
+
+from magase.solvers import factor as fz
+
+BACKENDS = ["superlu", pytest.param("cholmod", marks=pytest.mark.skipif(
+    not fz.have_cholmod(), reason="scikit-sparse not installed (pip install 'scikit-sparse<0.5' with "
+                                  "apt-get install libsuitesparse-dev)"))]
+
+
+def _laplacian_like(n, seed, shift):
+    """A sparse symmetric matrix with a mesh-like pattern: a 1D chain plus random long bonds, shifted."""
+    rng = np.random.default_rng(seed)
+    i = np.r_[np.arange(n - 1), rng.integers(0, n, n)]
+    j = np.r_[np.arange(1, n), rng.integers(0, n, n)]
+    keep = i != j
+    i, j = i[keep], j[keep]
+    w = rng.uniform(0.5, 2.0, i.size)
+    A = sp.coo_matrix((-w, (i, j)), shape=(n, n))
+    A = A + A.T
+    d = -np.asarray(A.sum(axis=1)).ravel()
+    return (A + sp.diags(d + rng.uniform(0, 0.1, n) - shift)).tocsc()
+
+
+@pytest.fixture
+def use():
+    def switch(name):
+        fz.set_backend(name)
+    yield switch
+    fz.set_backend("auto")
+
+
+@pytest.mark.parametrize("name", BACKENDS)
+@pytest.mark.parametrize("shift", [0.0, 0.3, 1.5])
+def test_negative_pivots_count_negative_eigenvalues(use, name, shift):
+    use(name)
+    H = _laplacian_like(120, 1, shift)
+    w = np.linalg.eigvalsh(H.toarray())
+    lam = 1e-3
+    f, neg = fz.factor(H, lam)
+    assert f is not None
+    assert neg == int((w + lam < 0).sum())  # Sylvester: the pivots' signs are the eigenvalues'
+    b = np.random.default_rng(2).standard_normal(H.shape[0])
+    x = f.solve(b)
+    assert np.allclose((H + lam * sp.identity(H.shape[0])) @ x, b, atol=1e-9 * np.abs(b).max() * 1e3)
+
+
+@pytest.mark.parametrize("name", BACKENDS)
+def test_singular_is_refused(use, name):
+    use(name)
+    H = _laplacian_like(40, 3, 0.0).tolil()
+    H[7, :] = 0.0  # a coordinate nothing holds: an exactly zero pivot
+    H[:, 7] = 0.0
+    H = H.tocsc()
+    f, neg = fz.factor(H, 0.0)
+    assert f is None and neg == -1
+
+
+@pytest.mark.skipif(not fz.have_cholmod(), reason="scikit-sparse not installed")
+def test_cholmod_reuses_the_analysis_only_for_the_same_pattern(use):
+    use("cholmod")
+    H1 = _laplacian_like(200, 4, 0.0)
+    H2 = H1.copy()
+    H2.data *= 1.7  # same pattern, new values
+    H3 = _laplacian_like(200, 5, 0.0)  # another pattern (a contact switched)
+    b = np.ones(200)
+    n0 = fz.SYMBOLIC.analyses
+    f1, _ = fz.factor(H1, 1e-2)
+    f2, _ = fz.factor(H2, 1e-2)
+    assert fz.SYMBOLIC.analyses == n0 + 1
+    f3, _ = fz.factor(H3, 1e-2)
+    assert fz.SYMBOLIC.analyses == n0 + 2
+    for H, f in ((H1, f1), (H2, f2), (H3, f3)):  # every factor handed out stays the factor of its matrix
+        A = (H + 1e-2 * sp.identity(200)).tocsc()
+        assert np.allclose(A @ f.solve(b), b, atol=1e-10)
+
+
+@pytest.mark.skipif(not fz.have_cholmod(), reason="scikit-sparse not installed")
+def test_backends_agree_on_a_newton_step():
+    H = _laplacian_like(300, 6, 0.8)
+    g = np.random.default_rng(7).standard_normal(300)
+    out = {}
+    for name in ("superlu", "cholmod"):
+        old = fz.set_backend(name)
+        try:
+            f, neg = fz.factor(H, 2.0)
+            out[name] = (f.solve(g), neg)
+        finally:
+            fz.set_backend(old)
+    assert out["superlu"][1] == out["cholmod"][1]
+    assert np.allclose(out["superlu"][0], out["cholmod"][0], rtol=1e-10, atol=1e-12)
+
+
+def test_unknown_backend_is_named():
+    with pytest.raises(ValueError, match="'umfpack'"):
+        fz.set_backend("umfpack")
