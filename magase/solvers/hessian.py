@@ -23,8 +23,10 @@ import scipy.sparse as sp
 
 from ..calculators.base import State
 from .magnet_hessian import closed_form_magnet_hessian
+from .spring_hessian import is_springs, reduced_springs
 
 FD_STEP = 1e-5  # mm (translations) and L dtheta (rotations)
+FAST_SPRINGS = True  # the springs through spring_hessian (False: the generic products, for side-by-side runs)
 
 
 def calculator_terms(calc):
@@ -156,25 +158,32 @@ class HessianAssembler:
                            shape=(3 * co.K, 3 * co.K)).tocsr()
         return 0.5 * (Hb + Hb.T)
 
-    def atom_part(self, pos):
-        """(H_x (2N, 2N), forces (N, 2) of the atom terms) at ``pos``."""
+    def atom_part(self, pos, terms=None):
+        """(H_x (2N, 2N) of ``terms`` (default: every atom term), forces (N, 2) of every atom term) at ``pos``."""
         st = _state(pos, np.zeros((len(pos), 3)), self.coords.magnets)
         for t in self.aterms:  # forces for the rotation curvature (and fresh pair tables)
             t.compute(st)
-        return atom_hessian(self.aterms, st), st.forces
+        return atom_hessian(self.aterms if terms is None else terms, st), st.forces
 
     def reduced(self, pos=None, magnets=True):
-        """Reduced Hessian (m, m) CSC at ``pos`` (default: current), N/mm."""
+        """Reduced Hessian (m, m) CSC at ``pos`` (default: current), N/mm.
+
+        The springs' part goes straight into its fixed pattern (:mod:`.spring_hessian`) where
+        ``FAST_SPRINGS``; the other terms' through the sparse products, as before."""
         co = self.coords
         pos = co.positions() if pos is None else pos
         T = co.tangent(pos)
-        Hx, f = self.atom_part(pos)
+        fast = [t for t in self.aterms if is_springs(t)] if FAST_SPRINGS else []
+        Hx, f = self.atom_part(pos, [t for t in self.aterms if t not in fast])
         H = (T.T @ Hx @ T).tocsc() + rotation_curvature(co, pos, f)
         if magnets and self.mterms and co.K:
             J = co.body_jacobian()
             Hb = self.magnet_hessian(pos)
             H = H + (J.T @ sp.csr_matrix(Hb) @ J).tocsc()
-        return (0.5 * (H + H.T)).tocsc()
+        H = 0.5 * (H + H.T)
+        for t in fast:  # exactly symmetric already
+            H = H + reduced_springs(t, pos, T)
+        return H.tocsc()
 
 
 def preconditioner(coords, calc, forces=None):
