@@ -166,6 +166,7 @@ class Coordinates:
                               shape=(2 * self.K, 2 * n))
             self._body_shift = (M @ self.A).tocsr()
         self.magnets = np.flatnonzero(np.abs(atoms.arrays.get("dipole", np.zeros((n, 3)))).sum(1) > 0)
+        self._tan = None  # tangent()'s gathered body atoms
 
     # ------------------------------------------------------------ geometry
     def positions(self):
@@ -176,17 +177,19 @@ class Coordinates:
         """Sparse T (2N, m): atom displacements per unit of each coordinate at ``pos`` (N, 2)."""
         if not self.body_k.size:
             return self.A
-        b = self.fix.bodies
-        c, _ = b.poses(pos)
-        rows, cols, vals = [], [], []
-        for j, (k, v) in enumerate(zip(self.body_k, self.body_v)):
-            idx = b.order[b.starts[k]:b.starts[k + 1]]
-            rel = pos[idx] - c[k]
-            rows += [2 * idx, 2 * idx + 1]
-            cols += [np.full(idx.size, self.n_linear + j)] * 2
-            vals += [v[0] - v[2] * rel[:, 1] / self.L[k], v[1] + v[2] * rel[:, 0] / self.L[k]]
-        B = sp.csr_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))),
-                          shape=(2 * self.n, self.m))
+        if self._tan is None:  # which atoms each body coordinate moves: fixed, so gathered once
+            b = self.fix.bodies
+            idx = [b.order[b.starts[k]:b.starts[k + 1]] for k in self.body_k]
+            atom = np.concatenate(idx)
+            j = np.repeat(np.arange(self.body_k.size), [i.size for i in idx])
+            self._tan = (atom, j, np.r_[2 * atom, 2 * atom + 1], np.r_[self.n_linear + j, self.n_linear + j])
+        atom, j, rows, cols = self._tan
+        c, _ = self.fix.bodies.poses(pos)
+        k = self.body_k[j]
+        v = self.body_v[j]
+        rel = pos[atom] - c[k]
+        vals = np.r_[v[:, 0] - v[:, 2] * rel[:, 1] / self.L[k], v[:, 1] + v[:, 2] * rel[:, 0] / self.L[k]]
+        B = sp.csr_matrix((vals, (rows, cols)), shape=(2 * self.n, self.m))
         return (self.A + B).tocsr()
 
     def body_jacobian(self):
