@@ -96,3 +96,13 @@ def test_backends_agree_on_a_newton_step():
 def test_unknown_backend_is_named():
     with pytest.raises(ValueError, match="'umfpack'"):
         fz.set_backend("umfpack")
+
+
+def test_environment_backend_is_checked():
+    import os
+    import subprocess
+    import sys
+    env = dict(os.environ, MAGASE_FACTOR="umfpack")
+    out = subprocess.run([sys.executable, "-c", "import magase.solvers.factor"], env=env, capture_output=True,
+                         text=True)
+    assert out.returncode != 0 and "MAGASE_FACTOR" in out.stderr

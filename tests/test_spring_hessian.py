@@ -76,3 +76,13 @@ def test_another_coordinate_pattern_gets_its_own_plan():
         H0, H1 = _both(c, a, p)
         assert H1.shape == (c.m, c.m)
         assert abs(H1 - H0).max() <= 1e-12 * abs(H0).max()
+
+
+def test_a_subclass_with_other_physics_keeps_the_generic_path():
+    class Stiffer(Springs):
+        def hessian(self, state, gauss_newton=False):
+            r, c, v = super().hessian(state, gauss_newton)
+            return r, c, 2.0 * v
+
+    assert spring_hessian.is_springs(Springs())
+    assert not spring_hessian.is_springs(Stiffer())

@@ -15,10 +15,13 @@ without pivoting), which certifies a minimum and drives the Levenberg shift.
   pivots only (``diag_pivot_thresh=0``), the same factorization, so the signs of
   U's diagonal are the pivots' and count the negative eigenvalues.
 
+``MAGASE_FACTOR`` (environment) or :func:`set_backend` chooses; :func:`backend` says which runs.
 Both refuse an exactly singular matrix (a zero pivot): :func:`factor` returns
 (None, -1) then, as before.
 """
 from __future__ import annotations
+
+import os
 
 import numpy as np
 import scipy.sparse as sp
@@ -30,7 +33,10 @@ except ImportError:  # pragma: no cover - depends on the installation
     _cholmod_analyze = None
 
 BACKENDS = ("auto", "cholmod", "superlu")
-_backend = "auto"
+# MAGASE_FACTOR=superlu runs as a machine without scikit-sparse would (CI's); "auto" by default
+_backend = os.environ.get("MAGASE_FACTOR", "auto")
+if _backend not in BACKENDS:
+    raise ValueError(f"MAGASE_FACTOR: expected one of {BACKENDS}, got {_backend!r}")
 
 
 def have_cholmod():

@@ -134,8 +134,11 @@ _PLANS = []  # the last few plans (a relaxation makes new Coordinates; the patte
 
 
 def is_springs(term):
-    """A term whose Hessian this module computes: harmonic bonds with ``bonds``, ``k``, ``r0`` (Springs)."""
-    return getattr(term, "name", None) == "springs" and all(hasattr(term, a) for a in ("bi", "bj", "k", "r0"))
+    """A term whose Hessian this module computes: :class:`~magase.calculators.springs.Springs` itself
+    (a subclass that computes another energy or Hessian keeps the generic path)."""
+    from ..calculators.springs import Springs
+    cls = type(term)
+    return isinstance(term, Springs) and cls.compute is Springs.compute and cls.hessian is Springs.hessian
 
 
 def reduced_springs(term, pos, T):
