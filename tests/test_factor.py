@@ -26,10 +26,15 @@ def _laplacian_like(n, seed, shift):
 
 @pytest.fixture
 def use():
+    """Switch the backend for one test; the one MAGASE_FACTOR chose is back afterwards (later tests,
+    and worker processes compared with this one, expect it)."""
+    before = []
+
     def switch(name):
-        fz.set_backend(name)
+        before.append(fz.set_backend(name))
     yield switch
-    fz.set_backend("auto")
+    if before:
+        fz.set_backend(before[0])
 
 
 @pytest.mark.parametrize("name", BACKENDS)
