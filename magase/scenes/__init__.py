@@ -155,8 +155,9 @@ SCENES: dict[str, Scene] = {s.name: s for s in (
                      "or 'builder' (phase_chain's Q_ARRANGEMENTS)", choices=("published", "builder")),
               Option("cells", "int", 10, "", "unit cells", lo=1, quick=3),
               _positive("lc_mm", 0.2, "mm", "mesh size (published 0.2)", quick=0.5),
-              Option("coarse_lc_mm", "float", 0.0, "mm", "settle on this coarser mesh first and carry the "
-                     "state over (0: settle directly)", lo=0.0),
+              Option("coarse_lc_mm", "float", 0.5, "mm", "where lc_mm is finer, settle on this coarser mesh "
+                     "first and carry the state over (0: settle directly; at the published 0.2 mm a direct "
+                     "settle does not converge in its 500 Newton steps)", lo=0.0),
               _positive("step_mm", 1.0, "mm", "pin displacement increment", quick=1.0),
               _positive("strain_max", 0.4, "", "largest strain (end magnets, as the deck)"),
               Option("cutoff_mm", "float", 0.0, "mm", "dipole cutoff (0: all pairs; the decks use 24)", lo=0.0),
