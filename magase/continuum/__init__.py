@@ -14,7 +14,23 @@ model converges to (or not), on the same geometry:
 
 Needs the optional extra ``fem`` (``pip install .[fem]``: scikit-fem).
 """
-from .material import Material, plane_stress_lame
-from .solve import PlaneProblem, Body
+__all__ = ["Material", "plane_stress_lame", "PlaneProblem", "Body", "available"]
 
-__all__ = ["Material", "plane_stress_lame", "PlaneProblem", "Body"]
+
+def available():
+    """True when scikit-fem (the ``fem`` extra) is installed."""
+    try:
+        import skfem  # noqa: F401
+    except ImportError:
+        return False
+    return True
+
+
+def __getattr__(name):  # scikit-fem is imported on first use, so magase imports without the extra
+    if name in ("Material", "plane_stress_lame"):
+        from . import material
+        return getattr(material, name)
+    if name in ("PlaneProblem", "Body"):
+        from . import solve
+        return getattr(solve, name)
+    raise AttributeError(name)

@@ -33,6 +33,7 @@ import numpy as np
 
 from . import beam, beam_fold, cell, chain, chain_cutoff, compression, lattice, magnets
 from .common import Scene
+from .model_choice import default_value as _chosen, model_option as _model
 from .options import Option
 
 
@@ -48,8 +49,8 @@ def _positive(name, default, unit, help, **kw):
     return Option(name, "float", default, unit, help, lo=0.0, lo_open=True, **kw)
 
 
-def _lc_beam(quick):
-    return _positive("lc_beam_mm", 0.2, "mm", "mesh size on the beam (cases: 1.5 mm)", quick=quick)
+def _lc_beam(quick, default=0.2):
+    return _positive("lc_beam_mm", default, "mm", "mesh size on the beam (cases: 1.5 mm)", quick=quick)
 
 
 def _gaps_inside(v):
@@ -85,8 +86,10 @@ SCENES: dict[str, Scene] = {s.name: s for s in (
               _positive("E", 100.0, "MPa", "beam modulus"),
               _positive("thickness", 10.0, "mm", "depth of beam and cases"),
               _positive("gap_max_mm", 20.0, "mm", "largest gap between the cases"),
-              _positive("gap_step_mm", 0.25, "mm", "gap increment", quick=0.5),
-              _lc_beam(0.4), *_md(), magnets.model_option()),
+              _positive("gap_step_mm", _chosen("beam-unfold", "gap_step_mm", 0.25), "mm", "gap increment",
+                        quick=0.5),
+              _lc_beam(0.4, _chosen("beam-unfold", "lc_beam_mm", 0.2)), *_md(),
+              magnets.model_option(_chosen("beam-unfold", "magnets", "point")), _model()),
           checks=((_gaps_inside, "gap_max_mm / gap_step_mm: need at least 3 gaps between 0.5 mm and "
                    "gap_max_mm - 0.5 mm to locate the energy maximum"),)),
     Scene("beam-critical-modulus", "S1 critical modulus: bisection with the constrained folding test "
@@ -116,8 +119,12 @@ SCENES: dict[str, Scene] = {s.name: s for s in (
                      "'published' (the authors' LAMMPS input)", choices=("builder", "published")),
               Option("check_dipoles", "bool", False, "", "rerun the compact ramp with dipole-dipole forces"),
               _positive("mesh_mm", 0.25, "mm", "mesh size of the four lattices", quick=0.75),
-              _positive("compact_mesh_mm", 0.25, "mm", "mesh size of the compact lattice", quick=0.5),
-              *_md())),
+              _positive("compact_mesh_mm", _chosen("lattice-actuation", "compact_mesh_mm", 0.25), "mm",
+                        "mesh size of the compact lattice", quick=0.5),
+              Option("compact_springs", "str", _chosen("lattice-actuation", "compact_springs", "regular"), "",
+                     "compact lattice's spring rule: 'regular' (the paper's) or 'area' (area-weighted)",
+                     choices=("regular", "area")),
+              *_md(), _model())),
     Scene("lattice-compression", "S2 Fig. 5: compact 3x3 actuated at 0-100 mT, shape locked (2.4 GPa), "
           "compressed between walls: stress-strain, effective modulus, buckling strain by eigenvalue",
           compression.lattice_compression, (
@@ -193,12 +200,12 @@ SCENES: dict[str, Scene] = {s.name: s for s in (
           cell.buckling, (
               Option("source", "str", "builder", "", "model: 'builder' (gmsh) or 'published' (the authors' "
                      "data file)", choices=("builder", "published")),
-              _positive("lc_mm", 0.25, "mm", "builder mesh size", quick=0.5),
+              _positive("lc_mm", _chosen("cell-buckling", "lc_mm", 0.25), "mm", "builder mesh size", quick=0.5),
               Option("hole_rims", "str", "halved", "", "builder: 'halved' (every boundary bond at half "
                      "stiffness) or 'published' (inner holes' rims at full stiffness, as the authors' file)",
                      choices=("halved", "published")),
               _positive("current_max_A", 3.0, "A", "top current of the sweep"),
-              _positive("current_step_A", 0.1, "A", "current increment"),
+              _positive("current_step_A", _chosen("cell-buckling", "current_step_A", 0.1), "A", "current increment"),
               _positive("bracket_A", 0.01, "A", "width to which each jump is bisected"),
               Option("source_z_mm", "float", cell.SOURCE_Z_MM, "mm", "coil (point dipole) height; below "
                      "the plane is < 0"),
@@ -212,7 +219,7 @@ SCENES: dict[str, Scene] = {s.name: s for s in (
                      "mid-height) or 'bottom' (their lower face, towards the coil)", choices=("mid", "bottom")),
               Option("magnet_dipoles", "bool", False, "", "magnet-magnet interaction between the nine magnets "
                      "(the paper leaves it out)"),
-              magnets.model_option(),
+              magnets.model_option(), _model(),
               Option("md_timestep", "float", 1e-3, "ms", "MD time step (the deck's 1 ms at 1e6 x density)",
                      lo=0.0, lo_open=True, solver="md"),
               Option("md_damping", "float", 1.0, "ms", "MD damping time (the deck's Langevin 1 s at 1e6 x "

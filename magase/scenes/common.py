@@ -55,6 +55,8 @@ class Scene:
                 raise ParameterError(f"{self.name}: {o.label()} applies only with solver {o.solver!r} "
                                      f"(this run uses {solver!r})")
             vals[k] = o.check(v, self.name)
+        if "model" in vals and self.name in _choices():  # model=paper: the paper's values (model_choice)
+            vals = _resolve(self, vals, set(options), quick)
         for ok, msg in self.checks:
             if not ok(vals):
                 raise ParameterError(f"{self.name}: {msg}")
@@ -70,7 +72,12 @@ class Scene:
         out = Path(out_dir)
         with folder(out), parallel.using(jobs):
             t0 = time.perf_counter()
-            res = self.func(out, quick=quick, solver=solver, backend=backend, **vals)
+            chosen = "model" in vals and self.name in _choices()
+            res = self.func(out, quick=quick, solver=solver, backend=backend,
+                            **{k: v for k, v in vals.items() if not (chosen and k == "model")})
+            if chosen:
+                from .model_choice import record
+                res = {"model_choice": record(self.name, vals), **res}
             record = {o.name: {"value": vals[o.name], "unit": o.unit} for o in self.params
                       if not o.solver or o.solver == solver}
             res = {"scene": self.name, "quick": bool(quick), "solver": solver, "backend": backend,
@@ -78,6 +85,16 @@ class Scene:
                    "jobs": parallel.describe(jobs)}
             write_json(out / "results.json", res)
         return res
+
+
+def _choices():
+    from .model_choice import CHOICES
+    return CHOICES
+
+
+def _resolve(scene, vals, explicit, quick):
+    from .model_choice import resolve
+    return resolve(scene.name, vals, explicit, quick, scene.params)
 
 
 def describe_terms(terms):

@@ -116,7 +116,8 @@ def _lattice_model(name, source, lc):
 
 
 def actuation(out, quick, solver, backend, lattices, source, B_max_mT, increments, compact_fields,
-              compact_source, check_dipoles, mesh_mm, compact_mesh_mm, md_timestep, md_damping, md_steps):
+              compact_source, check_dipoles, mesh_mm, compact_mesh_mm, md_timestep, md_damping, md_steps,
+              compact_springs="regular"):
     md = md_settings(md_timestep, md_damping, md_steps) if solver == "md" else None
     if compact_source == "published":
         published_input()  # a missing input fails now, not after the four lattices
@@ -152,7 +153,8 @@ def actuation(out, quick, solver, backend, lattices, source, B_max_mT, increment
         note(f"{name}: {model.n_atoms} atoms, {B_max_mT:g} mT at {angle:g} deg, whole-lattice turn "
              f"{turn:.1f} deg, magnets turn {float(rot.mean()):.1f} deg relative to it, neighbours "
              f"{nb_mean:.1f} deg relative to each other")
-    compact = _compact(out, compact_mesh_mm, solver, backend, md, compact_fields, compact_source, check_dipoles)
+    compact = _compact(out, compact_mesh_mm, solver, backend, md, compact_fields, compact_source, check_dipoles,
+                       compact_springs)
     used["compact"] = compact["model"]
     if "dipole_check" in compact:
         used["compact-dipole-check"] = {**compact["model"], "terms": compact["dipole_check_terms"]}
@@ -160,16 +162,27 @@ def actuation(out, quick, solver, backend, lattices, source, B_max_mT, increment
             "parameters": {"E_MPa": common_value(used, "E_MPa"), "thickness_mm": common_value(used, "thickness_mm"),
                            "moment_Am2": common_value(used, "moment_Am2"), "B_max_mT": B_max_mT,
                            "increments": increments, "mesh_mm": lc, "compact_mesh_mm": compact_mesh_mm,
+                           "compact_springs": compact_springs,
                            "terms": common_value(used, "terms")},
             "lattices": shapes_out, "compact": compact}
 
 
-def _compact(out, lc, solver, backend, md, fields, source, check_dipoles):
+def compact_model(lc, springs="regular"):
+    """The builder's compact 3 x 3 lattice at mesh size lc (mm) with the spring rule ``springs``
+    ("regular": the paper's; "area": area-weighted), both from the same gmsh mesh."""
+    if springs == "regular":
+        return compact_square_lattice(lc=lc)
+    from ..continuum.lattice import compact_mesh, lattice_model
+    return lattice_model(*compact_mesh(lc), springs)
+
+
+def _compact(out, lc, solver, backend, md, fields, source, check_dipoles, springs="regular"):
     if source == "published":  # the authors' own input, read in place (never copied)
+        springs = "the data file's bonds"  # the authors' input carries its own bond constants
         from ..io import read_lammps_data
         model = read_lammps_data(published_input())
     else:
-        model = compact_square_lattice(lc=lc)
+        model = compact_model(lc, springs)
     B = [float(b) for b in fields]
     a, start, res = _ramp(model, B, 90.0, out / f"compact-{source}-{solver}-{backend}", solver, backend, md)
     cls = _classes(start)
@@ -178,7 +191,7 @@ def _compact(out, lc, solver, backend, md, fields, source, check_dipoles):
                  suptitle="square-achiral-compact-3x3")
     note(f"compact 3x3 ({source}): inner magnets turn " + ", ".join(
         f"{r['inner_deg']:.2f}" for r in rows) + f" deg at {', '.join(f'{b:g}' for b in B)} mT")
-    result = {"source": source, "atoms": model.n_atoms, "field_angle_deg": 90.0, "rotations": rows,
+    result = {"source": source, "springs": springs, "atoms": model.n_atoms, "field_angle_deg": 90.0, "rotations": rows,
               "wall_time_s": res.wall_s, "failures": res.failures,
               "model": {**model.describe(), "terms": describe_terms(calculator_terms(a.calc))}}
     if check_dipoles:

@@ -22,6 +22,7 @@ from ..magnets import Cylinder, pair_term, evaluate
 from ..magnets.pair import cost_per_pair
 from ..magnets.reference import mst_force
 from .common import Scene
+from .model_choice import default_value, model_option as choice_option
 from .options import Option
 
 CONFIGS = {"head-to-tail": (1.0, 0.0, 0.0), "side-by-side": (0.0, 1.0, 0.0)}
@@ -195,10 +196,10 @@ def _chart_distributed(out, rows, families, layers, point_err):
     return str(out / "error_vs_aspect.png")
 
 
-def model_option():
+def model_option(default="point"):
     """The ``magnets`` option of a scene whose magnet model can be chosen (S1: beam-unfold, beam-critical-modulus)."""
     from ..magnets import MODELS
-    return Option("magnets", "str", "point", "", "magnet model: point dipoles (the paper's) or finite magnets "
+    return Option("magnets", "str", default, "", "magnet model: point dipoles (the paper's) or finite magnets "
                   "(magase.magnets; tabulated = exact at near point cost)", choices=MODELS)
 
 
@@ -219,7 +220,9 @@ SCENES = (
                      "models compared", choices=("point", "distributed", "charges", "exact", "tabulated")),
               _pos("distributed_mesh_mm", 2.0, "mm", "distributed model: cross-section element size"),
               Option("distributed_layers", "int", 5, "", "distributed model: layers through the thickness", lo=1),
-              Option("table_nodes", "int", 40, "", "tabulated model: spline intervals", lo=4, quick=16)),
+              Option("table_nodes", "int", default_value("magnet-pair-accuracy", "table_nodes", 40), "",
+                     "tabulated model: spline intervals", lo=4, quick=16),
+              choice_option()),
           default_solver="exact"),
     Scene("distributed-dipoles", "A2 (Fig. 12): distributed-dipole error against the mean element aspect "
           "ratio, disks d / h = 5 at L = 1.1 d, several mesh families, lumped and layered",

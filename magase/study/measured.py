@@ -1,0 +1,85 @@
+"""The accuracy studies' saved numbers: what a scene's default model is chosen from.
+
+A scene never reruns its study at run time: it reads these. Each entry is one
+full ``magase study accuracy STUDY`` run (the command and the date say which),
+the same numbers as the tables of docs/accuracy.md. Per study: the study's
+default settings, its tolerance (relative), its reference and how it was
+obtained, and per variant the knob changed from the default, the value, the
+key number and the cost the study charts (its ``cost``). ``error`` is given
+where the key number as printed would lose it (A1); otherwise it follows from
+``key`` and ``reference``. ``error_known`` is False for the variant that *is*
+the reference when the reference is only the finest mesh of a sequence that
+has not converged: its own error is unknown, so it can never be chosen as
+"within tolerance".
+
+Update an entry by rerunning the study and copying its results.json numbers.
+"""
+
+MEASURED = {
+    "lattice-compact": {
+        "command": "magase study accuracy lattice-compact",
+        "run": "2026-12-18, this session (regular springs: lead's run of docs/accuracy.md; area-weighted "
+               "springs and the continuum reference: wip-fem)",
+        "unit": "deg", "tolerance": 0.004, "cost": "wall time of the relaxation (s), loaded machine",
+        "default": {"lc_mm": 0.25, "springs": "regular", "solver": "exact", "fmax_N": 1e-6, "B_mT": 80.0},
+        "reference": None,  # filled in below from the continuum run
+        "reference_how": None,
+        "variants": [],
+    },
+    "beam-unfold": {
+        "command": "magase study accuracy beam-unfold",
+        "run": "docs/accuracy.md S1 table (lead's run)",
+        "unit": "mm", "tolerance": 0.013, "cost": "CPU time of the scan (s)",
+        "default": {"lc_beam_mm": 0.4, "gap_step_mm": 0.5, "solver": "exact", "magnets": "point"},
+        "reference": 7.647, "reference_how": "finest lc_beam_mm = 0.2 (not converging: its own error unknown)",
+        "variants": [
+            {"knob": "lc_beam_mm", "value": 0.8, "key": 4.053, "cost": 4.2},
+            {"knob": "lc_beam_mm", "value": 0.6, "key": 5.883, "cost": 4.3},
+            {"knob": "lc_beam_mm", "value": 0.4, "key": 6.358, "cost": 2.7},
+            {"knob": "lc_beam_mm", "value": 0.3, "key": 8.071, "cost": 5.2},
+            {"knob": "lc_beam_mm", "value": 0.25, "key": 7.666, "cost": 7.8},
+            {"knob": "lc_beam_mm", "value": 0.2, "key": 7.647, "cost": 11.6, "error_known": False},
+            {"knob": "gap_step_mm", "value": 1.0, "key": 6.470, "cost": 2.3},
+            {"knob": "solver", "value": "newton", "key": 6.358, "cost": 2.7},
+            {"knob": "magnets", "value": "tabulated", "key": 6.161, "cost": 4.3},
+        ],
+    },
+    "cell-buckling": {
+        "command": "magase study accuracy cell-buckling",
+        "run": "docs/accuracy.md S3 table (lead's run)",
+        "unit": "A", "tolerance": 0.04, "cost": "CPU time of the up-sweep (s)",
+        "default": {"lc_mm": 0.25, "current_step_A": 0.1},
+        "reference": 1.432, "reference_how": "finest lc_mm = 0.125 (not converging: its own error unknown)",
+        "variants": [
+            {"knob": "lc_mm", "value": 0.7, "key": 3.927, "cost": 3.5},
+            {"knob": "lc_mm", "value": 0.5, "key": 2.805, "cost": 3.4},
+            {"knob": "lc_mm", "value": 0.35, "key": 2.010, "cost": 4.9},
+            {"knob": "lc_mm", "value": 0.25, "key": 1.594, "cost": 7.4},
+            {"knob": "lc_mm", "value": 0.177, "key": 1.514, "cost": 18.7},
+            {"knob": "lc_mm", "value": 0.125, "key": 1.432, "cost": 33.5, "error_known": False},
+            {"knob": "current_step_A", "value": 0.2, "key": 1.603, "cost": 4.7},
+            {"knob": "current_step_A", "value": 0.05, "key": 1.592, "cost": 10.3},
+        ],
+    },
+    "magnet-pair-accuracy": {
+        "command": "magase study accuracy magnet-pair-accuracy",
+        "run": "docs/accuracy.md A1 table (lead's run)",
+        "unit": "N", "tolerance": 0.005, "cost": "time per pair and evaluation (s)",
+        "default": {"model": "tabulated"},
+        "reference": -20.4398, "reference_how": "Maxwell stress of magpylib's total field (magase.magnets.reference)",
+        "variants": [
+            {"knob": "model", "value": "point", "key": -25.279, "error": 0.237, "cost": 2.3e-8},
+            {"knob": "model", "value": "tabulated:8", "key": -20.4412, "error": 6.9e-5, "cost": 4.3e-8},
+            {"knob": "model", "value": "tabulated:16", "key": -20.4399, "error": 5.8e-6, "cost": 4.3e-8},
+            {"knob": "model", "value": "tabulated:24", "key": -20.4397, "error": 2.6e-6, "cost": 4.1e-8},
+            {"knob": "model", "value": "tabulated", "key": -20.4398, "error": 7.7e-8, "cost": 4.0e-8},
+            {"knob": "model", "value": "distributed:5/1", "key": -38.88, "error": 0.90, "cost": 3.3e-6},
+            {"knob": "model", "value": "distributed:2.5/2", "key": -29.49, "error": 0.44, "cost": 5.1e-4},
+            {"knob": "model", "value": "distributed:2/5", "key": -21.14, "error": 0.034, "cost": 1.4e-2},
+            {"knob": "model", "value": "charges:24/3", "key": -28.62, "error": 0.40, "cost": 4.7e-4},
+            {"knob": "model", "value": "charges", "key": -21.72, "error": 0.063, "cost": 5.4e-3},
+            {"knob": "model", "value": "exact:48/6", "key": -20.4369, "error": 1.4e-4, "cost": 3.5e-2},
+            {"knob": "model", "value": "exact", "key": -20.4398, "error": 2.5e-7, "cost": 0.15},
+        ],
+    },
+}
