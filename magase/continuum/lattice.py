@@ -60,7 +60,8 @@ def _magnet_bodies(mesh, model):
     for comp in np.unique(lab[tri[:, 0]]):
         t = tri[lab[tri[:, 0]] == comp]
         p = mesh.points[t]
-        area = 0.5 * np.abs(np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0]))
+        d1, d2 = p[:, 1] - p[:, 0], p[:, 2] - p[:, 0]
+        area = 0.5 * np.abs(d1[:, 0] * d2[:, 1] - d1[:, 1] * d2[:, 0])
         centre = (area[:, None] * p.mean(1)).sum(0) / area.sum()
         e = np.sort(np.concatenate([t[:, [0, 1]], t[:, [1, 2]], t[:, [2, 0]]]), axis=1)
         u, cnt = np.unique(e, axis=0, return_counts=True)

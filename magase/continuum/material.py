@@ -130,14 +130,14 @@ class Material:
 
         @Functional
         def energy(w):
-            return h * self.energy_density(w["G"].value)
+            return h * self.energy_density(np.asarray(w["G"]))
 
         @LinearForm
         def residual(v, w):
-            return h * ddot(w["P"].value, grad(v))
+            return h * ddot(np.asarray(w["P"]), grad(v))
 
         @BilinearForm
         def tangent(u, v, w):
-            return h * np.einsum("ijkl...,kl...,ij...->...", w["C"].value, grad(u), grad(v))
+            return h * np.einsum("ijkl...,kl...,ij...->...", np.asarray(w["C"]), grad(u), grad(v))
 
         return energy, residual, tangent

@@ -152,7 +152,7 @@ def record(scene, vals):
     return {"model": vals.get("model", "chosen"), "study": c.study, "key": st.key if st else None,
             "unit": m["unit"], "tolerance": m["tolerance"], "tolerance_why": st.tolerance_why if st else None,
             "chosen_variant": chosen, "chosen_error": ch["error"], "chosen_within_tolerance": ch["within_tolerance"],
-            "why": ch["why"], "paper_model": dict(c.paper), "this_run": run, "this_run_is_the_model": same,
+            "why": ch["why"], "paper_model": _plain(c.paper), "this_run": _plain(run), "this_run_is_the_model": same,
             "this_run_measured_error": None if this is None else this["error"],
             "this_run_error_known": None if this is None else this["error_known"],
             "reference": m["reference"], "reference_how": m["reference_how"],
@@ -169,3 +169,8 @@ def _same(a, b):
         except (TypeError, ValueError):
             return False
     return a == b
+
+
+def _plain(d):
+    """Tuples as lists: the record reads back from results.json as it was returned."""
+    return {k: list(v) if isinstance(v, tuple) else v for k, v in d.items()}

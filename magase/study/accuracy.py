@@ -85,7 +85,8 @@ class AccuracyStudy:
     tolerance_why: str
     paper_model: dict = field(default_factory=dict)
     quick_default: dict = field(default_factory=dict)
-    reference: Callable | None = None  # reference(quick) -> (value, how): an independent answer (A1: Maxwell stress)
+    reference: Callable | None = None  # reference(quick) -> (value, how) or None: an independent answer (A1:
+    # Maxwell stress; S2: the continuum limit)
     cost: str = "wall time (s)"  # what a measure's "wall_s" is (CPU time on a loaded machine; time per pair)
 
     def base(self, quick):
@@ -140,7 +141,9 @@ class AccuracyStudy:
 
     def _reference(self, rows, quick):
         if self.reference is not None:
-            return self.reference(quick)
+            got = self.reference(quick)  # None: not available here (an optional extra), use the mesh path
+            if got is not None:
+                return got
         mesh = [k for k in self.knobs if k.refinement]
         if mesh:
             k = mesh[0]

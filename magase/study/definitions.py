@@ -2,8 +2,10 @@
 
 S2 compact 3 x 3 lattice (``lattice-compact``): the inner magnets' rotation at
 80 mT, field at 90 deg, springs + field torque (the actuation stage of S2).
-Knobs: mesh size (refinement path), solver, force tolerance fmax; the wall time is the
-relaxation's (each mesh is built once, its build time recorded beside it). Tolerance:
+Knobs: mesh size (refinement path), spring rule (regular / area-weighted), solver, force
+tolerance fmax; the wall time is the relaxation's (each mesh is built once, its build time
+recorded beside it). Reference: the continuum limit of the same elastic problem (finite
+elements, :mod:`magase.continuum.compare`; without scikit-fem: the mesh path). Tolerance:
 0.1 deg of 25 deg (0.4 %), the paper's resolution (it reports 25.2 deg).
 
 S1 beam (``beam-unfold``): the gap of the energy maximum when the 100 MPa fold is
@@ -36,11 +38,11 @@ _MODELS = {}
 STEPS = 3000  # budget per relaxation: a solver that needs more is charted as not converged
 
 
-def _compact(lc):
-    from ..structures import compact_square_lattice
-    if lc not in _MODELS:
-        _MODELS[lc] = compact_square_lattice(lc=lc)
-    return _MODELS[lc]
+def _compact(lc, springs="regular"):
+    from ..scenes.lattice import compact_model
+    if (lc, springs) not in _MODELS:
+        _MODELS[(lc, springs)] = compact_model(lc, springs)
+    return _MODELS[(lc, springs)]
 
 
 def compact_rotation(s):
@@ -49,7 +51,7 @@ def compact_rotation(s):
     from ..calculators import ExternalField, MagnetoMechanical, Springs, UniformField
     from ..solvers import relax
     t0 = time.perf_counter()
-    model = _compact(float(s["lc_mm"]))
+    model = _compact(float(s["lc_mm"]), s.get("springs", "regular"))
     build = time.perf_counter() - t0
     t0 = time.perf_counter()
     atoms = model.to_atoms()
@@ -61,15 +63,28 @@ def compact_rotation(s):
                                    "steps": int(r.steps), "wall_s": solve, "build_s": build}
 
 
+def compact_continuum(quick):
+    """The lattice-compact study's reference: the continuum (finite-element) limit of the same elastic
+    problem (:mod:`magase.continuum`), or, without scikit-fem, the finest lattice mesh (said so)."""
+    from .. import continuum
+    if not continuum.available():
+        return None
+    from ..continuum.compare import FULL, QUICK, continuum_limit
+    cfg = QUICK if quick else FULL
+    fe = continuum_limit(cfg["fe_lc"], cfg["fe_refine"])
+    return fe["value"], "continuum: " + fe["how"]
+
+
 STUDIES = {
     "lattice-compact": AccuracyStudy(
         scene="lattice-compact", key="inner-magnet rotation at 80 mT", unit="deg",
         knobs=[Knob("lc_mm", [0.75, 0.5, 0.35, 0.25, 0.18, 0.13], quick=[1.0, 0.75, 0.5], unit="mm",
                     refinement=True),
+               Knob("springs", ["regular", "area"]),
                Knob("solver", ["lbfgs", "newton", "exact"], quick=["newton", "exact"]),
                Knob("fmax_N", [1e-3, 1e-4, 1e-5, 1e-6, 1e-8], quick=[1e-3, 1e-5], unit="N")],
-        default={"lc_mm": 0.25, "solver": "exact", "fmax_N": 1e-6, "B_mT": 80.0},
-        measure=compact_rotation, tolerance=0.004,
+        default={"lc_mm": 0.25, "springs": "regular", "solver": "exact", "fmax_N": 1e-6, "B_mT": 80.0},
+        measure=compact_rotation, tolerance=0.004, reference=lambda quick: compact_continuum(quick),
         tolerance_why="0.1 deg of 25 deg, the paper's resolution (it reports 25.2 deg)",
         paper_model={"lc_mm": 0.25, "springs": "regular", "note": "the paper's mesh size and bond rule"},
         quick_default={"lc_mm": 0.75}),
