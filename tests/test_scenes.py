@@ -63,7 +63,7 @@ def test_beam_stability_quick(tmp_path):
 
 
 def test_beam_unfold_quick(tmp_path):
-    res = SCENES["beam-unfold"].run(tmp_path, quick=True, gap_step_mm=0.5)
+    res = SCENES["beam-unfold"].run(tmp_path, quick=True, gap_step_mm=0.5, model="paper")  # against the paper
     assert res["minimum_at_contact"]
     assert 5.0 < res["energy_max_gap_mm"] < 9.0  # quick mesh 6.3, full mesh 7.6 (paper 7.6)
     e = np.array(res["E_elastic_mJ"])
@@ -82,7 +82,8 @@ def test_critical_modulus_quick(tmp_path):
 
 def test_lattice_actuation_quick(tmp_path):
     res = SCENES["lattice-actuation"].run(tmp_path, quick=True, lattices=("square-achiral", "square-chiral"),
-                                         compact_fields=(0, 20, 40, 80))
+                                         compact_fields=(0, 20, 40, 80), model="paper")  # the paper's springs
+    assert res["model_choice"]["model"] == "paper" and res["compact"]["springs"] == "regular"
     rot = [r["inner_deg"] for r in res["compact"]["rotations"]]
     assert rot[0] == 0.0 and np.all(np.diff(rot) > 0)
     for got, paper in zip(rot[1:], (6.9, 13.5, 25.2)):

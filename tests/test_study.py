@@ -45,7 +45,13 @@ def test_a_study_of_a_closed_form(tmp_path):
 def test_cli_study_quick(tmp_path, capsys):
     assert main(["study", "accuracy", "lattice-compact", "--quick", "--out", str(tmp_path)]) == 0
     res = json.loads((tmp_path / "results.json").read_text())
-    assert {r["knob"] for r in res["variants"]} == {"lc_mm", "solver", "fmax_N"}
+    assert {r["knob"] for r in res["variants"]} == {"lc_mm", "springs", "solver", "fmax_N"}
+    try:
+        import skfem  # noqa: F401
+        assert res["reference_how"].startswith("continuum: ")  # the FE reference (quick: one coarse P2 mesh)
+        assert all(r["key"] < res["reference"] for r in res["variants"] if r["knob"] == "lc_mm")
+    except ImportError:
+        assert "finest lc_mm" in res["reference_how"]  # without the fem extra: the mesh path
     assert all(r["converged"] for r in res["variants"] if r["value"] != 1e-3)
     coarse = [r["key"] for r in res["variants"] if r["knob"] == "lc_mm"]
     assert coarse[0] < coarse[1] < coarse[2]  # refining softens the lattice: the magnets turn further

@@ -7,8 +7,8 @@ measure) and solves the same elastic problem by finite elements (P2 plane
 stress, St Venant-Kirchhoff, on the lc 0.75 mm gmsh mesh refined uniformly 0, 1,
 2 times, Richardson through the three), and writes ``continuum.json`` and the
 chart ``continuum-lattice-compact.png``: rotation against mesh size, the FE
-limit drawn across. ``--quick``: two coarse lattice meshes per rule, FE on lc 1 mm
-refined 0 and 1 times (no extrapolation: a CI check, not the number).
+limit drawn across. ``--quick``: two coarse lattice meshes per rule, FE P2 on the
+lc 1 mm mesh alone (no extrapolation: a CI check, not the number).
 """
 from __future__ import annotations
 
@@ -21,7 +21,8 @@ from pathlib import Path
 import numpy as np
 
 FULL = {"lattice_lc": [0.75, 0.5, 0.35, 0.25, 0.18, 0.13], "fe_lc": 0.75, "fe_refine": [0, 1, 2]}
-QUICK = {"lattice_lc": [1.0, 0.75], "fe_lc": 1.0, "fe_refine": [0, 1]}
+PAPER_80MT_DEG = 25.2  # the paper's inner-magnet rotation at 80 mT (Sec. 3.2)
+QUICK = {"lattice_lc": [1.0, 0.75], "fe_lc": 1.0, "fe_refine": [0]}
 
 
 def continuum_limit(lc=0.75, refine=(0, 1, 2), B_mT=80.0, model="svk", order=2, progress=None):
@@ -77,8 +78,7 @@ def chart(path, res):
             label="FE P2 (SVK), uniform refinement")
     ax.axhline(fe["value"], color="k", lw=0.8, ls="--",
                label=f"continuum {'limit' if fe['limit'] is not None else '(finest FE)'} {fe['value']:.2f} deg")
-    for extra in res.get("continuum_other", []):
-        ax.plot([extra["h_mm"]], [extra["rotation_deg"]], "x", color="gray")
+    ax.plot([0.25], [PAPER_80MT_DEG], "*", ms=12, color="tab:red", label=f"paper (its lattice at lc 0.25) {PAPER_80MT_DEG} deg")
     ax.set_xscale("log")
     ax.set_xlabel("mesh size (mm): lattice lc / FE element size")
     ax.set_ylabel("inner-magnet rotation at 80 mT (deg)")

@@ -83,7 +83,8 @@ def _on_segments(xy, seg, tol):
     return (d < tol).any(1)
 
 
-def compact_problem(lc=0.25, B_mT=80.0, angle_deg=90.0, order=2, refine=0, model="svk", lattice=None):
+def compact_problem(lc=0.25, B_mT=80.0, angle_deg=90.0, order=2, refine=0, model="svk", lattice=None,
+                    nu=NU_LATTICE):
     """A :class:`PlaneProblem` of the compact lattice (mesh size lc mm, ``refine`` uniform
     refinements), the field B_mT (mT) at angle_deg reached at load factor 1; also returns the
     indices of the inner magnets (the four nearest the lattice's centre)."""
@@ -99,7 +100,7 @@ def compact_problem(lc=0.25, B_mT=80.0, angle_deg=90.0, order=2, refine=0, model
     m = MeshTri(mesh.points[used].T.copy(), new[el].T.copy())
     if refine:
         m = m.refined(int(refine))
-    mat = Material(E=lat.modulus(), nu=NU_LATTICE, thickness=float(lat.materials["Elastic"].thickness), model=model)
+    mat = Material(E=lat.modulus(), nu=nu, thickness=float(lat.materials["Elastic"].thickness), model=model)
     P = PlaneProblem(m.p.T, m.t.T, mat, order=order)
     B = float(B_mT) * np.array([np.cos(np.radians(angle_deg)), np.sin(np.radians(angle_deg))])
     xy = P.doflocs.T
@@ -118,11 +119,11 @@ def compact_problem(lc=0.25, B_mT=80.0, angle_deg=90.0, order=2, refine=0, model
     return P, inner
 
 
-def compact_rotation(lc=0.25, B_mT=80.0, order=2, refine=0, model="svk", steps=8, lattice=None):
+def compact_rotation(lc=0.25, B_mT=80.0, order=2, refine=0, model="svk", steps=8, lattice=None, nu=NU_LATTICE):
     """Inner-magnet rotation (deg, mean |theta| of the four inner magnets) of the continuum compact
-    lattice at B_mT (90 deg), and a record (dofs, Newton iterations, CPU and wall time in s)."""
+    lattice at B_mT (90 deg) (nu: Poisson ratio, default the spring network's 1/3), and a record (dofs, Newton iterations, CPU and wall time in s)."""
     cpu, t0 = time.process_time(), time.perf_counter()
-    P, inner = compact_problem(lc, B_mT, 90.0, order, refine, model, lattice)
+    P, inner = compact_problem(lc, B_mT, 90.0, order, refine, model, lattice, nu)
     rec = P.solve(steps=steps)
     th = np.degrees(P.poses[:, 2])
     return float(np.abs(th[inner]).mean()), {
