@@ -22,9 +22,23 @@ MEASURED = {
                "springs and the continuum reference: wip-fem)",
         "unit": "deg", "tolerance": 0.004, "cost": "wall time of the relaxation (s), loaded machine",
         "default": {"lc_mm": 0.25, "springs": "regular", "solver": "exact", "fmax_N": 1e-6, "B_mT": 80.0},
-        "reference": None,  # filled in below from the continuum run
-        "reference_how": None,
-        "variants": [],
+        "reference": 26.9248,
+        "reference_how": "continuum: Richardson limit of FE P2 (svk) on the lc 0.75 mm mesh refined [0, 1, 2]x "
+                         "(order 1.25; 26.713, 26.836, 26.887 deg), python -m magase.continuum.compare",
+        "variants": [  # lattice rows: python -m magase.continuum.compare (wall s of the relaxation, loaded)
+            {"knob": "lc_mm", "value": 0.75, "key": 21.0271, "cost": 7.7},
+            {"knob": "lc_mm", "value": 0.5, "key": 22.4842, "cost": 0.8},
+            {"knob": "lc_mm", "value": 0.35, "key": 23.0941, "cost": 2.6},
+            {"knob": "lc_mm", "value": 0.25, "key": 24.4493, "cost": 4.4},
+            {"knob": "lc_mm", "value": 0.18, "key": 25.1263, "cost": 12.0},
+            {"knob": "lc_mm", "value": 0.13, "key": 26.3884, "cost": 23.0},
+            {"knob": "springs", "value": "area", "key": 26.1252, "cost": 4.9},
+            # solver and fmax rows: the lead's study run (docs/accuracy.md)
+            {"knob": "solver", "value": "newton", "key": 24.45, "cost": 5.3},
+            {"knob": "solver", "value": "lbfgs", "key": 0.81, "cost": 395.0},
+            {"knob": "fmax_N", "value": 1e-3, "key": 24.447, "cost": 1.9},
+            {"knob": "fmax_N", "value": 1e-4, "key": 24.449, "cost": 2.1},
+        ],
     },
     "beam-unfold": {
         "command": "magase study accuracy beam-unfold",
