@@ -109,12 +109,34 @@ def run(out, quick=False, progress=print):
     return res
 
 
+def sensitivity(lc=0.75, refine=1, progress=print):
+    """How firm the continuum number is: the FE rotation on one mesh with another law (neo-Hookean,
+    linear), another Poisson ratio (0.45) and P1 elements, beside the reference's (SVK, nu 1/3, P2)."""
+    from .lattice import compact_mesh, compact_rotation
+    lat = compact_mesh(lc)
+    rows = []
+    for model, nu, order in (("svk", 1 / 3, 2), ("neohooke", 1 / 3, 2), ("svk", 0.45, 2), ("linear", 1 / 3, 2),
+                             ("svk", 1 / 3, 1)):
+        v, rec = compact_rotation(lc, model=model, nu=nu, order=order, refine=refine, lattice=lat)
+        rows.append({"model": model, "nu": nu, "order": order, "rotation_deg": v, "dofs": rec["dofs"],
+                     "cpu_s": rec["cpu_s"]})
+        if progress:
+            progress(f"FE P{order} {model}, nu {nu:.3g}, lc {lc} refined {refine}x: {v:.4f} deg")
+    return rows
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(prog="python -m magase.continuum.compare", description=__doc__.split("\n\n")[0])
     ap.add_argument("--quick", action="store_true")
     ap.add_argument("--out", default="out/continuum")
+    ap.add_argument("--sensitivity", action="store_true", help="only the law / Poisson ratio / element checks "
+                    "on the 0.75 mm mesh refined once (sensitivity.json)")
     a = ap.parse_args(argv)
     os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+    if a.sensitivity:
+        Path(a.out).mkdir(parents=True, exist_ok=True)
+        (Path(a.out) / "sensitivity.json").write_text(json.dumps(sensitivity(), indent=1))
+        return 0
     res = run(a.out, a.quick)
     print(f"continuum: {res['continuum']['value']:.4f} deg ({res['continuum']['how']}); closest lattice: "
           f"{res['closest']}; chart {res['chart']}")
