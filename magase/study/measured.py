@@ -18,26 +18,27 @@ Update an entry by rerunning the study and copying its results.json numbers.
 MEASURED = {
     "lattice-compact": {
         "command": "magase study accuracy lattice-compact",
-        "run": "2026-12-18, this session (regular springs: lead's run of docs/accuracy.md; area-weighted "
-               "springs and the continuum reference: wip-fem)",
+        "run": "2026-12-18 on wip-fem: 11.4 min wall, 256 s CPU under load (the reference: the FE run of "
+               "magase.continuum.compare inside it)",
         "unit": "deg", "tolerance": 0.004, "cost": "wall time of the relaxation (s), loaded machine",
         "default": {"lc_mm": 0.25, "springs": "regular", "solver": "exact", "fmax_N": 1e-6, "B_mT": 80.0},
         "reference": 26.9248,
         "reference_how": "continuum: Richardson limit of FE P2 (svk) on the lc 0.75 mm mesh refined [0, 1, 2]x "
                          "(order 1.25; 26.713, 26.836, 26.887 deg), python -m magase.continuum.compare",
-        "variants": [  # lattice rows: python -m magase.continuum.compare (wall s of the relaxation, loaded)
-            {"knob": "lc_mm", "value": 0.75, "key": 21.0271, "cost": 7.7},
-            {"knob": "lc_mm", "value": 0.5, "key": 22.4842, "cost": 0.8},
-            {"knob": "lc_mm", "value": 0.35, "key": 23.0941, "cost": 2.6},
-            {"knob": "lc_mm", "value": 0.25, "key": 24.4493, "cost": 4.4},
-            {"knob": "lc_mm", "value": 0.18, "key": 25.1263, "cost": 12.0},
-            {"knob": "lc_mm", "value": 0.13, "key": 26.3884, "cost": 23.0},
+        "variants": [  # the study run above (wall s of the relaxation, loaded machine)
+            {"knob": "lc_mm", "value": 0.75, "key": 21.0271, "cost": 1.8},
+            {"knob": "lc_mm", "value": 0.5, "key": 22.4842, "cost": 1.2},
+            {"knob": "lc_mm", "value": 0.35, "key": 23.0941, "cost": 3.6},
+            {"knob": "lc_mm", "value": 0.25, "key": 24.4493, "cost": 7.5},
+            {"knob": "lc_mm", "value": 0.18, "key": 25.1263, "cost": 28.6},
+            {"knob": "lc_mm", "value": 0.13, "key": 26.3884, "cost": 34.5},
             {"knob": "springs", "value": "area", "key": 26.1252, "cost": 4.9},
-            # solver and fmax rows: the lead's study run (docs/accuracy.md)
-            {"knob": "solver", "value": "newton", "key": 24.45, "cost": 5.3},
-            {"knob": "solver", "value": "lbfgs", "key": 0.81, "cost": 395.0},
-            {"knob": "fmax_N", "value": 1e-3, "key": 24.447, "cost": 1.9},
-            {"knob": "fmax_N", "value": 1e-4, "key": 24.449, "cost": 2.1},
+            {"knob": "solver", "value": "lbfgs", "key": 0.6348, "cost": 123.9},
+            {"knob": "solver", "value": "newton", "key": 24.4493, "cost": 5.6},
+            {"knob": "fmax_N", "value": 0.001, "key": 24.4467, "cost": 3.6},
+            {"knob": "fmax_N", "value": 0.0001, "key": 24.4493, "cost": 4.6},
+            {"knob": "fmax_N", "value": 1e-05, "key": 24.4493, "cost": 4.5},
+            {"knob": "fmax_N", "value": 1e-08, "key": 24.4493, "cost": 4.0},
         ],
     },
     "beam-unfold": {
