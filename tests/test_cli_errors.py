@@ -88,7 +88,9 @@ def test_failed_run_leaves_no_empty_folder(capsys, tmp_path):
 def test_scene_help_lists_options_with_units_and_defaults(capsys):
     assert main(["run", "beam-unfold", "--help"]) == 0
     out = capsys.readouterr().out
-    assert "--gap_step_mm" in out and "[mm]" in out and "default 0.25" in out and "--quick: 0.5" in out
+    flat = " ".join(out.split())  # argparse wraps lines
+    # gap_step_mm's default is the chosen model's (magase.scenes.model_choice), 0.5 mm; --quick 0.5 mm
+    assert "--gap_step_mm" in out and "[mm]" in out and "gap increment [mm] (default 0.5; --quick: 0.5" in flat
     assert "--E X" in out and "[MPa]" in out and "only with --solver md" in out
     for scene in SCENES.values():  # every declared option appears in its scene's help
         assert main(["run", scene.name, "--help"]) == 0

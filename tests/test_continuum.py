@@ -162,4 +162,5 @@ def test_compact_lattice_continuum_is_symmetric():
     inner = th[rec["inner"]]
     assert np.allclose(np.abs(inner), v, rtol=1e-3) and 10.0 < v < 30.0
     assert (np.sign(inner) > 0).sum() == 2  # two +, two -
-    assert v <= np.abs(th).min() + 1e-9
+    others = np.delete(np.abs(th), rec["inner"])
+    assert np.abs(inner).max() < others.min()
