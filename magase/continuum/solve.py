@@ -20,7 +20,6 @@ from ..errors import ParameterError
 from .rigid import Body, RigidMap
 
 __all__ = ["PlaneProblem", "Body"]
-_DEBUG = False
 
 
 def _solve_spd(H, shift, g):
@@ -199,7 +198,6 @@ class PlaneProblem:
                     break
                 a *= 0.5
             q, e = qn, en
-            if _DEBUG: print("newton", k, gn, a)
         g, _ = self._grad_hess(q, t, hessian=False)
         gn = float(np.abs(g).max())
         if gn >= gtol:
