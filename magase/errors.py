@@ -59,3 +59,8 @@ class PointDipoleRangeWarning(MagaseWarning):
 class UncheckedSaddleWarning(MagaseWarning):
     """A state taken for an equilibrium that a lowest-eigenvalue check finds to be a saddle (a symmetric
     bifurcation passed by a solver that cannot see eigenvalues)."""
+
+
+class UnstableStartWarning(MagaseWarning):
+    """A descent solver (not the exact Newton) started where the energy curves downward: past a
+    bifurcation or a limit point it lands on whichever branch its first steps take, not the path's."""

@@ -26,6 +26,12 @@ hit it.
   once per shape and process), where the model records the magnets' diameter
   and thickness, 0.5 <= h / d <= 2 and the moments lie in the plane; other
   shapes are not checked.
+* :func:`warn_unstable_start` -- a descent solver started at a state whose
+  reduced Hessian has a negative eigenvalue (one sparse eigensolve, done only
+  for the descent solvers, which take hundreds of steps). In the stability map
+  (docs/stability.md) precon-lbfgs, started one increment past S2's buckling,
+  reached a buckled pattern other than the exact solver's (which follows the
+  lowest mode) and called it converged.
 """
 from __future__ import annotations
 
@@ -34,7 +40,7 @@ from functools import lru_cache
 
 import numpy as np
 
-from .errors import PointDipoleRangeWarning, SlenderStructureWarning
+from .errors import PointDipoleRangeWarning, SlenderStructureWarning, UnstableStartWarning
 
 SLENDER = 20.0  # slenderness from which FIRE / BFGS / plain L-BFGS are warned of
 SLOW_ON_SLENDER = ("fire", "fire2", "bfgs", "lbfgs")
@@ -245,3 +251,21 @@ def warn_close_dipoles(atoms, stacklevel=3):
                   f"{100 * POINT_ERROR:g} %; use magnets='tabulated' (exact at near point cost) or 'exact'",
                   PointDipoleRangeWarning, stacklevel=stacklevel)
     return hit
+
+
+def warn_unstable_start(atoms, coords, solver, stacklevel=4):
+    """Warn :class:`UnstableStartWarning` if ``atoms`` is where the energy curves downward (the reduced
+    Hessian's lowest eigenvalue negative) before descent solver ``solver`` starts. Terms without a
+    Hessian are not checked (the probe costs tens of force evaluations)."""
+    from .solvers.hessian import HessianAssembler, missing_hessians
+    from .solvers.stability import analyse
+    if missing_hessians(atoms.calc) or coords.m == 0 or coords.m > 200_000:  # big: one LU costs minutes
+        return None
+    stab = analyse(coords, HessianAssembler(coords, atoms.calc).reduced(), k=1)
+    if stab.verdict == "saddle":
+        warnings.warn(f"solver {solver!r} starts where the energy curves downward (a negative eigenvalue of "
+                      "the Hessian: past a bifurcation or a limit point): a descent solver lands on whichever "
+                      "branch its first steps take, not necessarily the path's; use solver='exact', which "
+                      "follows the lowest mode, or smaller load increments", UnstableStartWarning,
+                      stacklevel=stacklevel)
+    return stab

@@ -324,3 +324,46 @@ def test_stack_force_reduces_to_the_point_dipole_pair_and_converges():
     assert stack_force(2.5, 15.0, 1, L, m) == pytest.approx(3 * MU0_4PI * m * m / L ** 4, rel=1e-12)
     f = [stack_force(2.5, 15.0, n, L, m) for n in (5, 20, 80)]
     assert abs(f[2] - f[1]) < 0.1 * abs(f[1] - f[0])
+
+
+def _compressed_strip(d):
+    """The 40 x 1.7 mm strip, clamped at both ends, its right end pushed d mm inwards and relaxed
+    on its straight branch (escape=False keeps it straight: symmetric, no transverse force)."""
+    from protocol_models import clamped_strip
+    _, atoms, _, right = clamped_strip(nx=41, ny=3)
+    right.displacement = np.array([-d, 0.0])
+    r = relax(atoms, "exact", fmax=1e-8, escape=False)
+    return atoms, r
+
+
+def test_a_descent_solver_started_past_a_bifurcation_is_warned():
+    """Past Euler buckling (0.4 mm: the straight state a saddle) precon-lbfgs picks a side by its first
+    steps; the stability map saw it land on another branch than the exact solver's on S2."""
+    from magase.errors import UnstableStartWarning
+    atoms, r = _compressed_strip(0.4)
+    assert r.status == "saddle"  # the independent check: the start really is unstable
+    with pytest.warns(UnstableStartWarning, match="precon-lbfgs.*curves downward"):
+        relax(atoms, "precon-lbfgs", fmax=1e-6, steps=3000)
+
+
+@pytest.mark.parametrize("d, solver", [(0.2, "precon-lbfgs"), (0.4, "exact")])
+def test_no_unstable_start_warning_before_buckling_or_for_exact(d, solver):
+    """Silent before buckling (0.2 mm: a minimum) and for the exact solver, which follows the lowest mode."""
+    from magase.errors import UnstableStartWarning
+    atoms, r = _compressed_strip(d)
+    assert r.status == ("minimum" if d < 0.3 else "saddle")
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", UnstableStartWarning)
+        assert relax(atoms, solver, fmax=1e-6, steps=3000).converged
+
+
+def test_precon_lbfgs_line_search_failure_is_a_stall_not_a_crash():
+    """ASE's PreconLBFGS raises RuntimeError when its Armijo line search gives up (the S2 cell of the
+    stability map, one jump past buckling); relax() never raises on non-convergence: status 'stall'."""
+    from magase.study.stability_steps import s2_buckle
+    atoms = s2_buckle(True)()
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        r = relax(atoms, "precon-lbfgs", fmax=1e-6, steps=3000)
+    assert r.status == "stall" and not r.converged
+    assert "line search gave up" in r.message and np.isfinite(r.fmax_N)

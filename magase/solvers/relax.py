@@ -51,7 +51,7 @@ from .md import run_md
 from .ase_precon import SpringPrecon
 from .precon import SparseNewton
 from .stability import Stability, analyse, state_stability, step_off
-from ..pitfalls import warn_close_dipoles, warn_slender
+from ..pitfalls import warn_close_dipoles, warn_slender, warn_unstable_start
 
 log = logging.getLogger("magase.solvers")
 
@@ -232,7 +232,11 @@ def _minimize(atoms, co, solver, fmax, steps, maxstep, logfile, observer, prog, 
             opt.run(fmax=fmax, steps=steps - done)
         except (NonFiniteError, CoincidentMagnetsError) as err:
             status, detail = "diverged", f"non-finite result: {err}"
-        fm = co.fmax(co.forces()) if status is None else np.inf
+        except RuntimeError as err:  # ASE's PreconLBFGS gives up with a RuntimeError: a stall, not a crash
+            if "linesearch" not in str(err).lower().replace(" ", ""):
+                raise
+            status, detail = "stall", f"its line search gave up ({err})"
+        fm = co.fmax(co.forces()) if status in (None, "stall") else np.inf
         far, moved = _runaway(atoms, start, limit)
         hit = co.overlapping_magnets() if status is None else None
         if status is None and far:
@@ -356,6 +360,8 @@ def _relax(atoms, solver, fmax, steps, maxstep, md, logfile, observer, callback,
     if solver == "exact" and missing:
         raise ParameterError(f"solver 'exact': term(s) {missing} declare no Hessian (e.g. contact with damping "
                              "or friction); use solver='newton' or 'lbfgs'")
+    if solver not in ("exact", "auto", "md"):  # descent solvers choose a branch by their first steps
+        warn_unstable_start(atoms, co, solver)
     prog = _Progress(solver, progress)
     if solver == "md":
         md = md or MDSettings()
