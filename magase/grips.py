@@ -40,8 +40,10 @@ class Grip:
     """Grip on atoms ``indices`` (see the module docstring).
 
     indices : atom indices (non-empty).
-    reference : (n, 2 or 3) mm, reference positions of those atoms; default:
-        their positions when the grip first acts.
+    reference : (n, 2 or 3) mm, reference positions of those atoms; default: their positions when
+        :meth:`attach` adds the grip (or, for a grip added by hand with ``set_constraint``, when it
+        first acts). Positions set after ``attach`` do not move the reference: a start compressed by
+        hand and a grip displacement are not added up.
     direction : None or (2,), line of free motion.
     rigid : with ``direction``, move all atoms by one common amount.
     displacement : (2,) mm;  velocity : (2,) mm/ms (momenta of held atoms, ``set_time``).
@@ -83,7 +85,9 @@ class Grip:
         return cls(idx, reference=np.asarray(model.positions)[idx], **kwargs)
 
     def attach(self, atoms):
-        """Add this grip to ``atoms`` ahead of the other constraints (see module docstring)."""
+        """Add this grip to ``atoms`` ahead of the other constraints (see module docstring), its
+        reference the atoms' positions now unless one was given."""
+        self.take_reference(atoms)
         atoms.set_constraint([self] + list(atoms.constraints))
         return self
 

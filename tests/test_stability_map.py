@@ -10,10 +10,12 @@ from magase.study.stability import HardStep, run_step, verdict
 from protocol_models import clamped_strip
 
 
-def _strip_past_buckling(quick=True, u=0.6):
-    """A clamped 30 mm strip compressed (affinely, straight: a symmetric start) past its Euler load."""
+def _strip_past_buckling(quick=True, u=1.2):
+    """A clamped 30 mm strip compressed by u mm (affinely, straight: a symmetric start) past its Euler load."""
     def make():
-        model, atoms, _, right = clamped_strip(nx=31, ny=3)
+        model, atoms, left, right = clamped_strip(nx=31, ny=3)
+        for g in (left, right):  # the grips' reference is the rest state, not the compressed start
+            g.take_reference(atoms)
         x = model.positions[:, 0]
         pos = atoms.positions.copy()
         pos[:, 0] = x - u * (x - x.min()) / np.ptp(x)
@@ -50,7 +52,7 @@ def test_verdicts_name_each_outcome():
 def test_map_of_a_strip_past_buckling(tmp_path, monkeypatch):
     monkeypatch.setattr(stability, "QUASI", ("exact", "fire", "precon-lbfgs"))
     monkeypatch.setattr(stability, "MD_FRACTIONS", (0.9, 1.5))
-    step = HardStep("strip", "past buckling", "clamped strip compressed 0.6 mm (about 2 x its Euler load)", _strip_past_buckling, _label)
+    step = HardStep("strip", "past buckling", "clamped strip compressed 1.2 mm at once", _strip_past_buckling, _label)
     res = run_step(step, quick=True, steps=400, md_steps=2000)
     cells = {c["solver"]: c for c in res["cells"]}
     assert res["start_label"] == "straight" and res["reference_label"] == "buckled"
@@ -71,3 +73,33 @@ def test_unknown_scene_is_refused_naming_the_maps(tmp_path):
     from magase.errors import ParameterError
     with pytest.raises(ParameterError, match="beam-stability"):
         stability.run("no-such-scene", tmp_path)
+
+
+def test_a_path_reference_judges_the_exact_jump_too(monkeypatch):
+    """With HardStep.path the reference is the path-followed state and the exact solver's jump is a cell:
+    here the path is the strip buckled in small increments (right), then a wrong 'path' (the straight
+    start, another energy) that must turn the exact cell into 'wrong branch'."""
+    from magase.solvers import relax
+    monkeypatch.setattr(stability, "QUASI", ("exact",))
+    monkeypatch.setattr(stability, "MD_FRACTIONS", ())
+
+    def path(quick):
+        atoms = _strip_past_buckling(u=0.0)()
+        right = [c for c in atoms.constraints if getattr(c, "name", "") == "right"][0]
+        for u in np.linspace(0.1, 1.2, 12):
+            right.displacement = np.array([-u, 0.0])
+            assert relax(atoms, "exact", fmax=1e-8).converged
+        return atoms.get_positions(), float(atoms.get_potential_energy())
+
+    def wrong(quick):
+        atoms = _strip_past_buckling()()
+        return atoms.get_positions(), float(atoms.get_potential_energy())
+    good = run_step(HardStep("strip", "jump", "1.2 mm at once", _strip_past_buckling, _label, path=path), True,
+                    steps=400)
+    assert good["reference"].startswith("path") and good["reference_label"] == "buckled"
+    assert good["cells"][0]["verdict"] == "right"
+    bad = run_step(HardStep("strip", "jump", "1.2 mm at once", _strip_past_buckling, _label, path=wrong), True,
+                   steps=400)
+    assert bad["reference_label"] == "straight" and bad["cells"][0]["verdict"] == "wrong branch"
+    assert "(path)" in stability.table({"scene": "strip", "quick": True, "metric": "m", "cpu_s": 1.0,
+                                        "steps": [bad]})

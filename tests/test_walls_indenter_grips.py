@@ -330,3 +330,23 @@ def test_md_timestep_limit_counts_the_indenter():
     with_indenter = stable_timestep(atoms)
     assert np.isfinite(with_indenter) and 0 < with_indenter < free
     assert ind.stiffness(SimpleNamespace(positions=atoms.positions[:, :2]))[0] == pytest.approx(2 * 50.0 * 2.1)
+
+
+def test_attach_takes_the_reference_so_a_start_set_by_hand_is_not_added_to_the_displacement():
+    """The stability map's strip was compressed by hand, then its grip moved by the same amount: with the
+    reference taken at the first act the pull doubled (1.2 mm for a stated 0.6). attach() takes it now."""
+    from protocol_models import clamped_strip
+    model, atoms, left, right = clamped_strip(nx=11, ny=3)
+    rest = atoms.positions.copy()
+    squeezed = rest.copy()
+    squeezed[:, 0] *= 0.98
+    atoms.set_positions(squeezed, apply_constraint=False)
+    right.displacement = np.array([-0.5, 0.0])
+    atoms.set_positions(atoms.get_positions(), apply_constraint=True)
+    np.testing.assert_allclose(atoms.positions[right.index, 0], rest[right.index, 0] - 0.5, atol=1e-12)
+    np.testing.assert_allclose(atoms.positions[left.index, :2], rest[left.index, :2], atol=1e-12)
+    late = Grip(right.index, name="by hand")  # added with set_constraint: its reference is its first act's
+    atoms.set_constraint([late])
+    before = atoms.positions.copy()
+    atoms.set_positions(squeezed, apply_constraint=True)
+    np.testing.assert_allclose(late.reference, before[right.index, :2])

@@ -11,8 +11,11 @@ phase snap). Every solver relaxes it from the same start:
 
 Each cell of the map is one of
 
-* ``right``   -- converged (a checked minimum) to the state the exact solver
-  certified: the scene's own classification agrees (folded / straight,
+* ``right``   -- converged (a checked minimum) to the reference state: the
+  exact solver's certified minimum from the same start, or, where the step is
+  one jump across a bifurcation (S2), the state small load increments reach
+  (``HardStep.path``; the exact solver's own jump is then a cell like any
+  other): the scene's own classification agrees (folded / straight,
   buckled / straight, phases per cell) and the energy is within
   ``ENERGY_TOL_MJ`` of the exact minimum's (mirror images, equal in energy,
   count as the same state);
@@ -54,13 +57,17 @@ VERDICTS = ("right", "wrong branch", "stalled", "blew up", "refused")
 @dataclass
 class HardStep:
     """prepare(quick) -> make: a function returning fresh atoms (calculator, constraints) at the start.
-    label(atoms) -> the scene's classification of a state (str)."""
+    label(atoms) -> the scene's classification of a state (str).
+    path(quick) -> (positions, energy mJ) of the end state reached by small load increments, where the
+    step is a jump across a bifurcation: then the reference is that path-followed state and the exact
+    solver's own jump is judged like every other cell (None: the exact solver's jump is the reference)."""
     scene: str
     name: str
     what: str
     prepare: Callable
     label: Callable
     in_quick: bool = True  # part of the quick map (CI)
+    path: Callable = None
 
 
 def solvers(quick):
@@ -142,11 +149,20 @@ def run_step(step, quick, fmax=1e-5, steps=None, md_steps=None, progress=None):
     start_label = step.label(make())  # the start's own class: a hard step changes it
     cells = []
     ref = None
+    if step.path is not None:  # the path-followed end state is the reference; exact's jump is a cell
+        t1 = time.process_time()
+        a = make()
+        pos, energy = step.path(quick)
+        a.set_positions(pos, apply_constraint=False)
+        ref = {"solver": "path", "positions": a.get_positions()[:, :2].copy(), "energy_mJ": float(energy),
+               "label": step.label(a), "atoms_obj": a, "cpu_s": time.process_time() - t1}
     budget = CPU_BUDGET_S[quick]
     for solver, frac in solvers(quick):
         rec = run_cell(make, solver, frac, 1e-6 if solver == "exact" else fmax, steps, md_steps,
                        np.inf if solver == "exact" else budget)
-        if solver == "exact":
+        if solver == "exact" and step.path is not None:
+            rec["verdict"] = verdict(rec, ref, step.label)
+        elif solver == "exact":
             if rec["status"] != "minimum":
                 raise RuntimeError(f"{step.scene} {step.name}: the exact solver ended {rec['status']!r} "
                                    f"({rec.get('message', '')}): no certified reference")
@@ -163,8 +179,10 @@ def run_step(step, quick, fmax=1e-5, steps=None, md_steps=None, progress=None):
     for c in cells:
         c.pop("positions")
         c.pop("atoms_obj")
+    ref.pop("positions", None)
     return {"step": step.name, "what": step.what, "atoms": len(atoms), "start_label": start_label,
-            "reference_label": ref["label"],
+            "reference": "path-followed (small increments)" if step.path is not None else "exact solver's jump",
+            "reference_cpu_s": ref.get("cpu_s"), "reference_label": ref["label"],
             "reference_energy_mJ": ref["energy_mJ"], "prepare_cpu_s": prep, "fmax_N": fmax, "steps": steps,
             "md_steps": md_steps, "cells": cells}
 
@@ -180,8 +198,9 @@ def run(scene, out, quick=False, progress=None):
     rows = [run_step(s, quick, progress=progress) for s in STEPS[scene] if s.in_quick or not quick]
     res = {"scene": scene, "quick": quick, "energy_tol_mJ": ENERGY_TOL_MJ, "steps": rows,
            "cpu_s": time.process_time() - cpu, "wall_s": time.perf_counter() - t0,
-           "metric": f"right: converged, the scene's classification equal to the exact solver's and the energy "
-                     f"within {ENERGY_TOL_MJ:g} mJ of its certified minimum"}
+           "metric": f"right: converged, the scene's classification equal to the reference's and the energy "
+                     f"within {ENERGY_TOL_MJ:g} mJ of it (reference: the exact solver's certified minimum, or "
+                     "the path-followed state where marked 'path')"}
     stem = out / f"stability-{scene}"
     stem.with_suffix(".json").write_text(json.dumps(res, indent=1, default=str))
     stem.with_suffix(".md").write_text(table(res))
@@ -202,11 +221,12 @@ def table(res):
     lines = [f"Stability map, {res['scene']}{' (quick)' if res['quick'] else ''}: {res['metric']}; "
              f"CPU time per cell; {res['cpu_s']:.0f} s CPU in all.", ""]
     names = [c["solver"] for c in res["steps"][0]["cells"]]
-    lines.append("| hard step | atoms | start -> exact's state | " + " | ".join(names) + " |")
+    lines.append("| hard step | atoms | start -> reference state | " + " | ".join(names) + " |")
     lines.append("|---|---|---|" + "---|" * len(names))
     for s in res["steps"]:
-        lines.append(f"| {s['step']} | {s['atoms']} | {s.get('start_label', '?')} -> {s['reference_label']} | " +
-                     " | ".join(_cell_text(c) for c in s["cells"]) + " |")
+        how = "path" if s.get("reference", "").startswith("path") else "exact"
+        lines.append(f"| {s['step']} | {s['atoms']} | {s.get('start_label', '?')} -> {s['reference_label']} "
+                     f"({how}) | " + " | ".join(_cell_text(c) for c in s["cells"]) + " |")
     md = [c for c in res["steps"][0]["cells"] if c["md_fraction"] is not None]
     if md:
         lines += ["", "MD time steps (ms): " + ", ".join(

@@ -152,6 +152,28 @@ def s2_buckle(quick):
     return make
 
 
+S2_PATH_INCREMENTS = 20  # from 0.5 to 2.5 x the buckling displacement: 0.1 x each
+
+
+@lru_cache(maxsize=None)
+def s2_path(quick):
+    """(positions, energy mJ) at 2.5 x the buckling displacement reached in S2_PATH_INCREMENTS increments
+    by the exact solver, each from the last state: the bifurcation is crossed in a small increment, so
+    the branch taken is the lowest mode's, as a quasi-static path (or an experiment) takes it."""
+    from ..solvers import relax
+    locked = _lattice(quick)
+    pos, u_end = _lattice_start(quick)
+    u0 = u_end / 5.0  # the start's 0.5 x
+    for u in np.linspace(u0, u_end, S2_PATH_INCREMENTS + 1)[1:]:
+        a = _lattice_atoms(locked, u)
+        a.set_positions(pos, apply_constraint=False)
+        r = relax(a, "exact", fmax=1e-6, steps=500)
+        if not r.converged:
+            raise RuntimeError(f"S2 stability map: the path increment to {u:.3g} mm ended {r.status}: {r.message}")
+        pos = a.get_positions()
+    return pos, float(a.get_potential_energy())
+
+
 def s2_label(atoms):
     from .. import analysis
     rot = np.abs(analysis.body_rotations(atoms))
@@ -303,7 +325,7 @@ STEPS = {
     "lattice-compression": [
         HardStep("lattice-compression", "compression past buckling",
                  "compact 3 x 3 lattice at 0 mT, locked, top wall from 0.5 to 2.5 x the buckling displacement",
-                 s2_buckle, s2_label)],
+                 s2_buckle, s2_label, path=s2_path)],
     "cell-buckling": [
         HardStep("cell-buckling", "symmetric bifurcation",
                  "builder cell, halved rims, the current from 0.5 to 1.2 x the buckling current (the symmetric state)", s3_bifurcation,
