@@ -332,6 +332,10 @@ def main(argv=None):
             raise
         print("magase: interrupted", file=sys.stderr)
         return 130
+    except BrokenPipeError:  # the reader closed the pipe (`magase list | head`): quiet, as Unix tools
+        import os
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())  # no second error at exit's flush
+        return 141  # 128 + SIGPIPE, the shell's code for a writer whose reader left
     except (UsageError, MagaseError, OSError) as exc:
         if debug:
             raise

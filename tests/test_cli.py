@@ -48,3 +48,21 @@ def test_plot_model_from_the_command_line(tmp_path):
     png = tmp_path / "beam.png"
     assert main(["plot-model", "beam-w2dip", str(png), "--lc", "8"]) == 0
     assert png.stat().st_size > 1000 and png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_a_closed_pipe_is_not_reported_as_an_error(monkeypatch, capsys):
+    """`magase list | head -1` printed "magase: error: [Errno 32] Broken pipe" on stderr: a stdout whose
+    reader has gone (a pipe with its read end closed, so every write fails) ends quietly."""
+    import os
+    import sys
+    r, w = os.pipe()
+    os.close(r)
+    out = os.fdopen(w, "w", buffering=1)
+    monkeypatch.setattr(sys, "stdout", out)
+    try:
+        code = main(["list"])
+    finally:
+        monkeypatch.undo()
+        out.close()
+    assert code == 141
+    assert "error" not in capsys.readouterr().err
