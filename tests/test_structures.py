@@ -263,3 +263,18 @@ def test_plot_model_and_cli(tmp_path):
     cli_png = tmp_path / "cli.png"
     assert main(["cell-lc025", str(cli_png), "--lc", "1.0"]) == 0
     assert cli_png.stat().st_size > 10_000
+
+
+def test_meshing_leaves_python_ignoring_sigpipe():
+    """gmsh's library sets SIGPIPE to the default action when it finalizes, so after meshing a write to a
+    closed pipe killed the process (exit 141, no message: CI's pytest died so) instead of raising
+    BrokenPipeError. Run in a subprocess: in this one a regression would kill pytest itself."""
+    import subprocess
+    import sys
+    code = ("import os\n"
+            "from magase.structures import beam_with_magnets\n"
+            "beam_with_magnets(lc_beam=1.0)\n"
+            "r, w = os.pipe(); os.close(r)\n"
+            "try:\n    os.write(w, b'x')\nexcept BrokenPipeError:\n    print('raised')\n")
+    p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
+    assert p.returncode == 0 and p.stdout.strip() == "raised", (p.returncode, p.stderr[-500:])

@@ -232,9 +232,11 @@ def cross_section(shape, mesh="polar", size=None, algorithm=6):
 
 def _gmsh_section(shape, size, algorithm):
     import gmsh
+    from ..structures._gmsh import restore_signals
     started = gmsh.isInitialized()
     if not started:
         gmsh.initialize(readConfigFiles=False)
+        restore_signals()
     try:
         gmsh.option.setNumber("General.Terminal", 0)
         gmsh.model.add("magnet-section")
@@ -257,6 +259,7 @@ def _gmsh_section(shape, size, algorithm):
     finally:
         if not started:
             gmsh.finalize()
+            restore_signals()
     return P, T
 
 

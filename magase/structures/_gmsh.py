@@ -97,6 +97,20 @@ def unit_vector(d, name):
 
 
 # --------------------------------------------------------------- session
+def restore_signals():
+    """Put back what gmsh's library changes in the process: it installs its own handlers for SIGPIPE,
+    SIGSEGV and others and, when finalized, sets them to the default action. Python ignores SIGPIPE
+    (a write to a closed pipe raises BrokenPipeError); with the default action the process was killed
+    silently instead (`magase list | head` after meshing). (faulthandler's SIGSEGV handler is not
+    re-armed: enabling it needs a real file, which a captured sys.stderr is not.)"""
+    import signal
+    import threading
+    if threading.current_thread() is not threading.main_thread():
+        return  # signal.signal works only there; gmsh in a worker thread leaves the main one alone
+    if hasattr(signal, "SIGPIPE"):
+        signal.signal(signal.SIGPIPE, signal.SIG_IGN)
+
+
 @contextlib.contextmanager
 def session(name, options=None):
     """A fresh gmsh model with deterministic options; gmsh left as it was found.
@@ -109,6 +123,7 @@ def session(name, options=None):
     own = not gmsh.isInitialized()
     if own:
         gmsh.initialize(readConfigFiles=False)
+        restore_signals()
     previous = gmsh.model.getCurrent() if not own else None
     model = f"magase-{name}-{next(_counter)}"
     saved = {k: gmsh.option.getNumber(k) for k in DETERMINISTIC} if not own else {}
@@ -121,6 +136,7 @@ def session(name, options=None):
         try:
             if own:
                 gmsh.finalize()
+                restore_signals()
             else:
                 gmsh.model.setCurrent(model)
                 gmsh.model.remove()
