@@ -44,13 +44,13 @@ import numpy as np  # noqa: E402
 from magase.calculators import Dipoles, MagnetoMechanical, UniformField  # noqa: E402
 from magase.calculators.contact import Contact  # noqa: E402
 from magase.calculators.indenter import CylindricalIndenter  # noqa: E402
-from magase.calculators.lammps import LammpsCalculator, lammps_status, load_lammps  # noqa: E402
+from magase.calculators.lammps import LammpsCalculator, lammps_status  # noqa: E402
 from magase.calculators.lammps_deck import write_lammps_input  # noqa: E402
 from magase.calculators.walls import HarmonicWall  # noqa: E402
 from magase.io import read_lammps_data  # noqa: E402
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from bench_native import DAMPING_MS  # noqa: E402
+from bench_native import DAMPING_MS, open_deck  # noqa: E402
 
 REF = Path(os.environ.get("MAGASE_REFERENCE", Path(__file__).resolve().parents[2] / "shared" / "reference"))
 DATA = REF / "lammps-data"
@@ -137,13 +137,7 @@ def lammps_nve_runner(model, kw, dt_ms, folder):
     """LAMMPS set up from magase's deck for ``kw``'s terms, ``fix nve`` on all atoms; run(n) -> (wall, CPU) s."""
     from magase import units
     deck = write_lammps_input(model, folder, terms=kw["terms"], field=kw["field"])
-    lmp = load_lammps().lammps(cmdargs=["-log", "none", "-screen", "none", "-nocite"])
-    cwd = os.getcwd()
-    os.chdir(folder)
-    try:
-        lmp.file(deck.name)
-    finally:
-        os.chdir(cwd)
+    lmp = open_deck(deck, folder)
     lmp.command("fix bench_nve all nve")
     lmp.command(f"timestep {dt_ms / units.factor('s'):.17g}")
     lmp.command("thermo 1000000000")
@@ -222,13 +216,7 @@ def lammps_md_runner(model, kw, dt_ms, folder, neighbor=None):
     langevin at T = 0, fix efield) for ``kw``'s terms, 10 warm-up steps run; run(n) -> seconds."""
     deck = write_lammps_input(model, folder, terms=kw["terms"], field=kw["field"],
                               md={"timestep_ms": dt_ms, "steps": 10, "damping_ms": DAMPING_MS, "thermo": 10**9})
-    lmp = load_lammps().lammps(cmdargs=["-log", "none", "-screen", "none", "-nocite"])
-    cwd = os.getcwd()
-    os.chdir(folder)
-    try:
-        lmp.file(deck.name)
-    finally:
-        os.chdir(cwd)
+    lmp = open_deck(deck, folder)
     if neighbor:
         lmp.command(f"neighbor {neighbor}")
         lmp.command("run 10")

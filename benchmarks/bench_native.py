@@ -50,10 +50,8 @@ def terms(model):
     return t
 
 
-def lammps_runner(model, dt_ms, folder):
-    """A LAMMPS instance set up from magase's deck (10 warm-up steps run); returns run(n) -> seconds."""
-    deck = write_lammps_input(model, folder, terms=terms(model), field=UniformField((0.0, 80.0, 0.0)),
-                              md={"timestep_ms": dt_ms, "steps": 10, "damping_ms": DAMPING_MS, "thermo": 10**9})
+def open_deck(deck, folder):
+    """A quiet LAMMPS instance that has run ``deck`` (a file in ``folder``, which its paths are relative to)."""
     lmp = load_lammps().lammps(cmdargs=["-log", "none", "-screen", "none", "-nocite"])
     cwd = os.getcwd()
     os.chdir(folder)
@@ -61,6 +59,14 @@ def lammps_runner(model, dt_ms, folder):
         lmp.file(deck.name)
     finally:
         os.chdir(cwd)
+    return lmp
+
+
+def lammps_runner(model, dt_ms, folder):
+    """A LAMMPS instance set up from magase's deck (10 warm-up steps run); returns run(n) -> seconds."""
+    deck = write_lammps_input(model, folder, terms=terms(model), field=UniformField((0.0, 80.0, 0.0)),
+                              md={"timestep_ms": dt_ms, "steps": 10, "damping_ms": DAMPING_MS, "thermo": 10**9})
+    lmp = open_deck(deck, folder)
 
     def run(n):
         t0 = time.perf_counter()

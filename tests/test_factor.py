@@ -5,9 +5,11 @@ import scipy.sparse as sp
 
 from magase.solvers import factor as fz
 
-BACKENDS = ["superlu", pytest.param("cholmod", marks=pytest.mark.skipif(
-    not fz.have_cholmod(), reason="scikit-sparse not installed (pip install 'scikit-sparse<0.5' with "
-                                  "apt-get install libsuitesparse-dev)"))]
+NEEDS_CHOLMOD = pytest.mark.skipif(
+    not fz.have_cholmod(), reason="CHOLMOD (the optional extra 'fast') is absent: scikit-sparse is not installed "
+                                  "(apt-get install libsuitesparse-dev, then pip install -e \".[fast]\"); "
+                                  "SuperLU, the fallback, is tested here either way")
+BACKENDS = ["superlu", pytest.param("cholmod", marks=NEEDS_CHOLMOD)]
 
 
 def _laplacian_like(n, seed, shift):
@@ -63,7 +65,7 @@ def test_singular_is_refused(use, name):
     assert f is None and neg == -1
 
 
-@pytest.mark.skipif(not fz.have_cholmod(), reason="scikit-sparse not installed")
+@NEEDS_CHOLMOD
 def test_cholmod_reuses_the_analysis_only_for_the_same_pattern(use):
     use("cholmod")
     H1 = _laplacian_like(200, 4, 0.0)
@@ -82,7 +84,7 @@ def test_cholmod_reuses_the_analysis_only_for_the_same_pattern(use):
         assert np.allclose(A @ f.solve(b), b, atol=1e-10)
 
 
-@pytest.mark.skipif(not fz.have_cholmod(), reason="scikit-sparse not installed")
+@NEEDS_CHOLMOD
 def test_backends_agree_on_a_newton_step():
     H = _laplacian_like(300, 6, 0.8)
     g = np.random.default_rng(7).standard_normal(300)
