@@ -102,7 +102,8 @@ SCENES: dict[str, Scene] = {s.name: s for s in (
               Option("contact", "str", "faces", "", "case contact: 'faces' (face to face) or 'nodes' "
                      "(the paper's boundary-node disks)", choices=("faces", "nodes")),
               _positive("open_mm", 1.0, "mm", "centre-distance increase that counts as opening"),
-              _lc_beam(0.4), *_md(), magnets.model_option()),
+              _lc_beam(0.4), *_md(), magnets.model_option(_chosen("beam-critical-modulus", "magnets", "point")),
+              _model()),
           checks=((lambda v: v["lo_MPa"] < v["hi_MPa"], "lo_MPa must be below hi_MPa"),)),
     Scene("lattice-actuation", "S2 four lattices under 80 mT at their published angles (initial and final "
           "PNGs); compact 3x3 magnet rotation at 0-100 mT",
@@ -167,7 +168,8 @@ SCENES: dict[str, Scene] = {s.name: s for s in (
                      "settle does not converge in its 500 Newton steps)", lo=0.0),
               _positive("step_mm", 1.0, "mm", "pin displacement increment", quick=1.0),
               _positive("strain_max", 0.4, "", "largest strain (end magnets, as the deck)"),
-              Option("cutoff_mm", "float", 0.0, "mm", "dipole cutoff (0: all pairs; the decks use 24)", lo=0.0),
+              Option("cutoff_mm", "float", _chosen("chain-tensile", "cutoff_mm", 0.0), "mm",
+                     "dipole cutoff (0: all pairs; the decks use 24)", lo=0.0),
               Option("taper_mm", "float", 0.0, "mm", "width of the smooth dipole cutoff's taper below the "
                      "cutoff (0: a hard cutoff)", lo=0.0),
               _positive("bracket_tol_mm", 0.05, "mm", "how finely snaps and bifurcations are bracketed",
@@ -182,7 +184,8 @@ SCENES: dict[str, Scene] = {s.name: s for s in (
               Option("md_compare", "bool", True, "", "also run the quasi-static pull and compare the curves "
                      "away from snaps", solver="md"),
               Option("md_density_scale", "float", 1e4, "", "density factor for MD (the decks' rho_factor 1e4)",
-                     lo=0.0, lo_open=True, solver="md"), magnets.model_option(),
+                     lo=0.0, lo_open=True, solver="md"),
+              magnets.model_option(_chosen("chain-tensile", "magnets", "point")), _model(),
               Option("solid_pins", "str", "auto", "", "keep the elastomer out of the pins: 'yes'; 'no' as the "
                      "decks (only a pin's skin exists: the cap above the upper pin is drawn into it at strain "
                      "0.37); 'auto': yes quasi-static, no with --solver md (the fused MD has no kernel for it)",
@@ -190,7 +193,10 @@ SCENES: dict[str, Scene] = {s.name: s for s in (
           checks=((lambda v: all(q in chain.QS for q in v["Q"]),
                    "option Q: expected values among 1, 0.5, 0, -0.5, -1 (the published arrangements)"),
                   (lambda v: v["taper_mm"] == 0 or 0 < v["taper_mm"] < v["cutoff_mm"],
-                   "option taper_mm: a taper needs a cutoff_mm larger than it"))),
+                   "option taper_mm: a taper needs a cutoff_mm larger than it"),
+                  (lambda v: v["taper_mm"] == 0 or v["magnets"] == "point",
+                   "option taper_mm: the smooth cutoff is for point dipoles; add -o magnets=point (the default "
+                   "magnets is the chosen finite model) or -o model=paper"))),
     Scene("chain-cutoff", "S4 cutoff study (Fig. 10): the Q = 1 tensile curve with dipole cutoffs against all "
           "pairs; largest stress difference and wall time per cutoff",
           chain_cutoff.study, (
@@ -232,7 +238,7 @@ SCENES: dict[str, Scene] = {s.name: s for s in (
                      "mid-height) or 'bottom' (their lower face, towards the coil)", choices=("mid", "bottom")),
               Option("magnet_dipoles", "bool", False, "", "magnet-magnet interaction between the nine magnets "
                      "(the paper leaves it out)"),
-              magnets.model_option(), _model(),
+              magnets.model_option(_chosen("cell-buckling", "magnets", "point")), _model(),
               Option("md_timestep", "float", 1e-3, "ms", "MD time step (the deck's 1 ms at 1e6 x density)",
                      lo=0.0, lo_open=True, solver="md"),
               Option("md_damping", "float", 1.0, "ms", "MD damping time (the deck's Langevin 1 s at 1e6 x "
@@ -244,7 +250,8 @@ SCENES: dict[str, Scene] = {s.name: s for s in (
                    "current_step_A must be below current_max_A"),
                   (lambda v: v["bracket_A"] < v["current_step_A"], "bracket_A must be below current_step_A"),
                   (lambda v: v["magnets"] == "point" or v["stack"] == 1,
-                   "magnets (a finite model) and stack > 1 both model the magnets' thickness; use one"))),
+                   "magnets (a finite model) and stack > 1 both model the magnets' thickness; use one (with "
+                   "stack > 1 add -o magnets=point: the default magnets is the chosen finite model)"))),
 )}
 
 __all__ = ["SCENES", "Scene", "Option"]

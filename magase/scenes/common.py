@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import json
+import sys
 import time
 from contextlib import contextmanager
 from dataclasses import dataclass
@@ -73,11 +74,15 @@ class Scene:
         with folder(out), parallel.using(jobs):
             t0 = time.perf_counter()
             chosen = "model" in vals and self.name in _choices()
+            if chosen:
+                from .model_choice import backend_note, record
+                note = backend_note(self.name, vals, backend)
+                if note:
+                    print(note, file=sys.stderr)
             res = self.func(out, quick=quick, solver=solver, backend=backend,
                             **{k: v for k, v in vals.items() if not (chosen and k == "model")})
             if chosen:
-                from .model_choice import record
-                res = {"model_choice": record(self.name, vals), **res}
+                res = {"model_choice": record(self.name, vals, backend), **res}
             record = {o.name: {"value": vals[o.name], "unit": o.unit} for o in self.params
                       if not o.solver or o.solver == solver}
             res = {"scene": self.name, "quick": bool(quick), "solver": solver, "backend": backend,

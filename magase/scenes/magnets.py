@@ -197,7 +197,8 @@ def _chart_distributed(out, rows, families, layers, point_err):
 
 
 def model_option(default="point"):
-    """The ``magnets`` option of a scene whose magnet model can be chosen (S1: beam-unfold, beam-critical-modulus)."""
+    """The ``magnets`` option of a scene whose magnet model can be chosen (S1, S3, S4; the default: the
+    scene's chosen model, :mod:`.model_choice`)."""
     from ..magnets import MODELS
     return Option("magnets", "str", default, "", "magnet model: point dipoles (the paper's) or finite magnets "
                   "(magase.magnets; tabulated = exact at near point cost)", choices=MODELS)
@@ -236,7 +237,8 @@ SCENES = (
                      lo=0.0, lo_open=True, quick=(5.0, 2.5, 1.25, 0.63)),
               Option("layers", "floats", (1, 2, 4), "", "layers through the thickness", lo=1, quick=(1, 2)),
               Option("families", "strs", tuple(FAMILIES), "", "cross-section mesh families",
-                     choices=tuple(FAMILIES), quick=("polar", "gmsh-frontal"))),
+                     choices=tuple(FAMILIES), quick=("polar", "gmsh-frontal")),
+              choice_option()),
           default_solver="exact",
           checks=((lambda v: all(float(x).is_integer() for x in v["layers"]),
                    "option layers: expected whole numbers of layers (1, 2, 4, ...)"),)),

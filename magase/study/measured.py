@@ -12,8 +12,17 @@ the reference when the reference is only the finest mesh of a sequence that
 has not converged: its own error is unknown, so it can never be chosen as
 "within tolerance".
 
+The ``"SCENE:magnets"`` entries are the scenes' magnet-model tables
+(docs/results.md, "Default magnet model per scene"): the scene's key number
+with point dipoles against the finite magnets (``tabulated``, equal to the
+exact q-B model to the stated accuracy: the reference), one knob
+(``magnets``), tolerance 1 % of the key number. ``key`` and
+``tolerance_why`` are given there (they have no AccuracyStudy).
+
 Update an entry by rerunning the study and copying its results.json numbers.
 """
+
+_MAGNETS_TOL = "1 % of the key number, about the resolution of the measured numbers (docs/results.md)"
 
 MEASURED = {
     "lattice-compact": {
@@ -95,6 +104,104 @@ MEASURED = {
             {"knob": "model", "value": "charges", "key": -21.72, "error": 0.063, "cost": 5.4e-3},
             {"knob": "model", "value": "exact:48/6", "key": -20.4369, "error": 1.4e-4, "cost": 3.5e-2},
             {"knob": "model", "value": "exact", "key": -20.4398, "error": 2.5e-7, "cost": 0.15},
+        ],
+    },
+    "distributed-dipoles": {
+        "command": "magase study accuracy distributed-dipoles",
+        "run": "docs/accuracy.md A2 table (100 s CPU, 246 s wall, loaded machine)",
+        "unit": "N", "tolerance": 0.005, "cost": "time per pair and evaluation (s), many magnets",
+        "default": {"size_mm": 1.25, "layers": 4, "family": "polar"},
+        "reference": -2.32684, "reference_how": "exact q-B force (magpylib's field, 192 x 16 x 16 charge quadrature)",
+        "variants": [  # errors as the table prints them (the keys were not saved)
+            {"knob": "size_mm", "value": 5.0, "key": None, "error": 0.37, "cost": 1.7e-5},
+            {"knob": "size_mm", "value": 2.5, "key": None, "error": 0.130, "cost": 6.4e-4},
+            {"knob": "size_mm", "value": 1.7, "key": None, "error": 0.062, "cost": 2.9e-3},
+            {"knob": "size_mm", "value": 1.25, "key": None, "error": 0.034, "cost": 9.2e-3},
+            {"knob": "size_mm", "value": 0.85, "key": None, "error": 0.011, "cost": 4.2e-2},
+            {"knob": "size_mm", "value": 0.63, "key": None, "error": 0.0024, "cost": 0.13},
+            {"knob": "size_mm", "value": 0.42, "key": None, "error": 0.0043, "cost": 0.65},
+            {"knob": "layers", "value": 1, "key": None, "error": 0.178, "cost": 5.7e-4},
+            {"knob": "layers", "value": 2, "key": None, "error": 0.0060, "cost": 2.0e-3},
+            {"knob": "layers", "value": 8, "key": None, "error": 0.040, "cost": 3.2e-2},
+            {"knob": "family", "value": "gmsh-frontal", "key": None, "error": 0.029, "cost": 1.9e-2},
+            {"knob": "family", "value": "gmsh-meshadapt", "key": None, "error": 0.032, "cost": 1.6e-2},
+        ],
+    },
+    "chain-tensile": {
+        "command": "magase study accuracy chain-tensile",
+        "run": "docs/accuracy.md S4 table (77 s CPU, 216 s wall, loaded machine)",
+        "unit": "kPa", "tolerance": 0.033, "cost": "CPU time of build, settle and pull (s)",
+        "default": {"lc_mm": 0.5, "cutoff_mm": 0.0, "magnets": "point", "fmax_N": 1e-5},
+        "reference": 11.26, "reference_how": "Richardson limit of lc 0.5 / 0.4 / 0.3 mm (order 2.4; fragile: "
+                                             "the path is not monotone)",
+        "variants": [
+            {"knob": "lc_mm", "value": 0.8, "key": 13.26, "cost": 1.4},
+            {"knob": "lc_mm", "value": 0.6, "key": 12.54, "cost": 2.7},
+            {"knob": "lc_mm", "value": 0.5, "key": 12.58, "cost": 5.7},
+            {"knob": "lc_mm", "value": 0.4, "key": 12.03, "cost": 11.8},
+            {"knob": "lc_mm", "value": 0.3, "key": 11.65, "cost": 25.8},
+            {"knob": "cutoff_mm", "value": 12.0, "key": 10.82, "cost": 4.6},
+            {"knob": "cutoff_mm", "value": 24.0, "key": 12.50, "cost": 5.9},
+            {"knob": "magnets", "value": "tabulated", "key": 11.73, "cost": 10.1},
+            {"knob": "fmax_N", "value": 1e-3, "key": 14.18, "cost": 1.5},
+            {"knob": "fmax_N", "value": 1e-4, "key": 12.56, "cost": 5.4},
+            {"knob": "fmax_N", "value": 1e-6, "key": 12.58, "cost": 5.5},
+        ],
+    },
+    # ------------------------------------------------ the scenes' magnet-model tables
+    "beam-unfold:magnets": {
+        "command": "magase run beam-unfold -o model=paper [-o magnets=tabulated]",
+        "run": "docs/results.md, Magnet models in the scenes (S1); costs: the beam-unfold study's lc 0.4 rows",
+        "key": "gap of the energy maximum (Fig. 3, 100 MPa)", "tolerance_why": _MAGNETS_TOL,
+        "unit": "mm", "tolerance": 0.01, "cost": "CPU time of the scan at lc_beam 0.4 (s; the table's build in it)",
+        "default": {"magnets": "point"},
+        "reference": 7.42, "reference_how": "tabulated magnets at lc_beam 0.2, 0.25 mm steps (= exact q-B to 1e-5 in S1)",
+        "variants": [
+            {"knob": "magnets", "value": "point", "key": 7.61, "cost": 2.7},
+            {"knob": "magnets", "value": "tabulated", "key": 7.42, "error": 1e-5, "cost": 4.3},
+        ],
+    },
+    "beam-critical-modulus:magnets": {
+        "command": "magase run beam-critical-modulus -o model=paper [-o magnets=tabulated]",
+        "run": "docs/results.md, Magnet models in the scenes (S1; brackets' midpoints); costs: --quick runs "
+               "2026-12-22 (wip-models), user + sys CPU of the whole run",
+        "key": "critical modulus, builder mesh, faces meet", "tolerance_why": _MAGNETS_TOL,
+        "unit": "MPa", "tolerance": 0.01, "cost": "CPU time of the --quick run (s; the table's build in it)",
+        "default": {"magnets": "point"},
+        "reference": 346.25, "reference_how": "tabulated magnets, bracket 346.0-346.5 MPa (= exact q-B to 1e-5 in S1)",
+        "variants": [
+            {"knob": "magnets", "value": "point", "key": 366.75, "cost": 3.7},
+            {"knob": "magnets", "value": "tabulated", "key": 346.25, "error": 1e-5, "cost": 6.1},
+        ],
+    },
+    "cell-buckling:magnets": {
+        "command": "magase run cell-buckling [-o magnets=exact]",
+        "run": "docs/results.md, Magnet models in the scenes (S3, builder lc 0.25); costs: the same runs' "
+               "up-and-down sweeps, wall s under a load of 12-15",
+        "key": "buckling current (jump, bisected), builder lc 0.25", "tolerance_why": _MAGNETS_TOL,
+        "unit": "A", "tolerance": 0.01, "cost": "wall time of the sweep (s), loaded machine",
+        "default": {"magnets": "point"},
+        "reference": 1.541, "reference_how": "the coil's field over the magnets' volume (FiniteField, the same "
+                                             "for every finite model name; energy within 7e-9, force 2e-7 of "
+                                             "a 32 x 32 x 8 quadrature)",
+        "variants": [
+            {"knob": "magnets", "value": "point", "key": 1.584, "cost": 592.0},
+            {"knob": "magnets", "value": "tabulated", "key": 1.541, "error": 2e-7, "cost": 852.0},
+        ],
+    },
+    "chain-tensile:magnets": {
+        "command": "magase run chain-tensile -o lc_mm=0.5 -o Q=1 [-o magnets=tabulated]",
+        "run": "docs/results.md, Default magnet model per scene (S4, ten cells, lc 0.5 mm, Q = 1); costs: "
+               "the chain-tensile study's lc 0.5 rows (3 cells)",
+        "key": "plateau stress (median while cells of both phases coexist, loading), ten cells",
+        "tolerance_why": _MAGNETS_TOL,
+        "unit": "kPa", "tolerance": 0.01, "cost": "CPU time of build, settle and pull, 3 cells (s)",
+        "default": {"magnets": "point"},
+        "reference": 13.58, "reference_how": "tabulated magnets (the 3.10 x 3.18 mm cylinders: the table's own "
+                                             "check against exact q-B, forces within 2.7e-5, energies 6e-7)",
+        "variants": [
+            {"knob": "magnets", "value": "point", "key": 14.8, "cost": 5.7},
+            {"knob": "magnets", "value": "tabulated", "key": 13.58, "error": 3e-5, "cost": 10.1},
         ],
     },
 }
