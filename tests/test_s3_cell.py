@@ -81,7 +81,7 @@ def test_twist_is_signed_and_zero_at_rest():
 def quick_sweep(tmp_path_factory):
     out = tmp_path_factory.mktemp("cell")
     return SCENES["cell-buckling"].run(out, quick=True, lc_mm=0.75, current_max_A=5.0, current_step_A=0.5,
-                                       bracket_A=0.25), out
+                                       bracket_A=0.25, magnets="point"), out  # the sweep, not the magnet model
 
 
 def test_quick_sweep_buckles_up_and_unbuckles_lower_down(quick_sweep):
@@ -107,13 +107,14 @@ def test_quick_sweep_eigenvalue_falls_to_the_jump(quick_sweep):
 
 def test_never_buckles_is_text_not_a_number(tmp_path):
     res = SCENES["cell-buckling"].run(tmp_path, quick=True, lc_mm=1.0, current_max_A=1.0, current_step_A=0.5,
-                                      bracket_A=0.25)
+                                      bracket_A=0.25, magnets="point")
     assert res["buckling_current_A"] == "no buckling up to 1 A"
     assert res["buckling"]["found"] is False
 
 
 @pytest.mark.parametrize("opts,match", [
-    ({"source_z_mm": 0.0}, r"magnet 'Magnetic#5' .* sits on the coil"),
+    ({"source_z_mm": 0.0}, r"coil at \[0.0, -0.0, 0.0\] mm is inside magnet 'Magnetic#5'"),  # the finite default
+    ({"source_z_mm": 0.0, "magnets": "point"}, r"magnet 'Magnetic#5' .* sits on the coil"),
     ({"held": "Elastic"}, r"held: 'Elastic' is a part, not a magnet"),
     ({"held": "nothing"}, r"held: 'nothing' is not a body of this model"),
     ({"current_step_A": 0.0}, r"current_step_A"),
@@ -136,11 +137,20 @@ def test_bifurcation_bracket_is_not_pushed_past_the_jump(quick_sweep):
     assert 0 < stable_end[0] < 0.5 * lam_before
 
 
-def test_lammps_backend_gives_the_same_sweep(tmp_path):
+def test_lammps_backend_gives_the_same_sweep(tmp_path, capfd):
+    """The default (chosen) finite magnets on LAMMPS: the same sweep as numba, their field term in numba
+    beside LAMMPS, said on stderr in one line and in results.json."""
     pytest.importorskip("lammps", reason="the LAMMPS backend needs the lammps extra: pip install -e \".[lammps]\"")
     kw = dict(quick=True, lc_mm=1.0, current_max_A=1.0, current_step_A=0.5, bracket_A=0.25)
     a = SCENES["cell-buckling"].run(tmp_path / "numba", **kw)
+    assert "backend_note" not in a["model_choice"] and "has no LAMMPS term" not in capfd.readouterr().err
     b = SCENES["cell-buckling"].run(tmp_path / "lammps", backend="lammps", **kw)
+    note = [ln for ln in capfd.readouterr().err.splitlines() if "has no LAMMPS term" in ln]
+    assert len(note) == 1 and "magnets=tabulated" in note[0] and "-o model=paper" in note[0]
+    assert b["model_choice"]["backend_note"] == note[0] and b["magnets"]["model"] == "tabulated"
+    mm = a["model_choice"]["magnet_model"]  # the default's magnet model, chosen by the rule, recorded
+    assert mm["chosen_settings"] == {"magnets": "tabulated"} and mm["chosen_within_tolerance"]
+    assert a["model_choice"]["this_run"]["magnets"] == "tabulated"
     for way in ("up", "down"):
         ea = [r["energy_mJ"] for r in a[way]["rows"]]
         eb = [r["energy_mJ"] for r in b[way]["rows"]]
@@ -152,7 +162,7 @@ def test_lammps_backend_gives_the_same_sweep(tmp_path):
 
 def test_md_solver_runs_the_sweep_dynamically(tmp_path):
     res = SCENES["cell-buckling"].run(tmp_path, quick=True, solver="md", lc_mm=1.0, current_max_A=1.0,
-                                      current_step_A=0.5, bracket_A=0.25, md_steps=200)
+                                      current_step_A=0.5, bracket_A=0.25, md_steps=200, magnets="point")
     assert res["solver"] == "md" and res["up"]["rows"][-1]["current_A"] == 1.0
     assert res["up"]["events"] == []  # dynamics: no bisection, the classifier alone
 

@@ -91,7 +91,8 @@ def test_coil_inside_a_magnet_is_named():
 def test_scene_takes_a_magnet_model_and_refuses_it_with_stacks():
     from magase.scenes import SCENES
     assert SCENES["cell-buckling"].values(quick=True, magnets="tabulated")["magnets"] == "tabulated"
-    assert SCENES["cell-buckling"].values(quick=True)["magnets"] == "point"  # the paper's model
+    assert SCENES["cell-buckling"].values(quick=True)["magnets"] == "tabulated"  # the chosen model
+    assert SCENES["cell-buckling"].values(quick=True, model="paper")["magnets"] == "point"  # the paper's
     with pytest.raises(ParameterError, match="stack > 1 both model the magnets' thickness"):
         SCENES["cell-buckling"].values(quick=True, magnets="exact", stack=5)
 

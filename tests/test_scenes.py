@@ -72,7 +72,8 @@ def test_beam_unfold_quick(tmp_path):
 
 
 def test_critical_modulus_quick(tmp_path):
-    res = SCENES["beam-critical-modulus"].run(tmp_path, quick=True)
+    res = SCENES["beam-critical-modulus"].run(tmp_path, quick=True, model="paper")  # against the paper
+    assert res["model_choice"]["this_run"] == {"magnets": "point"}
     lo, hi = res["critical_modulus_MPa"]
     assert hi - lo <= 1.0
     # bisection of relaxations agrees with the one-state linear estimate (elastic force ~ E)
@@ -97,6 +98,8 @@ def test_lattice_actuation_quick(tmp_path):
 
 def test_lammps_backend_critical_modulus(tmp_path):
     pytest.importorskip("lammps", reason="the LAMMPS backend needs the lammps extra: pip install -e \".[lammps]\"")
-    res = SCENES["beam-critical-modulus"].run(tmp_path, quick=True, backend="lammps", lo_MPa=250.0, hi_MPa=378.0)
+    res = SCENES["beam-critical-modulus"].run(tmp_path, quick=True, backend="lammps", lo_MPa=250.0, hi_MPa=378.0,
+                                              model="paper")  # the point dipoles in LAMMPS
+    assert "backend_note" not in res["model_choice"]
     lo, hi = res["critical_modulus_MPa"]
     assert lo - 1.0 <= res["linear_estimate"]["critical_modulus_MPa"] <= hi + 1.0
