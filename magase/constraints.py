@@ -25,6 +25,7 @@ reading such a file must ``import magase`` first.
 """
 from __future__ import annotations
 
+import numba
 import numpy as np
 from ase.constraints import FixConstraint
 
@@ -97,6 +98,24 @@ def register_with_ase(*classes):
             ac.__all__.append(name)
 
 
+@numba.njit(cache=True)
+def _copy_z(new, old):
+    for i in range(new.shape[0]):
+        new[i, 2] = old[i, 2]
+
+
+@numba.njit(cache=True)
+def _zero_z(vec):
+    for i in range(vec.shape[0]):
+        vec[i, 2] = 0.0
+
+
+def _xyz(a, n=None):
+    """True for a writeable float64 (N, 3) ndarray (what the column kernels take)."""
+    return (type(a) is np.ndarray and a.dtype == np.float64 and a.ndim == 2 and a.shape[1] == 3
+            and (n is None or a.shape[0] == n) and a.flags.writeable)
+
+
 class FixPlanar(FixConstraint):
     """Keep every atom in its plane z = const: no z motion, no z force or momentum.
 
@@ -105,14 +124,22 @@ class FixPlanar(FixConstraint):
     this one holds no per-atom data.
     """
 
+    # the column writes compiled: a strided numpy slice assignment cost 5-20 us at 1e4 atoms
     def adjust_positions(self, atoms, new):
-        new[:, 2] = atoms.positions[:, 2]
+        old = atoms.positions
+        if _xyz(new) and type(old) is np.ndarray and old.dtype == np.float64 and old.shape == new.shape:
+            _copy_z(new, old)
+        else:
+            new[:, 2] = old[:, 2]
 
     def adjust_forces(self, atoms, forces):
-        forces[:, 2] = 0.0
+        if _xyz(forces):
+            _zero_z(forces)
+        else:
+            forces[:, 2] = 0.0
 
     def adjust_momenta(self, atoms, momenta):
-        momenta[:, 2] = 0.0
+        self.adjust_forces(atoms, momenta)
 
     def get_removed_dof(self, atoms):
         return len(atoms)
@@ -201,17 +228,29 @@ class FixRigid(FixConstraint):
         b = self.bodies
         if b.n_bodies == 0:
             return
-        c0, th0 = b.poses(atoms.positions)
-        dc, dth = b.increments(atoms.positions, new)
+        old = atoms.positions
+        if (type(new) is np.ndarray and new.dtype == np.float64 and new.shape == (b.n_atoms, 3)
+                and old.dtype == np.float64 and old.shape == new.shape and new.flags.writeable):
+            # one compiled pass (rigid.py): poses, increments reduced to the dofs, placement, z
+            turned = b.adjust_positions(old, new, self.tmask, self.tdir, self.rmask)
+        else:
+            turned = self._adjust_positions_numpy(old, new)
+        if turned:  # the moments follow their bodies (the same law as the calculator's)
+            b.sync_moments(atoms.arrays, new)
+
+    def _adjust_positions_numpy(self, old, new):
+        """adjust_positions for arrays the kernel does not take (the same arithmetic, step by step)."""
+        b = self.bodies
+        c0, th0 = b.poses(old)
+        dc, dth = b.increments(old, new)
         one = self.tmask == 1
         if one.any():
             dc[one] = (dc[one] * self.tdir[one]).sum(1)[:, None] * self.tdir[one]
         dc[self.tmask == 0] = 0.0
         dth[self.rmask == 0] = 0.0
         b.place(new, c0 + dc, th0 + dth)
-        new[b.order, 2] = atoms.positions[b.order, 2]
-        if np.any(dth):  # the moments follow their bodies (the same law as the calculator's)
-            b.sync_moments(atoms.arrays, new)
+        new[b.order, 2] = old[b.order, 2]
+        return bool(np.any(dth))
 
     def adjust_forces(self, atoms, forces):
         if self.bodies.n_bodies:

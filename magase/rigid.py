@@ -192,6 +192,54 @@ def turn_moments(mu, order, body_of, th, synced, out, ang):
     return rows[:n]
 
 
+@numba.njit(cache=True)
+def _adjust_positions(old, new, order, starts, ref, w, tmask, tdir, rmask):
+    """FixRigid.adjust_positions in one pass: each body's rigid increment from ``old`` to ``new``
+    (reduced to its dof: tmask 0 none, 1 along tdir, 2 free; rmask 0 no rotation) applied exactly,
+    body rows of ``new`` placed rigidly and given ``old``'s z. Returns True when a body turned
+    (or its increment is not finite): then the moments must follow (:func:`_sync_in_place`)."""
+    c0, th0 = _poses(old, order, starts, ref, w)
+    dc, dth = _increments(old, new, order, starts, w)
+    turned = False
+    for b in range(len(starts) - 1):
+        if tmask[b] == 1:
+            p = dc[b, 0] * tdir[b, 0] + dc[b, 1] * tdir[b, 1]
+            dc[b, 0] = p * tdir[b, 0]
+            dc[b, 1] = p * tdir[b, 1]
+        elif tmask[b] == 0:
+            dc[b, 0] = 0.0
+            dc[b, 1] = 0.0
+        if rmask[b] == 0:
+            dth[b] = 0.0
+        if dth[b] != 0.0:  # NaN too, as np.any
+            turned = True
+        c0[b, 0] += dc[b, 0]
+        c0[b, 1] += dc[b, 1]
+        th0[b] += dth[b]
+    _place(new, order, starts, ref, c0, th0)
+    for a in range(order.shape[0]):
+        new[order[a], 2] = old[order[a], 2]
+    return turned
+
+
+@numba.njit(cache=True)
+def _sync_in_place(mu, ang, positions, order, starts, ref, w, body_of):
+    """RigidBodies.sync_moments without its copies: every body atom's moment turned by (its body's
+    angle at ``positions`` - ang), in place, and ang set to that angle (turn_moments' arithmetic)."""
+    _, th = _poses(positions, order, starts, ref, w)
+    for a in range(order.shape[0]):
+        i = order[a]
+        t = th[body_of[a]]
+        mx, my, mz = mu[i, 0], mu[i, 1], mu[i, 2]
+        if mx != 0.0 or my != 0.0 or mz != 0.0:
+            d = t - ang[i]
+            c = np.cos(d)
+            s = np.sin(d)
+            mu[i, 0] = c * mx - s * my
+            mu[i, 1] = s * mx + c * my
+        ang[i] = t
+
+
 class RigidBodies:
     """Reference shapes of K planar rigid bodies.
 
@@ -245,6 +293,11 @@ class RigidBodies:
         _torque_forces(forces2d, np.ascontiguousarray(torque_on_body, float), positions2d,
                        self.order, self.starts, self.w)
 
+    def adjust_positions(self, old, new, tmask, tdir, rmask):
+        """In place: body rows of ``new`` (N, 3) moved rigidly by the increment from ``old`` (N, 3)
+        reduced to each body's dof, with ``old``'s z; returns True when a body turned."""
+        return _adjust_positions(old, new, self.order, self.starts, self.ref, self.w, tmask, tdir, rmask)
+
     def sync_moments(self, arrays, positions):
         """In place: ``arrays["dipole"]`` turned to the bodies' angles at ``positions`` and
         ``arrays["dipole_angle"]`` set to them -- the one law by which moments follow bodies (the
@@ -255,6 +308,12 @@ class RigidBodies:
         ang = arrays.get("dipole_angle")
         if ang is None:
             ang = arrays["dipole_angle"] = np.zeros(len(mu))
+        if (type(mu) is np.ndarray and type(ang) is np.ndarray and mu.dtype == np.float64
+                and ang.dtype == np.float64 and mu.shape == (self.n_atoms, 3) and ang.shape == (self.n_atoms,)
+                and mu.flags.writeable and ang.flags.writeable):  # the common case: no copies
+            _sync_in_place(mu, ang, np.asarray(positions, float), self.order, self.starts, self.ref, self.w,
+                           self.body_of)
+            return
         _, th = self.poses(positions)
         out, new = mu.copy(), ang.copy()
         turn_moments(np.ascontiguousarray(mu, float), self.order, self.body_of, th,

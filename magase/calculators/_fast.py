@@ -6,7 +6,7 @@ the spring kernel itself; these do each job in one pass.
 import numba
 import numpy as np
 
-from ..rigid import turn_moments
+from ..rigid import _poses, _torque_forces, turn_moments
 
 
 def same_array(a, b):
@@ -102,9 +102,10 @@ def same_state(pos, snap_pos, dip, snap_dip, ang, snap_ang, order, body):
 
 
 @numba.njit(cache=True)
-def take_state(pos, pos2, snap_pos, dip, snap_dip, ang, snap_ang, order, body):
-    """pos2 = pos[:, :2]; the snapshot takes pos and rows ``order`` of dip and ang. Returns (first
-    atom with a non-finite position, first atom in no body with a nonzero moment), -1 for none."""
+def take_state(pos, pos2, snap_pos, dip, snap_dip, ang, snap_ang, order, body, f2, tau):
+    """pos2 = pos[:, :2]; the snapshot takes pos and rows ``order`` of dip and ang; the force (N, 2)
+    and torque (N,) accumulators f2 and tau are zeroed. Returns (first atom with a non-finite
+    position, first atom in no body with a nonzero moment), -1 for none."""
     bad = -1
     for i in range(pos.shape[0]):
         x = pos[i, 0]
@@ -112,6 +113,9 @@ def take_state(pos, pos2, snap_pos, dip, snap_dip, ang, snap_ang, order, body):
         z = pos[i, 2]
         pos2[i, 0] = x
         pos2[i, 1] = y
+        f2[i, 0] = 0.0
+        f2[i, 1] = 0.0
+        tau[i] = 0.0
         snap_pos[i, 0] = x
         snap_pos[i, 1] = y
         snap_pos[i, 2] = z
@@ -160,3 +164,27 @@ def turned_moments(dip, order, body_of, th, ang, mu, mu_ang):
         mu[i, 1] = 0.0
         mu[i, 2] = dip[i, 2]  # turn_moments turns x and y; z is the copy's
     return turn_moments(dip, order, body_of, th, ang, mu, mu_ang)
+
+
+@numba.njit(cache=True)
+def moments_at(pos, dip, order, starts, ref, w, body_of, ang, mu, mu_ang):
+    """turned_moments with the bodies' angles fitted at ``pos`` (RigidBodies.poses) in the same call."""
+    _, th = _poses(pos, order, starts, ref, w)
+    return turned_moments(dip, order, body_of, th, ang, mu, mu_ang)
+
+
+@numba.njit(cache=True)
+def finish(f2, tau, pos, order, starts, w, body_of, n_bodies, magnets, forces, torques):
+    """The end of an evaluation in one call: per-body dipole torques (K,) turned into their force
+    sets on f2 (RigidBodies.add_torque_forces), forces (N, 3) = f2 with z = 0, torques (N, 3) = the
+    magnets' z-torques (zero elsewhere). Returns (body torques, first row of f2 not finite or -1)."""
+    tau_body = body_torques(tau, order, body_of, n_bodies)
+    _torque_forces(f2, tau_body, pos, order, starts, w)
+    bad = to_xyz(f2, forces)
+    for i in range(torques.shape[0]):
+        torques[i, 0] = 0.0
+        torques[i, 1] = 0.0
+        torques[i, 2] = 0.0
+    for a in range(magnets.shape[0]):
+        torques[magnets[a], 2] = tau[magnets[a]]
+    return tau_body, bad

@@ -21,14 +21,15 @@ Results: ``energy``, ``free_energy``, ``forces`` (N, 3) in N, and
 """
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from ase.calculators.calculator import Calculator, PropertyNotImplementedError, all_changes
 
 from ..errors import NonFiniteError, ParameterError
 from ..rigid import RigidBodies
 from ..rigid import turn_moments
-from ._fast import (body_torques, first_loose_dipole, same_array, same_state, take_state, to_xyz,
-                    turned_moments, write_back)
+from ._fast import finish, first_loose_dipole, moments_at, same_array, same_state, take_state, write_back
 from .base import State, Term
 from .dipoles import Dipoles
 from .fields import ExternalField
@@ -216,7 +217,7 @@ class MagnetoMechanical(Calculator):
                                    np.empty((n, 2)), np.empty(n))  # forces, torques
         snap, (pos, mu, mu_ang, f2, tau) = buf[:3], buf[3:]
         bad, loose = take_state(pos3, pos, snap[0], dip, snap[1], ang, snap[2], self.bodies.order,
-                                self.bodies.body)
+                                self.bodies.body, f2, tau)  # f2 and tau zeroed in the same pass
         if bad >= 0:
             raise NonFiniteError(f"atom {bad} has non-finite position {pos3[bad].tolist()}")
         if loose >= 0:
@@ -226,12 +227,9 @@ class MagnetoMechanical(Calculator):
         # the moments turned with their bodies; rows outside bodies are zero (checked above) and
         # stay zero in mu
         if b.n_bodies:
-            _, th = b.poses(pos)
-            magnets = turned_moments(dip, b.order, b.body_of, th, ang, mu, mu_ang)
+            magnets = moments_at(pos, dip, b.order, b.starts, b.ref, b.w, b.body_of, ang, mu, mu_ang)
         else:
             magnets = np.zeros(0, np.int64)
-        f2.fill(0.0)
-        tau.fill(0.0)
         vel = None
         if any(t.needs_velocities for t in self.terms) and atoms.has("momenta"):
             vel = np.ascontiguousarray(atoms.get_velocities()[:, :2])
@@ -242,20 +240,16 @@ class MagnetoMechanical(Calculator):
         for t in self.terms:
             energies[t.name] = float(t.compute(state))
             extra.update(t.results())
-        if b.n_bodies:
-            tau_body = body_torques(state.torques, b.order, b.body_of, b.n_bodies)
-            b.add_torque_forces(state.forces, tau_body, pos)
-        else:
-            tau_body = np.zeros(0)
+        # body torques -> their force sets, forces (N, 3), torques (N, 3): one compiled call
         forces = np.empty((n, 3))
-        atom = to_xyz(state.forces, forces)
+        torques = np.empty((n, 3))
+        tau_body, atom = finish(state.forces, state.torques, pos, b.order, b.starts, b.w, b.body_of, b.n_bodies,
+                                magnets, forces, torques)
         energy = float(sum(energies.values()))
-        if not np.isfinite(energy) or atom >= 0:
+        if not math.isfinite(energy) or atom >= 0:
             bad = [k for k, v in energies.items() if not np.isfinite(v)]
             raise NonFiniteError(f"non-finite result: energy terms {bad}, "
                                  f"first atom with non-finite force {atom if atom >= 0 else None}")
-        torques = np.zeros((n, 3))
-        torques[magnets, 2] = state.torques[magnets]
         self.results = {"energy": energy, "free_energy": energy, "forces": forces,
                         "term_energies": energies, "torques": torques, "body_torques": tau_body,
                         **extra}
@@ -283,6 +277,8 @@ def _same(a, b):
     if len(a) != len(b):
         return False
     for x, y in zip(a, b):
+        if x is y:  # a term that returns the same key object (Springs): equal by definition
+            continue
         try:
             if isinstance(x, np.ndarray) or isinstance(y, np.ndarray):
                 if not np.array_equal(x, y):

@@ -86,7 +86,13 @@ class Springs(Term):
     def state_key(self):
         # key_of(parameters()) in short, on every evaluation: the bound arrays are frozen, so the
         # same objects are the same values; anything else (a new writeable array) goes the long way
+        # the same key object while the same frozen arrays are bound: the calculator's comparison
+        # then stops at `is` (a fresh key per call cost three Python-level __eq__ calls)
         a = (getattr(self, "bonds", None), getattr(self, "k", None), getattr(self, "r0", None))
-        if all(type(x) is np.ndarray and not x.flags.writeable for x in a):
-            return (_Identity(a[0]), _Identity(a[1]), _Identity(a[2]))
+        if (type(a[0]) is np.ndarray and type(a[1]) is np.ndarray and type(a[2]) is np.ndarray
+                and not (a[0].flags.writeable or a[1].flags.writeable or a[2].flags.writeable)):
+            key = getattr(self, "_key", None)
+            if key is None or key[0].obj is not a[0] or key[1].obj is not a[1] or key[2].obj is not a[2]:
+                key = self._key = (_Identity(a[0]), _Identity(a[1]), _Identity(a[2]))
+            return key
         return key_of(self.parameters())
