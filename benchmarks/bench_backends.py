@@ -6,8 +6,8 @@ Three comparisons, measured in one run (one core; BLAS and OpenMP single-threade
    LAMMPS called once per evaluation through its Python module (LammpsCalculator: scatter,
    ``run 0``, gather). Terms: springs + dipoles (all pairs) + 80 mT, + contact where the file has
    contact diameters; positions jiggled by 1e-6 mm between calls. Mostly LAMMPS' round trip.
-2. **Evaluation against LAMMPS' native step.** magase's ``get_potential_energy`` + ``get_forces``
-   after a position change (FixRigid and FixPlanar applied, as an optimizer pays) against one step
+2. **Evaluation against LAMMPS' native step.** magase's ``set_positions`` + ``get_potential_energy``
+   + ``get_forces`` (FixRigid and FixPlanar applied, as an optimizer pays) against one step
    of LAMMPS' own loop (``run N pre no post no``, ``fix nve`` on every atom: the cheapest step
    that evaluates the same terms, with its neighbour-list checks and integration). Terms: springs
    + dipoles with a 40 mm cutoff + 80 mT (+ contact).
@@ -112,19 +112,21 @@ def time_calls(model, cls, repeat, seed=0, fixes=False):
 
 # ------------------------------------------------------------------ 2. evaluation vs run N
 def magase_evaluations(model, kw, seed=0):
-    """run(n) -> (wall s, CPU s) of n evaluations (energy + forces, constraints applied), each
-    after a 1e-6 mm jiggle of every position (the jiggle itself is not timed)."""
+    """run(n) -> (wall s, CPU s) of n evaluations as an optimizer pays them: ``set_positions`` (FixRigid
+    and FixPlanar adjust the new positions), energy, forces (constraints applied); the positions
+    alternate between two 1e-6 mm jiggles of every position."""
     atoms = model.to_atoms()
     atoms.calc = MagnetoMechanical(model, **kw)
     atoms.get_forces()
-    jig = np.random.default_rng(seed).normal(0.0, 1e-6, (len(atoms), 2))
-    pos = atoms.positions
+    jig = np.random.default_rng(seed).normal(0.0, 1e-6, (len(atoms), 3))
+    jig[:, 2] = 0.0
+    a, b = atoms.get_positions() + jig, atoms.get_positions() - jig
 
     def run(n):
         wall = cpu = 0.0
         for k in range(n):
-            pos[:, :2] += jig if k % 2 == 0 else -jig
             w0, c0 = time.perf_counter(), time.process_time()
+            atoms.set_positions(a if k % 2 == 0 else b)
             atoms.get_potential_energy()
             atoms.get_forces()
             wall += time.perf_counter() - w0

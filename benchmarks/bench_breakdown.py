@@ -6,7 +6,8 @@ atom, springs + dipoles with a 40 mm cutoff + 80 mT, + contact where the file ha
 with its end-of-run "MPI task timing breakdown" (Pair / Bond / Neigh / Comm / Modify / Output /
 Other), ms per step. magase: one evaluation as an optimizer pays it (``set_positions`` with FixRigid
 and FixPlanar, ``get_potential_energy``, ``get_forces``), split by timers wrapped around its pieces
-(the wrappers add about a microsecond each). All CPU time (``time.process_time``), one core.
+(CPU time, ``time.process_time``, less the clock's own cost per reading; the wrappers' call overhead
+lands in the last row, which is the plain evaluation's time less the pieces), one core.
 
     python benchmarks/bench_breakdown.py [--steps 2000] [--files ...]
 """
@@ -93,6 +94,10 @@ def ase_floor(model, n):
 class Timers:
     def __init__(self):
         self.t = defaultdict(float)
+        self.calls = defaultdict(int)
+        # what one reading of the CPU clock adds to a timed interval (subtracted per call)
+        c = [time.process_time() for _ in range(20001)]
+        self.tick = (c[-1] - c[0]) / 20000
 
     def wrap(self, obj, attr, label):
         f = getattr(obj, attr)
@@ -102,7 +107,8 @@ class Timers:
             try:
                 return f(*a, **k)
             finally:
-                self.t[label] += time.process_time() - c0
+                self.t[label] += time.process_time() - c0 - self.tick
+                self.calls[label] += 1
         setattr(obj, attr, timed)
 
 
@@ -136,24 +142,23 @@ def magase_breakdown(model, kw, n):
         tm.wrap(t, "compute", f"term {t.name}")
     calc_calculate = calc.calculate
     tm.wrap(calc, "calculate", "calculate (all)")
-    for name in ("take_state", "turned_moments", "to_xyz", "write_back", "body_torques"):
+    for name in KERNELS:
         tm.wrap(magneto, name, f"calc {name}")
-    tm.wrap(calc.bodies, "poses", "calc body poses")
-    tm.wrap(calc.bodies, "add_torque_forces", "calc torque forces")
     total = loop(tm) / n * 1e3
-    for name in ("take_state", "turned_moments", "to_xyz", "write_back", "body_torques"):
+    for name in KERNELS:
         setattr(magneto, name, _orig[name])
     calc.calculate = calc_calculate
     rows = {k: v / n * 1e3 for k, v in tm.t.items()}
     inner = sum(v for k, v in rows.items() if k.startswith(("term", "calc ")))
     rows["calculate: rest (State, dict, arrays)"] = rows.pop("calculate (all)") - inner
     outer = sum(v for k, v in rows.items())
-    rows["ASE and Python outside these"] = total - outer
+    rows["ASE and Python outside these"] = plain - outer
     return plain, total, rows
 
 
-_orig = {name: getattr(magneto, name) for name in ("take_state", "turned_moments", "to_xyz", "write_back",
-                                                   "body_torques")}
+#: the calculator's compiled bookkeeping calls (snapshot + planar copy, moments, forces/torques out, moments back)
+KERNELS = ("take_state", "moments_at", "finish", "write_back")
+_orig = {name: getattr(magneto, name) for name in KERNELS}
 
 
 def main(argv=None):
@@ -179,7 +184,7 @@ def main(argv=None):
               f"ASE's own floor (constraints, a calculator that computes nothing): {floor:.3f} ms")
         print("| piece | ms | % of magase | % of LAMMPS step |\n|---|---|---|---|")
         for k, v in sorted(rows.items(), key=lambda kv: -kv[1]):
-            print(f"| {k} | {v:.4f} | {100 * v / total:.0f} | {100 * v / lb['cpu']:.0f} |")
+            print(f"| {k} | {v:.4f} | {100 * v / plain:.0f} | {100 * v / lb['cpu']:.0f} |")
         sys.stdout.flush()
 
 
