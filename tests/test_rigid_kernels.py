@@ -84,3 +84,24 @@ def test_odd_position_arrays_take_the_numpy_path():
     want = new.copy()
     fix._adjust_positions_numpy(old.copy(), want)
     assert np.allclose(got, want, rtol=0, atol=1e-5)
+
+
+def test_fix_planar_compiled_and_numpy_paths_agree():
+    from magase.constraints import FixPlanar
+    rng = np.random.default_rng(0)
+    old = rng.normal(size=(50, 3))
+    fp = FixPlanar()
+    a = _Atoms(old, None, None)
+    for dtype in (np.float64, np.float32):  # float32: the numpy path
+        new = rng.normal(size=(50, 3)).astype(dtype)
+        want = new.copy()
+        want[:, 2] = old[:, 2]
+        fp.adjust_positions(a, new)
+        assert np.array_equal(new, want)
+        f = rng.normal(size=(50, 3)).astype(dtype)
+        want = f.copy()
+        want[:, 2] = 0.0
+        fp.adjust_forces(a, f)
+        assert np.array_equal(f, want)
+        fp.adjust_momenta(a, f)
+        assert np.array_equal(f, want)

@@ -87,9 +87,9 @@ def same_state(pos, snap_pos, dip, snap_dip, ang, snap_ang, order, body):
     p = pos.reshape(-1)
     q = snap_pos.reshape(-1)
     m = p.size
-    for s in range(0, m, 32):  # blocks: the inner loop has no exit, so it stays cheap
-        d = False
-        for t in range(s, min(s + 32, m)):
+    for s in range(0, m, 256):  # blocks: the inner loop has no exit, so it vectorizes (256: 0.6x
+        d = False               # the time of blocks of 32 at 45k entries, as fast as no exit at all)
+        for t in range(s, min(s + 256, m)):
             d |= p[t] != q[t]
         if d:
             return False
