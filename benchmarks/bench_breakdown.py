@@ -7,7 +7,8 @@ with its end-of-run "MPI task timing breakdown" (Pair / Bond / Neigh / Comm / Mo
 Other), ms per step. magase: one evaluation as an optimizer pays it (``set_positions`` with FixRigid
 and FixPlanar, ``get_potential_energy``, ``get_forces``), split by timers wrapped around its pieces
 (CPU time, ``time.process_time``, less the clock's own cost per reading; the wrappers' call overhead
-lands in the last row, which is the plain evaluation's time less the pieces), one core.
+lands in the last row, which is the plain evaluation's time less the pieces: negative where the load
+changed between the plain and the timed pass), one core.
 
     python benchmarks/bench_breakdown.py [--steps 2000] [--files ...]
 """
@@ -120,7 +121,7 @@ def magase_breakdown(model, kw, n):
     jig[:, 2] = 0.0
     base = atoms.get_positions()
 
-    def loop(timers):
+    def loop():
         total = 0.0
         for k in range(n):
             new = base + (jig if k % 2 == 0 else -jig)
@@ -131,8 +132,8 @@ def magase_breakdown(model, kw, n):
             total += time.process_time() - c0
         return total
 
-    loop(None)  # warm-up
-    plain = loop(None) / n * 1e3  # without the wrappers
+    loop()  # warm-up
+    plain = loop() / n * 1e3  # without the wrappers
     tm = Timers()
     for c in atoms.constraints:
         tm.wrap(c, "adjust_positions", f"{type(c).__name__}.adjust_positions")
@@ -144,7 +145,7 @@ def magase_breakdown(model, kw, n):
     tm.wrap(calc, "calculate", "calculate (all)")
     for name in KERNELS:
         tm.wrap(magneto, name, f"calc {name}")
-    total = loop(tm) / n * 1e3
+    total = loop() / n * 1e3  # with them
     for name in KERNELS:
         setattr(magneto, name, _orig[name])
     calc.calculate = calc_calculate
