@@ -240,13 +240,14 @@ def md_file(name, steps, blocks):
 
 def md_chain(steps, blocks):
     """The S4 chain (Q = 1, published mesh size): lower pin fixed, upper pin held by a Grip (LAMMPS:
-    both pins fix rigid with force and torque off)."""
+    both pins fix rigid with force and torque off). The decks' pins (solid_pins=False), as --solver md
+    runs them: the fused driver has no kernel for the solid pins' core."""
     from magase.analysis import rigid_fix
     from magase.grips import Grip
     from magase.scenes.chain_setup import chain_model, chain_terms, contact_stiffness
     model = chain_model(1.0)
     lo, hi = model.info["pins"]
-    kw = dict(terms=tuple(chain_terms(model, contact_stiffness(1.0), cutoff=24.0)), field=None)
+    kw = dict(terms=tuple(chain_terms(model, contact_stiffness(1.0), cutoff=24.0, solid_pins=False)), field=None)
     atoms = model.to_atoms()
     atoms.calc = MagnetoMechanical(model, **kw)
     fix = rigid_fix(atoms)
