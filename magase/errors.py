@@ -64,3 +64,8 @@ class UncheckedSaddleWarning(MagaseWarning):
 class UnstableStartWarning(MagaseWarning):
     """A descent solver (not the exact Newton) started where the energy curves downward: past a
     bifurcation or a limit point it lands on whichever branch its first steps take, not the path's."""
+
+
+class BranchJumpWarning(MagaseWarning):
+    """One relaxation from a stable start whose big move crossed an instability (a negative eigenvalue
+    along the straight segment from start to end): it may land on another branch than a loading path's."""

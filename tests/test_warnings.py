@@ -367,3 +367,72 @@ def test_precon_lbfgs_line_search_failure_is_a_stall_not_a_crash():
         r = relax(atoms, "precon-lbfgs", fmax=1e-6, steps=3000)
     assert r.status == "stall" and not r.converged
     assert "line search gave up" in r.message and np.isfinite(r.fmax_N)
+
+
+def _strut_at(d0):
+    """The clamped 40 x 1.7 mm strip relaxed at d0 mm of end shortening (stable, straight below 0.35 mm)."""
+    from protocol_models import clamped_strip
+    _, atoms, _, right = clamped_strip(nx=41, ny=3)
+    right.displacement = np.array([-d0, 0.0])
+    assert relax(atoms, "exact", fmax=1e-8).status == "minimum"
+    return atoms, right
+
+
+def test_one_big_load_step_across_buckling_is_warned():
+    """From the straight strip at 0.2 mm (stable; Euler buckling near 0.37 mm) to 1 mm in one relaxation:
+    the move crosses the instability (the segment from start to end has a negative eigenvalue)."""
+    from magase.errors import BranchJumpWarning
+    atoms, right = _strut_at(0.2)
+    right.displacement = np.array([-1.0, 0.0])
+    with pytest.warns(BranchJumpWarning, match=r"exact.*negative eigenvalue, -[0-9.e-]+ N/mm.*smaller increments"):
+        r = relax(atoms, "exact", fmax=1e-8)
+    assert r.status == "minimum"
+
+
+def test_small_load_steps_across_buckling_are_not_warned():
+    """The same 0.2 -> 1 mm in 0.05 mm increments: silent (no increment moves a node by 2 bond lengths),
+    and the same buckled state as the one jump's (both mode 1: the jump's warning says 'may')."""
+    from magase.errors import BranchJumpWarning
+    atoms, right = _strut_at(0.2)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", BranchJumpWarning)
+        for d in np.arange(0.25, 1.0 + 1e-9, 0.05):
+            right.displacement = np.array([-d, 0.0])
+            r = relax(atoms, "exact", fmax=1e-8)
+            assert r.status == "minimum"
+    jump, right2 = _strut_at(0.2)
+    right2.displacement = np.array([-1.0, 0.0])
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", BranchJumpWarning)
+        assert relax(jump, "exact", fmax=1e-8).energy_mJ == pytest.approx(r.energy_mJ, rel=1e-6)
+
+
+def test_s2_jump_to_the_wrong_buckled_branch_is_warned_and_its_path_is_not():
+    """The stability map's S2 cell (quick lattice): the exact solver's one jump from 0.5 to 2.5 x the
+    buckling displacement lands on a buckled minimum above the path's (20 increments): warned; the path
+    increments are silent."""
+    from magase.errors import BranchJumpWarning
+    from magase.study.stability_steps import s2_buckle, s2_path
+    atoms = s2_buckle(True)()
+    with pytest.warns(BranchJumpWarning, match="across an instability"):
+        r = relax(atoms, "exact", fmax=1e-6, steps=500)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", BranchJumpWarning)
+        _, e_path = s2_path(True)
+    assert r.status == "minimum" and r.energy_mJ - e_path > 0.1  # 0.235 mJ: another branch
+
+
+def test_leaving_a_saddle_at_equilibrium_is_not_a_branch_jump():
+    """The straight strip at 0.8 mm held on its saddle (escape=False), then released (escape=True): the
+    exact solver steps off along the lowest mode -- the protocols' branch choice at a bifurcation -- and
+    moves nodes by more than 2 bond lengths; a start at equilibrium is not checked: silent."""
+    from magase.errors import BranchJumpWarning
+    from magase.jumps import JUMP_BONDS, largest_move
+    atoms, r = _compressed_strip(0.8)
+    assert r.status == "saddle"
+    start = atoms.get_positions()
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", BranchJumpWarning)
+        assert relax(atoms, "exact", fmax=1e-8).status == "minimum"
+    move, bond = largest_move(atoms.calc.model, start, atoms.positions)
+    assert move > JUMP_BONDS * bond  # it was a big move: the check's gate was passed, the start's rule held

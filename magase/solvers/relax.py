@@ -51,6 +51,7 @@ from .md import run_md
 from .ase_precon import SpringPrecon
 from .precon import SparseNewton
 from .stability import Stability, analyse, state_stability, step_off
+from ..jumps import check_jump, jump_start
 from ..pitfalls import warn_close_dipoles, warn_slender, warn_unstable_start
 
 log = logging.getLogger("magase.solvers")
@@ -330,6 +331,7 @@ def relax(atoms, solver="auto", fmax=1e-5, steps=2000, maxstep=None, md=None, lo
     model = model_of(atoms)
     before = inverted_triangles(model, atoms.positions).size if model is not None else 0
     warn_slender(model, solver)
+    start = jump_start(atoms) if escape and model is not None else None
     r = _relax(atoms, solver, fmax, steps, maxstep, md, logfile, observer, callback, modes, progress, escape,
                linear)
     warn_close_dipoles(atoms)
@@ -342,6 +344,8 @@ def relax(atoms, solver="auto", fmax=1e-5, steps=2000, maxstep=None, md=None, lo
         r.converged, r.status = False, "inverted"
         r.message = (f"{r.solver}: inverted; {r.inverted_triangles} elastic triangle(s) turned inside out "
                      f"(first: atoms {t[0]}, {t[1]}, {t[2]}); {ADVICE['inverted']}")
+    if start is not None and r.status == "minimum":
+        check_jump(atoms, start, fmax, r.solver)
     return r
 
 

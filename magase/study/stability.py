@@ -97,10 +97,13 @@ def run_cell(make, solver, frac, fmax, steps, md_steps, cpu_budget=np.inf):
         if time.process_time() - cpu > cpu_budget:
             raise _OutOfTime(info["steps"])
     try:
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore", MagaseWarning)  # the map tries the failing methods on purpose
+        with warnings.catch_warnings(record=True) as seen:  # the map tries the failing methods on purpose:
+            warnings.simplefilter("always", MagaseWarning)  # their warnings are recorded in the cell, not shown
             warnings.simplefilter("ignore", RuntimeWarning)
-            r = relax(atoms, solver, fmax=fmax, steps=steps, md=md, progress=None if solver == "md" else guard)
+            try:
+                r = relax(atoms, solver, fmax=fmax, steps=steps, md=md, progress=None if solver == "md" else guard)
+            finally:
+                rec["warnings"] = sorted({w.category.__name__ for w in seen if issubclass(w.category, MagaseWarning)})
         rec.update(status=r.status, converged=bool(r.converged), steps=int(r.steps), energy_mJ=float(r.energy_mJ),
                    fmax_N=float(r.fmax_N), message=r.message[:300])
     except _OutOfTime as exc:
@@ -172,8 +175,9 @@ def run_step(step, quick, fmax=1e-5, steps=None, md_steps=None, progress=None):
         else:
             rec["verdict"] = verdict(rec, ref, step.label)
         if progress:
+            warned = f" warned: {', '.join(rec['warnings'])}" if rec.get("warnings") else ""
             progress(f"{step.scene} / {step.name}: {rec['solver']}: {rec['verdict']} ({rec['status']}, "
-                     f"{rec['steps']} steps, {rec['cpu_s']:.1f} s CPU)")
+                     f"{rec['steps']} steps, {rec['cpu_s']:.1f} s CPU){warned}")
         cells.append(rec)
     atoms = ref["atoms_obj"]
     for c in cells:
@@ -214,7 +218,8 @@ def _cell_text(c):
     extra = ""
     if c["verdict"] == "wrong branch" and c.get("dE_mJ") is not None:  # another minimum: how far, which way
         extra = f", {c['label']}, dE {c['dE_mJ']:+.3g} mJ, {c['rms_mm']:.2g} mm"
-    return f"{c['verdict']} ({c['status']}, {n} steps, {c['cpu_s']:.1f} s{extra})"
+    warned = f"; warned: {', '.join(c['warnings'])}" if c.get("warnings") else ""
+    return f"{c['verdict']} ({c['status']}, {n} steps, {c['cpu_s']:.1f} s{extra}{warned})"
 
 
 def table(res):
