@@ -222,7 +222,9 @@ class Protocol:
         if not self.dynamic:
             if self.follower is None:
                 self.follower = PathFollower(self, **self.path)
-            return self.follower.increment(i)
+            from ..jumps import expected
+            with expected():  # the follower detects snaps and bifurcations itself and bisects to them
+                return self.follower.increment(i)
         v1 = self.values[i]
         v0 = self.values[i - 1] if i > 0 else v1
         numeric = all(isinstance(v, (int, float, np.number)) for v in (v0, v1))

@@ -41,6 +41,7 @@ from ..structures import beam_with_magnets
 from . import shapes
 from .._progress import bars, note
 from .common import describe_terms, frame, md_settings, save_frames, side_by_side, write_json
+from ..jumps import expected as expected_jump
 from .solve import make_calc, relax
 
 MODULI = (1.0, 10.0, 100.0, 1000.0)
@@ -94,7 +95,8 @@ def classify(atoms):
 
 
 def _relax(atoms, solver, md):
-    return relax(atoms, solver, fmax=1e-6 if solver == "exact" else 1e-5, steps=3000, md=md)
+    with expected_jump():  # releases that snap by design: the state reached is the question (docs/stability.md)
+        return relax(atoms, solver, fmax=1e-6 if solver == "exact" else 1e-5, steps=3000, md=md)
 
 
 def _release(atoms, solver, md):

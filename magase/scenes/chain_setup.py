@@ -27,6 +27,7 @@ from .. import units
 from ..calculators import Contact, Dipoles, Springs
 from ..errors import ParameterError
 from ..grips import Grip
+from ..jumps import expected as expected_jump
 from ..solvers import relax
 from ..solvers.prolong import prolong
 from ..structures import phase_chain
@@ -131,7 +132,8 @@ def settle(chain, build_coarse=None, fmax=1e-5, steps=500, progress=None):
     if build_coarse is not None:
         t0 = time.perf_counter()
         coarse = build_coarse()
-        r = relax(coarse.atoms, "exact", fmax=fmax, steps=steps, progress=progress)
+        with expected_jump():  # the settle snaps the cells closed by design (docs/stability.md)
+            r = relax(coarse.atoms, "exact", fmax=fmax, steps=steps, progress=progress)
         stages.append({"stage": "coarse", "atoms": len(coarse.atoms), "status": r.status, "steps": r.steps,
                        "relax_s": r.wall_s, "wall_s": time.perf_counter() - t0, "energy_mJ": r.energy_mJ})
         if not r.converged:
@@ -139,7 +141,8 @@ def settle(chain, build_coarse=None, fmax=1e-5, steps=500, progress=None):
         t0 = time.perf_counter()
         prolong(coarse.model, coarse.atoms, chain.model, chain.atoms)
         stages.append({"stage": "prolong", "wall_s": time.perf_counter() - t0})
-    r = relax(chain.atoms, "exact", fmax=fmax, steps=steps, progress=progress)
+    with expected_jump():
+        r = relax(chain.atoms, "exact", fmax=fmax, steps=steps, progress=progress)
     stages.append({"stage": "fine" if build_coarse else "settle", "atoms": len(chain.atoms), "status": r.status,
                    "steps": r.steps, "relax_s": r.wall_s, "energy_mJ": r.energy_mJ,
                    "lambda_min_N_per_mm": r.eigenvalues[0] if r.eigenvalues else None})

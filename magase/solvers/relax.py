@@ -51,7 +51,7 @@ from .md import run_md
 from .ase_precon import SpringPrecon
 from .precon import SparseNewton
 from .stability import Stability, analyse, state_stability, step_off
-from ..jumps import check_jump, jump_start
+from ..jumps import check_jump, checking as jump_checking, jump_start
 from ..pitfalls import warn_close_dipoles, warn_slender, warn_unstable_start
 
 log = logging.getLogger("magase.solvers")
@@ -331,7 +331,7 @@ def relax(atoms, solver="auto", fmax=1e-5, steps=2000, maxstep=None, md=None, lo
     model = model_of(atoms)
     before = inverted_triangles(model, atoms.positions).size if model is not None else 0
     warn_slender(model, solver)
-    start = jump_start(atoms) if escape and model is not None else None
+    start = jump_start(atoms, fmax) if escape and model is not None and jump_checking() else None
     r = _relax(atoms, solver, fmax, steps, maxstep, md, logfile, observer, callback, modes, progress, escape,
                linear)
     warn_close_dipoles(atoms)
