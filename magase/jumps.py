@@ -73,15 +73,16 @@ LOAD_STEP_SHARE = 0.5  # a load step: at most this share of the rows out of bala
 
 def jump_start(atoms, fmax):
     """The start as relax() sees it (grips put in place): (planar positions (N, 2), a copy; its largest
-    generalized force N; True if the springs are at rest there). The forces are the solver's first
+    generalized force N; True if the springs are at rest there; the share of rows with a generalized force
+    above 10 x ``fmax``). The forces are the solver's first
     evaluation (the calculator caches them)."""
     from .solvers.coordinates import Coordinates
     atoms.set_positions(atoms.get_positions(), apply_constraint=True)
     co = Coordinates(atoms)
     g = co.row_norms(co.forces()) if co.m else np.zeros(1)
     springs = (getattr(atoms.calc, "results", None) or {}).get("term_energies", {}).get("springs")
-    return (np.array(atoms.positions[:, :2]), float(g.max()), springs is not None and abs(float(springs)) <= STRESS_FREE_MJ,
-            float((g > 10.0 * fmax).mean()))
+    at_rest = springs is not None and abs(float(springs)) <= STRESS_FREE_MJ
+    return np.array(atoms.positions[:, :2]), float(g.max()), at_rest, float((g > 10.0 * fmax).mean())
 
 
 def segment_points(coords, start, end, ts):
@@ -131,14 +132,15 @@ def check_jump(atoms, start, fmax, solver="exact", ts=JUMP_POINTS, stacklevel=3)
     the loads switched on at once on the built structure, relax()'s question "where does it go", not a load
     step from a loaded state), and a start out of balance almost everywhere (more than LOAD_STEP_SHARE of the
     rows: a shape made by hand, e.g. the README's U-bent beam, 99.5 %; a load step from an equilibrium is
-    out of balance only where the load moved: S2's wall step 3 %, the strut's grip step 3 %). Returns (t, lowest eigenvalue N/mm) where it
-    warned, else None."""
+    out of balance only where the load moved: S2's wall step 3 %, the strut's grip step 3 %).
+    Returns (t, lowest eigenvalue N/mm) where it warned, else None."""
     from .solvers.coordinates import Coordinates
     from .solvers.factor import factor
     from .solvers.hessian import HessianAssembler, missing_hessians
     start, f_start, at_rest, share = start
     model = getattr(atoms.calc, "model", None)
-    if model is None or at_rest or f_start < 10.0 * fmax or share > LOAD_STEP_SHARE or missing_hessians(atoms.calc):
+    if model is None or at_rest or f_start < 10.0 * fmax or share > LOAD_STEP_SHARE or \
+            missing_hessians(atoms.calc):
         return None
     move, bond = largest_move(model, start, atoms.positions)
     if not bond or move <= JUMP_BONDS * bond:

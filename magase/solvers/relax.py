@@ -326,7 +326,8 @@ def relax(atoms, solver="auto", fmax=1e-5, steps=2000, maxstep=None, md=None, lo
     linear : the exact Newton's linear algebra: "auto" (by size), "direct" or "iterative" (module docstring).
     Returns a :class:`Relaxation`; never raises on non-convergence (check ``.converged`` and
     ``.status``); raises ParameterError on bad input, BlowUpError on MD blow-up. A relaxation
-    that turns elastic triangles inside out ends with status "inverted", not converged.
+    that turns elastic triangles inside out ends with status "inverted", not converged. A load step
+    (escape on) whose big move crossed an instability warns BranchJumpWarning (:mod:`magase.jumps`).
     """
     model = model_of(atoms)
     before = inverted_triangles(model, atoms.positions).size if model is not None else 0

@@ -27,7 +27,9 @@ Each cell of the map is one of
 * ``refused`` -- the solver refused the input (MD above its guard).
 
 with the status, the steps, CPU time (the proxy for idle wall time on this
-shared machine), wall time, energy and RMS node distance to the exact state.
+shared machine), wall time, energy and RMS node distance to the exact state,
+and the :class:`~magase.errors.MagaseWarning` classes the relaxation gave
+(``warnings``: whether a failing cell is met by a warning).
 The exact solver itself must end at a certified minimum, else the step is
 reported unusable (no reference), not charted.
 
