@@ -51,6 +51,7 @@ from .md import run_md
 from .ase_precon import SpringPrecon
 from .precon import SparseNewton
 from .stability import Stability, analyse, state_stability, step_off
+from ..jumps import check_jump, checking as jump_checking, jump_start
 from ..pitfalls import warn_close_dipoles, warn_slender, warn_unstable_start
 
 log = logging.getLogger("magase.solvers")
@@ -325,11 +326,13 @@ def relax(atoms, solver="auto", fmax=1e-5, steps=2000, maxstep=None, md=None, lo
     linear : the exact Newton's linear algebra: "auto" (by size), "direct" or "iterative" (module docstring).
     Returns a :class:`Relaxation`; never raises on non-convergence (check ``.converged`` and
     ``.status``); raises ParameterError on bad input, BlowUpError on MD blow-up. A relaxation
-    that turns elastic triangles inside out ends with status "inverted", not converged.
+    that turns elastic triangles inside out ends with status "inverted", not converged. A load step
+    (escape on) whose big move crossed an instability warns BranchJumpWarning (:mod:`magase.jumps`).
     """
     model = model_of(atoms)
     before = inverted_triangles(model, atoms.positions).size if model is not None else 0
     warn_slender(model, solver)
+    start = jump_start(atoms, fmax) if escape and model is not None and jump_checking() else None
     r = _relax(atoms, solver, fmax, steps, maxstep, md, logfile, observer, callback, modes, progress, escape,
                linear)
     warn_close_dipoles(atoms)
@@ -342,6 +345,8 @@ def relax(atoms, solver="auto", fmax=1e-5, steps=2000, maxstep=None, md=None, lo
         r.converged, r.status = False, "inverted"
         r.message = (f"{r.solver}: inverted; {r.inverted_triangles} elastic triangle(s) turned inside out "
                      f"(first: atoms {t[0]}, {t[1]}, {t[2]}); {ADVICE['inverted']}")
+    if start is not None and r.status == "minimum":
+        check_jump(atoms, start, fmax, r.solver)
     return r
 
 
