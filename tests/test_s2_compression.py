@@ -42,10 +42,10 @@ def test_straight_lattice_buckles_by_eigenvalue_and_the_check_confirms(quick):
     assert b is not None and 0.005 < b["strain"] < 0.03
     if b["kind"].startswith("imperfect"):  # the eigenvalue dips to (nearly) zero and rises again
         assert b["lambda_min_at_onset_N_per_mm"] < 0.1 * b["lambda_min_first_N_per_mm"]
-    cc = b["cross_check"]
-    assert cc["confirmed"] and cc["past"]["largest_amplitude_mm"] > max(cc["eps_mm"],
-                                                                        5 * cc["before"]["largest_amplitude_mm"])
-    assert cc["amplitude_ratio"] >= 5
+    cc = b["cross_check"]  # the fundamental state loses its stability between 0.95 and 1.05 x the onset
+    assert cc["confirmed"], cc["not_confirmed_because"]
+    assert cc["before"]["lambda_fundamental_N_per_mm"] > 0 > cc["past"]["lambda_fundamental_N_per_mm"]
+    assert cc["before"]["states"] == 1 and min(map(abs, cc["past"]["amplitudes_mm"])) > cc["eps_mm"]
     assert (out / "mode-B0mT-builder-flat.png").exists()
     assert res["curves"][1]["buckling"] is None  # the curved lattice buckles later than this travel
 
@@ -100,14 +100,24 @@ def test_lammps_backend_gives_the_same_curve(tmp_path):
     assert lmp["effective_modulus_MPa"] == pytest.approx(ref["effective_modulus_MPa"], rel=1e-6)
 
 
-def test_md_solver_runs_and_says_when_it_is_not_at_equilibrium(tmp_path):
-    res = SCENES["lattice-compression"].run(tmp_path, quick=True, solver="md", fields=(0,), travel_mm=0.2,
-                                            increments=1, mesh_mm=1.5, md_steps=200)
+def test_md_settles_each_increment_and_matches_the_quasi_static_curve(tmp_path):
+    kw = dict(quick=True, fields=(0,), travel_mm=0.2, increments=1, mesh_mm=1.5, cross_check_buckling=False)
+    ref = SCENES["lattice-compression"].run(tmp_path / "n", **kw)["curves"][0]
+    res = SCENES["lattice-compression"].run(tmp_path / "m", solver="md", **kw)
     c = res["curves"][0]
-    assert len(c["stress_MPa"]) == 7 and np.all(np.isfinite(c["stress_MPa"]))
-    # 200 steps of 1e-4 ms per increment is far too fast to settle: every row is recorded as failed,
-    # and no modulus is made from them
-    assert len(c["failures"]) == 7 and "not at equilibrium" in c["failures"][0]["message"]
-    assert c["effective_modulus_MPa"] is None
+    # each increment: 2000 steps with the wall moving, then damped MD at rest until fmax < 1e-5 N
+    assert not c["failures"] and len(c["stress_MPa"]) == 7
+    np.testing.assert_allclose(c["stress_MPa"], ref["stress_MPa"], rtol=1e-5)
+    assert c["effective_modulus_MPa"] == pytest.approx(ref["effective_modulus_MPa"], rel=1e-5)
     lo, hi = res["parameters"]["md_wall_rate_mm_per_s_range"]
     assert 0 < lo <= hi
+
+
+def test_md_without_settling_says_it_is_not_at_equilibrium(tmp_path):
+    res = SCENES["lattice-compression"].run(tmp_path, quick=True, solver="md", fields=(0,), travel_mm=0.2,
+                                            increments=1, mesh_mm=1.5, md_steps=200, md_settle_steps=0)
+    c = res["curves"][0]
+    assert len(c["stress_MPa"]) == 7 and np.all(np.isfinite(c["stress_MPa"]))
+    # 200 steps of 1e-4 ms per increment and no settling: every row is recorded as failed, no modulus made
+    assert len(c["failures"]) == 7 and "not at equilibrium" in c["failures"][0]["message"]
+    assert c["effective_modulus_MPa"] is None

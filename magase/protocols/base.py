@@ -237,6 +237,12 @@ class Protocol:
                      safety=md.safety)
         self.apply(i)
         fm = generalized_fmax(a)
+        settle = getattr(md, "settle_steps", 0)
+        if fm >= self.fmax and settle > 0:  # the ramp is done: damped MD at its final load until it is at rest
+            s = run_md(a, md.timestep, settle, md.friction, fmax=self.fmax, check_every=md.check_every,
+                       safety=md.safety)
+            out = {"steps": out["steps"] + s["steps"], "wall_s": out["wall_s"] + s["wall_s"]}
+            fm = generalized_fmax(a)
         ok = fm < self.fmax
         stab = dynamic_equilibrium_check(a) if ok else None  # MD cannot see a saddle: its lowest eigenvalue can
         if stab is not None and stab.verdict == "saddle":
@@ -245,8 +251,8 @@ class Protocol:
                               status="saddle", stability=stab)
         return Relaxation(ok, "md-dynamic", out["steps"], fm, float(a.get_potential_energy()), out["wall_s"],
                           "" if ok else f"md-dynamic: fmax {fm:.3g} N > {self.fmax:.3g} N at the end of the "
-                          f"increment's {out['steps']} MD steps: not at equilibrium (raise md.steps or the "
-                          "friction, or use a quasi-static solver)", stability=stab)
+                          f"increment's {out['steps']} MD steps (settle budget {settle}): not at equilibrium (raise md.steps, "
+                          "md.settle_steps or the friction, or use a quasi-static solver)", stability=stab)
 
     def _row(self, i, rel):
         a = self.atoms

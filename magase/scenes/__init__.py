@@ -146,7 +146,15 @@ SCENES: dict[str, Scene] = {s.name: s for s in (
               Option("cross_check_buckling", "bool", True, "", "perturbed relaxations along the mode just "
                      "before and past the buckling load", quick=False),
               _positive("mesh_mm", 0.25, "mm", "mesh size of the compact lattice", quick=0.75),
-              *_md(),
+              Option("md_timestep", "float", 1e-4, "ms", "MD time step (the deck's 1e-7 s)", lo=0.0,
+                     lo_open=True, solver="md"),
+              Option("md_damping", "float", 0.1, "ms", "MD damping time (friction = 1 / damping; about critical "
+                     "for the locked lattice's slowest mode: the paper's 1 ms settles it ten times slower)",
+                     lo=0.0, lo_open=True, solver="md"),
+              Option("md_steps", "int", 2000, "", "MD steps per increment with the wall moving", lo=1,
+                     solver="md"),
+              Option("md_settle_steps", "int", 100000, "", "budget of further MD steps per increment with the "
+                     "wall held, run until the equilibrium check passes (0: none)", lo=0, solver="md"),
               Option("self_contact", "float", 0.0, "N/mm", "contact stiffness between the lattice's own "
                      "boundary nodes (0: none, as the deck)", lo=0.0),
               Option("after_inversion", "str", "stop", "", "'stop': a curve ends at the first increment whose "

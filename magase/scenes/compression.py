@@ -57,9 +57,8 @@ from functools import partial
 import numpy as np
 
 from .. import analysis
-from ..calculators import Contact, ExternalField, HarmonicWall, SoftWall, Springs, UniformField
+from ..calculators import Contact, ExternalField, Springs, UniformField
 from ..errors import ParameterError
-from ..grips import Grip
 from ..parallel import map_tasks
 from ..protocols import DisplacementLoading, FieldRamp
 from ..protocols.locking import lock_shape
@@ -68,13 +67,12 @@ from ..structures import compact_square_lattice
 from .._progress import bars, note
 from .common import frame, md_settings
 from .compression_buckling import buckling_onset, cross_check, plot_mode
+from .compression_walls import FLAT_K, _glue, _pin, check_travel, check_walls, walls_for  # noqa: F401
 from .solve import make_calc
 
 E_LOCKED_MPA = 2400.0  # MPa, the locked lattice (paper: Zou et al. 2023's SMP below Tg)
 DECK = {"travel_mm": 8.0, "rate_mm_per_s": 0.1, "free_travel_mm": 0.5, "soft_A_mJ": 100.0,
         "soft_cutoff_mm": 0.5, "timestep_s": 1e-7, "viscous_g_per_s": 0.01}
-GLUE_TOUCH_MM = 0.02  # mm: nodes this close to a wall at the start are glued to it (wall="glued")
-FLAT_K = 2000.0  # N/mm, U = k s^2: 2k = a soft particle's contact stiffness at first touch
 ACTUATION_STEP_MT = 20.0
 CURVED_FIELDS = (0.0, 20.0, 40.0, 60.0, 80.0, 100.0)  # mT: the authors' compression-curved/*.lam
 FINE, FINE_STRAIN = 6, 0.012  # six steps of 0.2 % strain first
@@ -89,6 +87,10 @@ def actuate(B, lc, solver, backend, md, out, source="builder"):
     a = model.to_atoms()
     a.calc = make_calc(model, [Springs(), ExternalField(UniformField((0.0, 0.0, 0.0)))], backend)
     fields = np.unique(np.r_[np.arange(0.0, B, ACTUATION_STEP_MT), B])
+    if md is not None:  # the unlocked lattice's time scale is sqrt(E_locked / E) longer: the same MD, rescaled
+        import dataclasses
+        s = float(np.sqrt(E_LOCKED_MPA / model.modulus()))
+        md = dataclasses.replace(md, timestep=md.timestep * s, friction=md.friction / s)
     res = FieldRamp(a, fields, angle_deg=90.0, solver=solver, fmax=1e-6 if solver == "exact" else 1e-5,
                     steps=500, md=md, dynamic=solver == "md", maxstep=5.0 if solver == "exact" else None
                     ).run(out, progress=bars(), plot=False)
@@ -106,38 +108,6 @@ def _curved_file(B):
                              f"{', '.join(f'{b:g}' for b in CURVED_FIELDS)} mT only, got {B:g} mT")
     return published_input(f"lammps-data/compression-curved/square-achiral-compact-3x3-B{B:g}mT-curved.lam",
                            "source='builder'")
-
-
-def walls_for(model, positions, kind, stiffness, thickness):
-    """(bottom, top) wall terms touching the lattice at its y-extent, and what they are."""
-    y = positions[:, 1]
-    lo, hi = float(y.min()), float(y.max())
-    if kind in ("flat", "glued"):
-        make = lambda p, n, name: HarmonicWall((0.0, p), n, stiffness, name=name)  # noqa: E731
-        off = 0.0
-    elif kind == "soft":
-        off = DECK["soft_cutoff_mm"]
-        make = lambda p, n, name: SoftWall((0.0, p), n, DECK["soft_A_mJ"], off, name=name)  # noqa: E731
-    else:
-        raise ParameterError(f"lattice-compression: option wall: expected 'flat', 'soft' or 'glued', "
-                             f"got {kind!r}")
-    return make(lo - off, (0.0, 1.0), "bottom_wall"), make(hi + off, (0.0, -1.0), "top_wall")
-
-
-def check_walls(positions, bottom, top):
-    """ParameterError if a wall starts inside the lattice (an atom on the wrong side of its line)."""
-    for w in (bottom, top):
-        s = (positions[:, :2] - w.position) @ w.normal
-        if (s < -1e-9).any():
-            i = int(np.argmin(s))
-            raise ParameterError(f"lattice-compression: {w.name} starts inside the lattice: atom {i} is "
-                                 f"{-s[i]:.3g} mm past it; place the wall at or beyond the lattice's extent")
-
-
-def check_travel(u_max, gap0):
-    if u_max >= gap0:
-        raise ParameterError(f"lattice-compression: a wall travel of {u_max:g} mm would push the walls through "
-                             f"each other (initial gap {gap0:.3g} mm); compress by less than the gap")
 
 
 class Compression(DisplacementLoading):
@@ -215,32 +185,6 @@ def effective_modulus(strain, stress, lo, hi):
     if m.sum() < 2:
         return None, int(m.sum())
     return float(np.polyfit(strain[m], stress[m], 1)[0]), int(m.sum())
-
-
-def _pin(atoms):
-    """Hold the x of the bottom node nearest the lattice's middle (removes the sideways slide of the whole
-    lattice between frictionless walls; it carries no load)."""
-    p = atoms.positions[:, :2]
-    body = atoms.arrays.get("body")
-    ok = np.ones(len(p), bool) if body is None else np.asarray(body) < 0
-    y0 = p[ok, 1].min()
-    cand = np.flatnonzero(ok & (p[:, 1] < y0 + 1e-6 + 0.3))
-    i = int(cand[np.argmin(np.abs(p[cand, 0] - p[:, 0].mean()))])
-    g = Grip([i], direction=(0.0, 1.0), name="x_pin")
-    g.attach(atoms)
-    return i
-
-
-def _glue(atoms, touch_mm=GLUE_TOUCH_MM):
-    """Glued platens: hold the x of every elastic node within ``touch_mm`` of the lattice's bottom or top
-    extent at the start (they still slide along y, against the wall). Returns their indices."""
-    p = atoms.positions[:, :2]
-    body = atoms.arrays.get("body")
-    ok = np.ones(len(p), bool) if body is None else np.asarray(body) < 0
-    y = p[:, 1]
-    idx = np.flatnonzero(ok & ((y < y.min() + touch_mm) | (y > y.max() - touch_mm)))
-    Grip(idx, direction=(0.0, 1.0), name="glued_platens").attach(atoms)
-    return idx
 
 
 def plot_curves(path, curves, title):
@@ -388,8 +332,11 @@ def _inner(atoms):
 
 def lattice_compression(out, quick, solver, backend, fields, source, walls, wall_stiffness, travel_mm, increments,
                         modulus_strain, cross_check_buckling, mesh_mm, md_timestep, md_damping, md_steps,
-                        self_contact=0.0, after_inversion="stop"):
-    md = md_settings(md_timestep, md_damping, md_steps) if solver == "md" else None
+                        md_settle_steps=0, self_contact=0.0, after_inversion="stop"):
+    md = None
+    if solver == "md":
+        md = md_settings(md_timestep, md_damping, md_steps)
+        md.settle_steps = int(md_settle_steps)
     lo, hi = modulus_strain if len(modulus_strain) == 2 else (None, None)
     if lo is None or not lo < hi:
         raise ParameterError(f"lattice-compression: option modulus_strain: expected two increasing strains "

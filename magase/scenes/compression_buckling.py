@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..solvers import relax
+from ..solvers import generalized_fmax, relax
 
 DIP = 0.5  # lambda_min below this fraction of the largest before and after it is a buckling onset
 GOLDEN_STEPS = 6
@@ -19,19 +19,42 @@ def _mode_amplitude(pos, ref, mode):
 
 
 
+def _lowest(atoms, m):
+    """(lowest eigenvalue N/mm of the reduced Hessian at the atoms' state, |cos| of its mode with m)."""
+    from ..solvers.stability import state_stability
+    st = state_stability(atoms, modes=1)
+    lam = float(st.eigenvalues[0]) if st.eigenvalues else float("nan")
+    if st.mode is None:
+        return lam, None
+    v = np.asarray(st.mode, float)[:, :2].reshape(-1)
+    return lam, float(abs(v @ m.reshape(-1)) / (np.linalg.norm(v) * np.linalg.norm(m)))
+
+
 def cross_check(prot, uc, mode, before, eps_mm=0.05, delta=0.05):
     """Perturbed relaxations along the buckling mode just before and just past the onset ``uc`` (mm).
 
-    ``before``: (u0, positions0), (u1, positions1), two stable states before the onset, which
-    define the fundamental path's linear continuation x_lin(u). At u = uc (1 -+ delta) the state
-    x_lin(u) is pushed by ``eps_mm`` (largest atom displacement) along the mode (both signs past
-    the onset) and relaxed
-    (with saddle escape). The amplitude A of each result along the mode, relative to x_lin(u),
-    is what the push leaves plus the path's own drift along the mode since u1, and grows past the
-    onset (the structure gives way along the mode): ``confirmed`` when the largest A past is above
-    eps_mm and ``amplitude_ratio`` = A_past / A_before >= 5. A sharp onset gives tens to hundreds;
-    an imperfect bifurcation smeared by a large imperfection drifts into its mode before the onset
-    and gives a few (the path bends gradually: no sharp onset to confirm).
+    ``before``: (u0, positions0), (u1, positions1), two stable states before the onset; they define
+    the fundamental (pre-buckling) path's linear continuation x_lin(u). At u = uc (1 -+ delta):
+
+    * ``lambda_fundamental_N_per_mm``: the lowest eigenvalue of the reduced Hessian at x_lin(u) (the
+      linearized-buckling test: the fundamental state is stable before the onset and loses its
+      stability past it), with ``mode_overlap``, |cos| between its mode and the onset's;
+    * x_lin(u) pushed by +eps_mm and by -eps_mm (largest atom displacement) along the mode and
+      relaxed (with saddle escape): ``amplitudes_mm`` of the two results along the mode relative to
+      x_lin(u), ``separation_mm`` (largest atom distance between them) and ``states``, 1 when they
+      ended within eps_mm of each other (one minimum: the push died out whichever its sign), 2 else.
+
+    An imperfect bifurcation (the mesh or the curved shape not mirror-symmetric) has no sharp onset
+    on the natural path, which drifts into its mode before it: the amplitude a push leaves is no
+    test there (a clamped column's grows only 2.6 x across its Euler load). What does change at the
+    critical load is the stability of the fundamental state (the linearized-buckling test) and the
+    number of states: ``confirmed`` when before the onset the fundamental state is a minimum
+    (lambda > 0) and the pushes of both signs settle on one state, and past it the fundamental
+    state is unstable (lambda < 0) or the two pushes settle on two distinct minima (the opposite
+    push found the second branch), and neither push dies out (both leave the fundamental state by
+    more than the push). ``not_confirmed_because`` says which part failed; ``amplitude_ratio`` (the
+    largest amplitude past over before) is kept for reference. ``fmax_fundamental_N``: the residual
+    force at x_lin(u), how far the linear continuation is from an equilibrium.
     """
     a = prot.atoms
     (u0, p0), (u1, p1) = before
@@ -41,21 +64,43 @@ def cross_check(prot, uc, mode, before, eps_mm=0.05, delta=0.05):
     for tag, u in (("before", uc * (1 - delta)), ("past", uc * (1 + delta))):
         lin = p1 + (u - u1) / (u1 - u0) * (p1 - p0) if u1 != u0 else p1
         prot.set_value(u)
-        res = []
-        for sgn in ((1.0,) if tag == "before" else (1.0, -1.0)):  # below the onset both signs agree
+        a.set_positions(lin, apply_constraint=True)
+        lam_lin, ov = _lowest(a, m)
+        fm_lin = float(generalized_fmax(a))
+        res, ends = [], []
+        for sgn in (1.0, -1.0):
             pos = lin.copy()
             pos[:, :2] += sgn * eps_mm * m
             a.set_positions(pos, apply_constraint=True)
             r = relax(a, prot.solver, prot.fmax, prot.steps, prot.maxstep, prot.md, escape=True)
+            ends.append(a.get_positions().copy())
             res.append({"sign": sgn, "amplitude_mm": _mode_amplitude(a.get_positions(), lin, m),
                         "energy_mJ": r.energy_mJ, "converged": r.converged, "status": r.status})
-        out[tag] = {"displacement_mm": u, "relaxations": res,
-                    "largest_amplitude_mm": max(abs(x["amplitude_mm"]) for x in res)}
-    b, p = out["before"]["largest_amplitude_mm"], out["past"]["largest_amplitude_mm"]
-    out["amplitude_ratio"] = float(p / b) if b > 0 else np.inf
-    out["confirmed"] = bool(p > eps_mm and out["amplitude_ratio"] >= 5.0)
+        sep = float(np.linalg.norm(ends[0][:, :2] - ends[1][:, :2], axis=1).max())
+        out[tag] = {"displacement_mm": u, "lambda_fundamental_N_per_mm": lam_lin, "mode_overlap": ov,
+                    "fmax_fundamental_N": fm_lin,
+                    "relaxations": res, "amplitudes_mm": [x["amplitude_mm"] for x in res],
+                    "largest_amplitude_mm": max(abs(x["amplitude_mm"]) for x in res),
+                    "separation_mm": sep, "states": 1 if sep < eps_mm else 2,
+                    "converged": all(x["converged"] for x in res)}
+    b, p = out["before"], out["past"]
+    out["amplitude_ratio"] = (float(p["largest_amplitude_mm"] / b["largest_amplitude_mm"])
+                              if b["largest_amplitude_mm"] > 0 else np.inf)
+    why = []
+    if not (b["converged"] and p["converged"]):
+        why.append("a relaxation did not converge")
+    if not b["lambda_fundamental_N_per_mm"] > 0:
+        why.append(f"the fundamental state before is not a minimum (lambda {b['lambda_fundamental_N_per_mm']:.3g} N/mm)")
+    if b["states"] != 1:
+        why.append(f"the pushes before end {b['separation_mm']:.3g} mm apart (two states before the onset)")
+    if not (p["lambda_fundamental_N_per_mm"] < 0 or p["states"] == 2):
+        why.append(f"past it the fundamental state is still stable (lambda {p['lambda_fundamental_N_per_mm']:.3g} "
+                   "N/mm) and both pushes settle on one state")
+    if not min(abs(x) for x in p["amplitudes_mm"]) > eps_mm:
+        why.append("a push past the onset died out")
+    out["confirmed"] = not why
+    out["not_confirmed_because"] = "; ".join(why) or None
     return out
-
 
 
 def buckling_onset(prot, rows, start, folder):

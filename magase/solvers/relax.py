@@ -68,12 +68,16 @@ LOG_EVERY_S = 5.0
 @dataclass
 class MDSettings:
     """Damped-MD settings. timestep: ms; friction: 1/ms (1 / damping time); steps per
-    relaxation or per dynamic increment; check_every: steps between blow-up/force checks."""
+    relaxation or per dynamic increment; check_every: steps between blow-up/force checks;
+    settle_steps: a dynamic increment's budget of further MD steps at its final load, run only
+    while the state is still moving (stops as soon as fmax is met; 0: none, the increment ends
+    with its ramp)."""
     timestep: float = 1e-4
     friction: float = 1.0
     steps: int = 20000
     check_every: int = 20
     safety: float = 0.9
+    settle_steps: int = 0
 
 
 @dataclass
