@@ -121,3 +121,8 @@ def test_md_without_settling_says_it_is_not_at_equilibrium(tmp_path):
     # 200 steps of 1e-4 ms per increment and no settling: every row is recorded as failed, no modulus made
     assert len(c["failures"]) == 7 and "not at equilibrium" in c["failures"][0]["message"]
     assert c["effective_modulus_MPa"] is None
+
+
+def test_scene_refuses_a_travel_past_the_walls_overlap_before_compressing(tmp_path):
+    with pytest.raises(ParameterError, match=r"travel of 60 mm would push the walls through each other"):
+        SCENES["lattice-compression"].run(tmp_path / "o", quick=True, fields=(0,), travel_mm=60.0, mesh_mm=1.5)

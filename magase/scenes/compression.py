@@ -44,10 +44,17 @@ template/in.compress``) does, and what is kept here:
 
 Effective modulus: the least-squares slope of stress against compressive strain
 over ``modulus_strain`` (default 0 to 0.5 %). Buckling: the first bifurcation
-(lowest eigenvalue through zero) of the path, its strain interpolated from the
-rows at the bracket's load, the mode as ``mode-B{B}mT.png``; cross-checked by
-perturbed relaxations along the mode just before (the perturbation dies out)
-and just past it (it grows into the buckled shape).
+(lowest eigenvalue through zero) of the path, or where it dips to about zero
+(an imperfect bifurcation, :func:`~.compression_buckling.buckling_onset`), its
+strain interpolated from the rows, the mode as ``mode-B{B}mT.png``; cross-checked
+(:func:`~.compression_buckling.cross_check`) at 0.95 and 1.05 x the onset load by
+the fundamental state's stability and by pushes of both signs along the mode.
+
+``--solver md``: each increment moves the wall over ``md_steps`` damped-MD steps,
+then holds it and runs up to ``md_settle_steps`` more until the equilibrium check
+(fmax 1e-5 N, not a saddle) passes; the actuation stage runs the same MD with its
+time step and damping time scaled by sqrt(2.4 GPa / 3 MPa) (the soft lattice's
+slower time scale). The deck's constant rate is not reproduced (docs/results.md).
 """
 from __future__ import annotations
 
