@@ -72,6 +72,8 @@ def test_cross_check_confirms_the_onset_of_an_imperfect_column(column):
     assert cc["before"]["lambda_fundamental_N_per_mm"] > 0 > cc["past"]["lambda_fundamental_N_per_mm"]
     assert cc["before"]["states"] == 1 and cc["before"]["separation_mm"] < 1e-3
     assert cc["past"]["mode_overlap"] > 0.99
+    # the pre-buckling path is straight: its linear continuation is near equilibrium (the test applies)
+    assert cc["past"]["fmax_fundamental_N"] < 0.01 * cc["past"]["wall_force_N"]
     # the old amplitude-ratio rule (A_past > 5 A_before) missed it: the bow drifts into the mode early
     assert cc["amplitude_ratio"] < 5
 

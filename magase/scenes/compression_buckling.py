@@ -8,6 +8,7 @@ from ..solvers import generalized_fmax, relax
 
 DIP = 0.5  # lambda_min below this fraction of the largest before and after it is a buckling onset
 GOLDEN_STEPS = 6
+LINEAR_RESIDUAL = 0.01  # the linearized test applies where x_lin is within 1 % of the wall force of equilibrium
 
 
 def _mode_amplitude(pos, ref, mode):
@@ -17,6 +18,12 @@ def _mode_amplitude(pos, ref, mode):
     m = (m / np.abs(m).max()).reshape(-1)
     return float((np.asarray(pos)[:, :2] - np.asarray(ref)[:, :2]).reshape(-1) @ m / (m @ m))
 
+
+
+def _wall_force(atoms):
+    """N: the force the atoms push the bottom wall with (0 where there is none)."""
+    r = atoms.calc.results.get("bottom_wall_reaction")
+    return 0.0 if r is None else abs(float(np.asarray(r, float)[1]))
 
 
 def _lowest(atoms, m):
@@ -54,7 +61,9 @@ def cross_check(prot, uc, mode, before, eps_mm=0.05, delta=0.05):
     push found the second branch), and neither push dies out (both leave the fundamental state by
     more than the push). ``not_confirmed_because`` says which part failed; ``amplitude_ratio`` (the
     largest amplitude past over before) is kept for reference. ``fmax_fundamental_N``: the residual
-    force at x_lin(u), how far the linear continuation is from an equilibrium.
+    force at x_lin(u), how far the linear continuation is from an equilibrium: the linearized test
+    needs a straight pre-buckling path, so an onset is not confirmed where it exceeds
+    ``LINEAR_RESIDUAL`` of the wall force (the curved lattices' beams bend from the first load on).
     """
     a = prot.atoms
     (u0, p0), (u1, p1) = before
@@ -67,18 +76,19 @@ def cross_check(prot, uc, mode, before, eps_mm=0.05, delta=0.05):
         a.set_positions(lin, apply_constraint=True)
         lam_lin, ov = _lowest(a, m)
         fm_lin = float(generalized_fmax(a))
-        res, ends = [], []
+        res, ends, loads = [], [], []
         for sgn in (1.0, -1.0):
             pos = lin.copy()
             pos[:, :2] += sgn * eps_mm * m
             a.set_positions(pos, apply_constraint=True)
             r = relax(a, prot.solver, prot.fmax, prot.steps, prot.maxstep, prot.md, escape=True)
             ends.append(a.get_positions().copy())
+            loads.append(_wall_force(a))
             res.append({"sign": sgn, "amplitude_mm": _mode_amplitude(a.get_positions(), lin, m),
                         "energy_mJ": r.energy_mJ, "converged": r.converged, "status": r.status})
         sep = float(np.linalg.norm(ends[0][:, :2] - ends[1][:, :2], axis=1).max())
         out[tag] = {"displacement_mm": u, "lambda_fundamental_N_per_mm": lam_lin, "mode_overlap": ov,
-                    "fmax_fundamental_N": fm_lin,
+                    "fmax_fundamental_N": fm_lin, "wall_force_N": max(loads),
                     "relaxations": res, "amplitudes_mm": [x["amplitude_mm"] for x in res],
                     "largest_amplitude_mm": max(abs(x["amplitude_mm"]) for x in res),
                     "separation_mm": sep, "states": 1 if sep < eps_mm else 2,
@@ -93,6 +103,11 @@ def cross_check(prot, uc, mode, before, eps_mm=0.05, delta=0.05):
         why.append(f"the fundamental state before is not a minimum (lambda {b['lambda_fundamental_N_per_mm']:.3g} N/mm)")
     if b["states"] != 1:
         why.append(f"the pushes before end {b['separation_mm']:.3g} mm apart (two states before the onset)")
+    for t, x in (("before", b), ("past", p)):
+        if not x["fmax_fundamental_N"] <= LINEAR_RESIDUAL * x["wall_force_N"]:
+            why.append(f"the linear continuation {t} is {x['fmax_fundamental_N']:.3g} N from equilibrium (wall "
+                       f"force {x['wall_force_N']:.3g} N): the pre-buckling path is not straight, the "
+                       "linearized test does not apply")
     if not (p["lambda_fundamental_N_per_mm"] < 0 or p["states"] == 2):
         why.append(f"past it the fundamental state is still stable (lambda {p['lambda_fundamental_N_per_mm']:.3g} "
                    "N/mm) and both pushes settle on one state")
@@ -180,6 +195,7 @@ def buckling_onset(prot, rows, start, folder):
     if ideal is not None and lo < ideal < hi and lam_at(ideal) <= 2.0 * lam[i]:
         best, how = ideal, "zero of the eigenvalue's linear extrapolation from the increments before the dip"
     else:
+        lam_at(float(u[i]))  # the dip row itself is a candidate (the search may land on another branch)
         g = (np.sqrt(5) - 1) / 2
         c, d = hi - g * (hi - lo), lo + g * (hi - lo)
         for _ in range(GOLDEN_STEPS):
