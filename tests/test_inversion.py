@@ -55,7 +55,7 @@ def test_a_path_set_to_stop_at_inversion_stops_and_says_so(tmp_path):
     def loading():
         model, atoms, right = strip(0.0)
         p = DisplacementLoading(atoms, right, [0.5, 8.0, 8.5], direction=(0.0, 1.0), solver="exact",
-                                fmax=1e-6, branch="none")
+                                fmax=1e-6, branch="none", refine_depth=0)  # keep the inverted increment
         p.stop_when = lambda row: "inverted" if row["status"] == "inverted" else None
         return p
 

@@ -144,6 +144,10 @@ class Protocol:
         instabilities (:class:`~magase.protocols.branches.PathFollower`): bifurcations and
         snaps are bracketed and recorded in ``results.json["events"]`` (their modes in
         ``events.extxyz``); ``branch="none"`` only relaxes (saddles escaped as the solver will).
+    refine_depth : an increment whose relaxation turns elastic triangles inside out (status
+        "inverted") is retried from the last good state in halved sub-increments, down to
+        1 / 2**refine_depth of its step (:mod:`~magase.protocols.refine`); recorded in its row
+        (``substeps``, ``refine_depth``, ``inverted_tries``); 0: never.
     stop_when : optional callable row -> reason (str) or None: after a row with a reason the path
         ends, the increments left are not run, and ``results.json["stopped"]`` says after which
         increment and why (e.g. a state the model cannot represent: the path beyond it means
@@ -154,10 +158,11 @@ class Protocol:
     parameter = "value"
     plots: list = []
     stop_when = None
+    start_value = None  # the load value of the starting state, if there is one (refines a first increment)
 
     def __init__(self, atoms, values, *, solver="auto", fmax=1e-5, steps=2000, maxstep=None, md=None,
                  dynamic=False, observables=(), name=None, branch="lower", bracket_tol=None,
-                 perturbation_mm=1e-3, snap_ratio=20.0):
+                 perturbation_mm=1e-3, snap_ratio=20.0, refine_depth=4):
         self.atoms = atoms
         self.values = list(values)
         self.solver, self.fmax, self.steps, self.maxstep = solver, float(fmax), int(steps), maxstep
@@ -169,7 +174,7 @@ class Protocol:
         if name is not None:
             self.name = name
         self.path = {"branch": branch, "bracket_tol": bracket_tol, "perturbation_mm": perturbation_mm,
-                     "snap_ratio": snap_ratio}
+                     "snap_ratio": snap_ratio, "refine_depth": int(refine_depth)}
         self.follower = None
 
     # ------------------------------------------------------------ to override
@@ -262,6 +267,8 @@ class Protocol:
             row["stability"] = rel.stability.verdict
         if getattr(rel, "fallback", ""):
             row["fallback"] = rel.fallback
+        if getattr(rel, "refinement", None):  # the increment was retried in sub-increments (protocols.refine)
+            row.update(rel.refinement)
         if getattr(rel, "release_mJ", None) is not None:  # energy released at fixed load (PathFollower)
             row["release_mJ"] = rel.release_mJ
         row.update(self.observe())

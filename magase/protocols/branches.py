@@ -39,6 +39,10 @@ each increment so that both are found, not stumbled on:
    ends early at a trial that lands with a release fallen at least in proportion
    to its step: a jump does not shrink with the step, a bend's predictor miss does.
 
+An increment whose relaxation turns elastic triangles inside out (status "inverted": a
+spring network's spurious minimum, reached by too large a step) is retried from the last good
+state in halved sub-increments, each through the tests above (:mod:`.refine`).
+
 Events are returned as dicts (kind, bracket, critical value, eigenvalues,
 energy release); the mode is kept as an (N, 2) array in ``event["mode"]``.
 """
@@ -74,10 +78,12 @@ class PathFollower:
     predictor : start each relaxation from the secant extrapolation of the last two states on
         the branch (constraints re-applied: bodies stay rigid, grips in place), which leaves
         Newton a short correction instead of the whole response to the load step.
+    refine_depth : an increment whose relaxation turns triangles inside out is retried in halves,
+        down to 1 / 2**refine_depth of the step (:mod:`.refine`); 0: never.
     """
 
     def __init__(self, protocol, branch="lower", bracket_tol=None, perturbation_mm=1e-3, snap_ratio=20.0,
-                 predictor=True):
+                 predictor=True, refine_depth=4):
         if branch not in ("lower", "+", "-", "none"):
             raise ValueError(f"branch: expected 'lower', '+', '-' or 'none', got {branch!r}")
         self.p = protocol
@@ -90,6 +96,9 @@ class PathFollower:
         self.smooth_secant = []  # release / [(v - v1)(v - v0)]^2 of smooth increments started by the secant
         self.smooth_linear = []  # release / (v - v1)^4 of those started by the linear predictor
         self.predictor = bool(predictor)
+        self.refine_depth = int(refine_depth)
+        if self.refine_depth < 0:
+            raise ValueError(f"refine_depth: expected an integer >= 0, got {refine_depth!r}")
         self.prev = None  # (value, snapshot, energy) of the last stable state
         self.prev2 = None  # the one before, for the secant predictor (None after an event)
         self.prev_eigs = None
@@ -110,8 +119,10 @@ class PathFollower:
             _restore(a, snap)
         if increment is None:
             self.p.set_value(value)
-        else:
+        else:  # the increment's loads, at a sub-increment's value where it differs
             self.p.apply(increment)
+            if value != self.p.values[increment]:
+                self.p.set_value(value)
         a.set_positions(a.get_positions(), apply_constraint=True)
         return float(a.get_potential_energy())
 
@@ -166,30 +177,70 @@ class PathFollower:
 
     # ------------------------------------------------------------ one increment
     def increment(self, i):
-        """Relax increment i; returns its :class:`~magase.solvers.Relaxation` (events appended)."""
+        """Relax increment i; returns its :class:`~magase.solvers.Relaxation` (events appended).
+
+        An increment whose relaxation ends "inverted" is retried from the last good state in
+        halved sub-increments (:mod:`.refine`); ``rel.refinement`` says how, when it was."""
         p = self.p
         value = p.values[i]
-        numeric = isinstance(value, (int, float, np.number))
-        if self.branch == "none" or not numeric:
+        if not isinstance(value, (int, float, np.number)):
             p.apply(i)
             rel = self._relax(escape=True)
-            self._remember(value, rel, numeric)
+            self._remember(value, rel, False)
             return rel
+        base = self._base(i)
+        self.cost = [0, 0.0]
+        rel = self._step(i, value)
+        if rel.status == "inverted" and self.refine_depth > 0 and base is not None:
+            from .refine import refine_increment
+            rel = refine_increment(self, i, float(value), base, rel)
+        return rel
+
+    def _base(self, i):
+        """(load, snapshot) of the last good state before increment i: the last stable state, or at
+        the first increment the protocol's start (``start_value``, e.g. a grip not yet moved); else None."""
+        if self.prev is not None:
+            return self.prev[0], self.prev[1]
+        if i == 0 and getattr(self.p, "start_value", None) is not None:
+            return float(self.p.start_value), _snapshot(self.p.atoms)
+        return None
+
+    def _step(self, i, value):
+        """One relaxation of increment i's loads at ``value`` (a sub-increment's load where it is not
+        the increment's own) from the atoms as they are, with the bifurcation and snap tests."""
+        p = self.p
+        if self.branch == "none":
+            if value != p.values[i]:
+                self._release(value, increment=i)
+            else:
+                p.apply(i)
+            rel = self._relax(escape=True)
+            self._remember(value, rel, True)
+            return self._count(rel)
         e_start, scale = self._start(value, self._release(value, increment=i))
         rel = self._relax(escape=False)
+        self._count(rel)
         release = e_start - rel.energy_mJ
         rel.release_mJ = float(release)  # recorded in the protocol's row (release_mJ)
         smooth = True
         if rel.status == "saddle" and self.prev is not None:
             rel, smooth = self._bifurcation(i, value, rel, _snapshot(p.atoms)), False
         elif rel.status == "saddle":  # unstable from the start: leave it as the solver would
-            rel, smooth = self._relax(escape=True), False
+            rel, smooth = self._count(self._relax(escape=True)), False
         elif rel.converged and self.prev is not None and self._snapped(release, scale):
             self._snap(i, value, rel, release, scale)
             smooth = False
         elif rel.converged and scale[1] and release > 0:
             self._baseline(scale[0]).append(release / scale[1] ** 2)
-        self._remember(value, rel, numeric, smooth)
+        self._remember(value, rel, True, smooth)
+        return rel
+
+    def _count(self, rel):
+        """Add a relaxation's Newton steps and time to the increment's cost (``self.cost``)."""
+        cost = getattr(self, "cost", None)
+        if cost is not None:
+            cost[0] += int(rel.steps)
+            cost[1] += float(rel.wall_s)
         return rel
 
     # ------------------------------------------------------------ checkpoints

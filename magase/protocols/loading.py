@@ -49,6 +49,7 @@ class DisplacementLoading(Protocol):
 
     name = "displacement"
     parameter = "displacement_mm"
+    start_value = 0.0  # u = 0: the target where it stood
     plots = [{"x": "displacement_mm", "y": ["reaction_N"], "file": "force_displacement.png",
               "ylabel": "reaction (N)"},
              {"x": "strain", "y": ["stress_MPa"], "file": "stress_strain.png", "ylabel": "nominal stress (MPa)"},

@@ -237,7 +237,8 @@ def run_one(out, Q, arrangement, cells, lc, coarse_lc, step_mm, strain_max, cuto
               "rows": [{k: r[k] for k in ("increment", "displacement_mm", "strain_deck", "stress_kPa", "phases",
                                           "energy_mJ", "status", "steps", "relax_s", "loading", "leg",
                                           "contact_max_overlap_mm", "reaction_N", "released_mJ", "release_mJ",
-                                          "interpenetration_cell", "inverted_triangles", "inverted_cell")
+                                          "interpenetration_cell", "inverted_triangles", "inverted_cell",
+                                          "substeps", "refine_depth", "inverted_tries")
                         if k in r} | {"lambda_min_N_per_mm": r.get("lambda_min_N_per_mm")} for r in rows]}
     frames = [start, settled, frame(chain.atoms)]
     if plots:

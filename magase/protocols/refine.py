@@ -1,0 +1,76 @@
+"""Sub-increments for a load increment whose relaxation turned triangles inside out.
+
+A spring network stores no energy in a triangle's orientation, so one large
+load step can carry Newton into a spurious minimum with elastic triangles
+inside out (:mod:`magase.solvers.inversion`: status "inverted") where smaller
+steps follow the elastomer's own path (measured on the S4 chain at lc 0.2 mm:
+one 1 mm pull of the pin inverts 53 triangles of the end block, four 0.25 mm
+pulls none). :func:`refine_increment` retries such an increment from the last
+good state in two halves, halving again where a half inverts, down to
+1 / 2**depth of the step; every sub-increment is an increment of the
+:class:`~magase.protocols.branches.PathFollower` (bifurcation and snap tests,
+events, its memory of the branch), so refining hides no snap. Only when even
+the smallest sub-step inverts is the increment recorded as inverted: then the
+load is carried on to the increment's value from the inverted state, and the
+row says "inverted" if the chain has more triangles inside out than at the
+last good state (a genuine self-penetration stays a recorded failure).
+
+What the row records (``rel.refinement``, :meth:`Protocol._row`): ``substeps``
+(sub-relaxations that reached their load), ``refine_depth`` (the finest level
+used: the step / 2**depth), ``inverted_tries`` (relaxations that inverted and
+were discarded); ``steps`` and ``relax_s`` then count every relaxation of the
+increment, discarded ones included.
+"""
+from __future__ import annotations
+
+from .branches import _restore, _snapshot
+
+
+def refine_increment(follower, i, target, base, rel):
+    """Retry increment ``i`` (load ``target``) from ``base`` = (load, snapshot) of the last good
+    state, after its relaxation ``rel`` ended "inverted"; returns the relaxation at ``target``
+    with ``refinement`` (dict) set."""
+    from ..solvers.inversion import inverted_triangles, model_of
+    a = follower.p.atoms
+    model = model_of(a)
+    lo, snap = base
+    n_base = 0 if model is None else int(inverted_triangles(model, snap["positions"]).size)
+    info = {"substeps": 0, "refine_depth": 0, "inverted_tries": 1}
+    got = _reach(follower, i, lo, snap, target, 1, info)
+    if got.status == "inverted":  # the smallest sub-step inverts too: not a step-size artefact
+        follower._release(target, None, increment=i)  # the load carried on from the inverted state
+        got = follower._count(follower._relax(escape=follower.branch == "none"))
+        n = 0 if model is None else int(inverted_triangles(model, a.positions).size)
+        if n > n_base:
+            got.converged, got.status = False, "inverted"
+            got.inverted_triangles = n - n_base
+            got.message = (f"{got.solver}: inverted; {n - n_base} elastic triangle(s) inside out at load "
+                           f"{target:g} even in sub-increments of 1/{2 ** info['refine_depth']:d} of the step: "
+                           "not a step-size artefact (the structure passes through itself, or the load is "
+                           "beyond what it holds)")
+        else:  # back to no more inverted than the last good state: an equilibrium, remembered as one
+            follower._remember(target, got, True, smooth=False)
+    got.steps, got.wall_s = follower.cost
+    got.refinement = info
+    return got
+
+
+def _reach(follower, i, lo, snap, target, depth, info):
+    """From the good state ``snap`` at load ``lo``, reach ``target`` in two halves (sub-steps of
+    1/2**depth of the increment), each halved again where it inverts; returns the last relaxation."""
+    a = follower.p.atoms
+    info["refine_depth"] = max(info["refine_depth"], depth)
+    rel = None
+    for v in (0.5 * (lo + target), target):
+        _restore(a, snap)
+        rel = follower._step(i, v)
+        if rel.status == "inverted":
+            info["inverted_tries"] += 1
+            if depth < follower.refine_depth:
+                rel = _reach(follower, i, lo, snap, v, depth + 1, info)
+        elif rel.converged:
+            info["substeps"] += 1
+        if not rel.converged:
+            return rel
+        lo, snap = v, _snapshot(a)
+    return rel

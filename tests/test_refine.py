@@ -1,0 +1,63 @@
+"""Load increments that turn triangles inside out are retried in halved sub-increments
+(magase.protocols.refine): a step-size artefact is refined away and recorded in the row; a state
+that is inside out at any step size stays a recorded failure."""
+from __future__ import annotations
+
+import numpy as np
+
+from magase import Grip
+from magase.calculators import MagnetoMechanical
+from magase.protocols import DisplacementLoading
+from magase.solvers.inversion import inverted_triangles
+from protocol_models import clamped_strip, strip_model
+
+
+def _strip_pull(u, **kw):
+    model, atoms, _, right = clamped_strip(nx=41, ny=3)
+    p = DisplacementLoading(atoms, right, u, direction=(0.0, 1.0), solver="exact", fmax=1e-6, **kw)
+    return model, atoms, p
+
+
+def test_one_big_increment_that_inverts_is_refined_to_the_true_minimum():
+    """The strip's end moved 8 mm across in one increment lands in a spurious minimum (3.30 mJ,
+    3 triangles inside out: tests/test_inversion.py); in sub-increments it reaches the smooth bend
+    (0.21 mJ) that 16 small increments reach, and the row says it was refined."""
+    model, atoms, p = _strip_pull([8.0])
+    res = p.run()
+    r = res.rows[-1]
+    assert r["status"] == "minimum" and r["converged"] == 1 and not res.failures
+    assert r["energy_mJ"] < 0.5 and inverted_triangles(model, atoms.positions).size == 0
+    assert r["substeps"] >= 2 and r["refine_depth"] >= 1 and r["inverted_tries"] >= 1
+    assert r["displacement_mm"] == 8.0 and np.allclose(p.target.displacement, [0.0, 8.0])
+
+
+def test_refinement_off_keeps_the_inverted_increment():
+    model, atoms, p = _strip_pull([8.0], refine_depth=0)
+    res = p.run()
+    assert res.rows[-1]["status"] == "inverted" and len(res.failures) == 1
+    assert "substeps" not in res.rows[-1]
+
+
+def test_an_increment_that_needs_no_refinement_is_untouched():
+    _, _, p = _strip_pull(np.linspace(0.5, 8.0, 16))
+    res = p.run()
+    assert not res.failures and not any("substeps" in r for r in res.rows)
+
+
+def test_a_state_inside_out_at_any_step_stays_a_recorded_failure():
+    """The top row of a three-row strip pushed down through the clamped bottom row: every triangle
+    must turn over whatever the step, so the increment is refined to its smallest sub-step and still
+    recorded as inverted, at the increment's own load."""
+    model = strip_model(nx=9, ny=3)
+    atoms = model.to_atoms()
+    y = model.positions[:, 1]
+    Grip(np.flatnonzero(y < 0.1), name="bottom").attach(atoms)
+    top = Grip(np.flatnonzero(y > y.max() - 0.1), name="top").attach(atoms)
+    atoms.calc = MagnetoMechanical(model, terms=("springs",))
+    p = DisplacementLoading(atoms, top, [-3.6], direction=(0.0, 1.0), solver="exact", fmax=1e-6, refine_depth=2)
+    res = p.run()
+    r = res.rows[-1]
+    assert r["status"] == "inverted" and r["converged"] == 0 and len(res.failures) == 1
+    assert r["refine_depth"] == 2 and "not a step-size artefact" in res.failures[0]["message"]
+    assert np.allclose(top.displacement, [0.0, -3.6])
+    assert inverted_triangles(model, atoms.positions).size > 0
