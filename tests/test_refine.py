@@ -61,3 +61,14 @@ def test_a_state_inside_out_at_any_step_stays_a_recorded_failure():
     assert r["refine_depth"] == 2 and "not a step-size artefact" in res.failures[0]["message"]
     assert np.allclose(top.displacement, [0.0, -3.6])
     assert inverted_triangles(model, atoms.positions).size > 0
+
+
+def test_the_increments_after_a_refined_one_start_with_its_sub_steps():
+    """Two 8 mm increments: the first inverts whole and is refined; the second starts with the
+    sub-steps that held (no inverted first try) and ends at the same smooth branch."""
+    model, atoms, p = _strip_pull([8.0, 8.5])
+    res = p.run()
+    a, b = res.rows
+    assert a["inverted_tries"] >= 1 and a["refine_depth"] >= 1
+    assert b["inverted_tries"] == 0 and b["refine_depth"] >= a["refine_depth"] - 1 and b["substeps"] >= 1
+    assert not res.failures and inverted_triangles(model, atoms.positions).size == 0

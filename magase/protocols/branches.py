@@ -97,6 +97,7 @@ class PathFollower:
         self.smooth_linear = []  # release / (v - v1)^4 of those started by the linear predictor
         self.predictor = bool(predictor)
         self.refine_depth = int(refine_depth)
+        self.level = 0  # sub-steps of 1/2**level the next increment starts with (protocols.refine)
         if self.refine_depth < 0:
             raise ValueError(f"refine_depth: expected an integer >= 0, got {refine_depth!r}")
         self.prev = None  # (value, snapshot, energy) of the last stable state
@@ -188,12 +189,14 @@ class PathFollower:
             rel = self._relax(escape=True)
             self._remember(value, rel, False)
             return rel
+        from .refine import refine_increment
         base = self._base(i)
         self.cost = [0, 0.0]
+        if self.level > 0 and base is not None:  # the last increments needed sub-steps: start with them
+            return refine_increment(self, i, float(value), base, self.level)
         rel = self._step(i, value)
         if rel.status == "inverted" and self.refine_depth > 0 and base is not None:
-            from .refine import refine_increment
-            rel = refine_increment(self, i, float(value), base, rel)
+            rel = refine_increment(self, i, float(value), base, 0)
         return rel
 
     def _base(self, i):
@@ -248,7 +251,7 @@ class PathFollower:
         """The follower's memory as arrays for a checkpoint (states, smooth releases, events)."""
         import json
         out = {"path_smooth": np.array(self.smooth, float), "path_smooth_secant": np.array(self.smooth_secant, float),
-               "path_smooth_linear": np.array(self.smooth_linear, float),
+               "path_smooth_linear": np.array(self.smooth_linear, float), "path_level": np.array(self.level),
                "path_events": np.array(json.dumps([{k: v for k, v in e.items() if k != "mode"}
                                                    for e in self.events], default=float))}
         for tag, st in (("prev", self.prev), ("prev2", self.prev2)):
@@ -269,6 +272,7 @@ class PathFollower:
         self.smooth_secant = list(d["path_smooth_secant"]) if "path_smooth_secant" in d else []
         self.smooth_linear = list(d["path_smooth_linear"]) if "path_smooth_linear" in d else []
         self.events = json.loads(str(d["path_events"]))
+        self.level = int(d["path_level"]) if "path_level" in d else 0
         for tag in ("prev", "prev2"):
             if f"path_{tag}_value" in d:
                 v, e = d[f"path_{tag}_value"]

@@ -15,6 +15,11 @@ load is carried on to the increment's value from the inverted state, and the
 row says "inverted" if the chain has more triangles inside out than at the
 last good state (a genuine self-penetration stays a recorded failure).
 
+The step size adapts: the increment after one that needed sub-steps of 1/2**d
+starts with them (no inverted first try); after an increment that went clean it
+starts one level coarser, so a path leaves the refinement where it is no
+longer needed.
+
 What the row records (``rel.refinement``, :meth:`Protocol._row`): ``substeps``
 (sub-relaxations that reached their load), ``refine_depth`` (the finest level
 used: the step / 2**depth), ``inverted_tries`` (relaxations that inverted and
@@ -26,17 +31,21 @@ from __future__ import annotations
 from .branches import _restore, _snapshot
 
 
-def refine_increment(follower, i, target, base, rel):
-    """Retry increment ``i`` (load ``target``) from ``base`` = (load, snapshot) of the last good
-    state, after its relaxation ``rel`` ended "inverted"; returns the relaxation at ``target``
-    with ``refinement`` (dict) set."""
+def refine_increment(follower, i, target, base, level):
+    """Run increment ``i`` (load ``target``) from ``base`` = (load, snapshot) of the last good state
+    in 2**max(level, 1) sub-steps, halving again where one inverts. level 0: the whole increment
+    was just tried and ended "inverted"; level > 0: the last increment needed sub-steps of
+    1/2**level (``follower.level``), so this one starts with them instead of inverting first.
+    Returns the relaxation at ``target`` with ``refinement`` (dict) set; sets ``follower.level``
+    for the next increment (the finest level that held, one coarser after a clean increment)."""
     from ..solvers.inversion import inverted_triangles, model_of
     a = follower.p.atoms
     model = model_of(a)
     lo, snap = base
     n_base = 0 if model is None else int(inverted_triangles(model, snap["positions"]).size)
-    info = {"substeps": 0, "refine_depth": 0, "inverted_tries": 1}
-    got = _reach(follower, i, lo, snap, target, 1, info)
+    start = max(int(level), 1)
+    info = {"substeps": 0, "refine_depth": start, "inverted_tries": 0 if level else 1}
+    got = _reach(follower, i, lo, snap, target, start, 2 ** start, info)
     if got.status == "inverted":  # the smallest sub-step inverts too: not a step-size artefact
         follower._release(target, None, increment=i)  # the load carried on from the inverted state
         got = follower._count(follower._relax(escape=follower.branch == "none"))
@@ -50,24 +59,30 @@ def refine_increment(follower, i, target, base, rel):
                            "beyond what it holds)")
         else:  # back to no more inverted than the last good state: an equilibrium, remembered as one
             follower._remember(target, got, True, smooth=False)
+        follower.level = 0  # nothing to gain from sub-steps that did not help
+    elif info["inverted_tries"] > int(level == 0):
+        follower.level = info["refine_depth"]  # a sub-step inverted: keep the level that held
+    else:
+        follower.level = max(info["refine_depth"] - 1, 0) if level else info["refine_depth"]
     got.steps, got.wall_s = follower.cost
     got.refinement = info
     return got
 
 
-def _reach(follower, i, lo, snap, target, depth, info):
-    """From the good state ``snap`` at load ``lo``, reach ``target`` in two halves (sub-steps of
-    1/2**depth of the increment), each halved again where it inverts; returns the last relaxation."""
+def _reach(follower, i, lo, snap, target, depth, parts, info):
+    """From the good state ``snap`` at load ``lo``, reach ``target`` in ``parts`` equal sub-steps
+    (1/2**depth of the increment), each halved again where it inverts; returns the last relaxation."""
     a = follower.p.atoms
     info["refine_depth"] = max(info["refine_depth"], depth)
     rel = None
-    for v in (0.5 * (lo + target), target):
+    loads = [lo + (target - lo) * k / parts for k in range(1, parts)] + [target]
+    for v in loads:
         _restore(a, snap)
         rel = follower._step(i, v)
         if rel.status == "inverted":
             info["inverted_tries"] += 1
             if depth < follower.refine_depth:
-                rel = _reach(follower, i, lo, snap, v, depth + 1, info)
+                rel = _reach(follower, i, lo, snap, v, depth + 1, 2, info)
         elif rel.converged:
             info["substeps"] += 1
         if not rel.converged:
