@@ -56,21 +56,24 @@ def test_pin_core_forces_are_the_gradient_and_balance():
 
 
 @pytest.mark.parametrize("solid", [False, True], ids=["decks-pin", "solid-pin"])
-def test_upper_pin_draws_the_cap_in_unless_solid(tmp_path, solid):
-    """One cell, lc 0.5 mm, pulled to strain 0.42: with the decks' pin (its skin only) the cap above
-    the upper pin is drawn into it and 11 triangles turn inside out from strain 0.33 on (measured),
-    recorded as a failure in the upper end block with its strain; a solid pin holds the cap out."""
+def test_upper_pin_end_block_pulled_to_0_42_without_inverting(tmp_path, solid):
+    """One cell, lc 0.5 mm, pulled to strain 0.42 in 0.5 mm increments. With the decks' pin (its skin
+    only) increments at strain 0.33-0.39 turned triangles of the upper end block inside out when
+    relaxed whole (11 triangles from 0.33 on, recorded as failures before increments were refined);
+    in sub-increments (protocols.refine) none stays inverted and no node enters the pin's disk: the
+    inversion was the step's, not the pin's. The solid pin needs no refinement."""
     from magase.scenes.chain import run_one
     r = run_one(tmp_path, 1.0, "published", 1, 0.5, 0.0, 0.5, 0.42, None, None, 0.2, "exact", "numba", None,
                 fmax=1e-5, plots=False, solid_pins=solid)
     inv = [f for f in r["loading"]["failures"] if f.get("kind") == "inverted"]
+    assert not inv and r["loading"]["strain_deck_max"] >= 0.42
+    assert not any(x.get("inverted_triangles") for x in r["rows"])
+    assert max(x.get("pin_intrusion_mm", 0.0) for x in r["rows"]) < 0.05
+    refined = [x for x in r["rows"] if x.get("inverted_tries")]
     if solid:
-        assert not inv and r["loading"]["strain_deck_max"] >= 0.42
-        assert not any(x.get("inverted_triangles") for x in r["rows"])
+        assert not refined
     else:
-        assert inv and inv[0]["cell"] == 2 and "upper end block" in inv[0]["message"]  # cells + 1
-        assert 0.3 < inv[0]["strain_deck"] < 0.36 and inv[0]["count_max"] >= 4
-        assert inv[0]["xy_mm"][1] > max(x["strain_deck"] for x in r["rows"]) and abs(inv[0]["xy_mm"][0]) < 1.0
+        assert refined and all(0.3 < x["strain_deck"] < 0.4 and x["status"] == "minimum" for x in refined)
 
 
 def test_inverted_triangles_are_located_and_recorded_with_the_strain():

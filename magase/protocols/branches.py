@@ -211,17 +211,19 @@ class PathFollower:
     def _step(self, i, value):
         """One relaxation of increment i's loads at ``value`` (a sub-increment's load where it is not
         the increment's own) from the atoms as they are, with the bifurcation and snap tests."""
+        from .refine import inverted_count, mark_inverted
         p = self.p
+        before = inverted_count(p.atoms)  # before the load and the predictor move anything
         if self.branch == "none":
             if value != p.values[i]:
                 self._release(value, increment=i)
             else:
                 p.apply(i)
-            rel = self._relax(escape=True)
+            rel = mark_inverted(self._relax(escape=True), p.atoms, before)
             self._remember(value, rel, True)
             return self._count(rel)
         e_start, scale = self._start(value, self._release(value, increment=i))
-        rel = self._relax(escape=False)
+        rel = mark_inverted(self._relax(escape=False), p.atoms, before)
         self._count(rel)
         release = e_start - rel.energy_mJ
         rel.release_mJ = float(release)  # recorded in the protocol's row (release_mJ)

@@ -31,6 +31,28 @@ from __future__ import annotations
 from .branches import _restore, _snapshot
 
 
+def inverted_count(atoms):
+    """How many of the model's triangles are inside out at the atoms' positions (0 without a model)."""
+    from ..solvers.inversion import inverted_triangles, model_of
+    model = model_of(atoms)
+    return 0 if model is None else int(inverted_triangles(model, atoms.positions).size)
+
+
+def mark_inverted(rel, atoms, before):
+    """``rel`` marked "inverted" (not converged) if the atoms have more triangles inside out than
+    ``before``, the count before the increment's load and predictor moved them. (relax() counts from
+    the start it is given: a secant start already inside out would pass as a minimum.)"""
+    n = inverted_count(atoms) - int(before)
+    if n > 0 and rel.status in ("minimum", "saddle", "budget", "stall"):
+        rel.converged, rel.status = False, "inverted"
+        rel.inverted_triangles = n
+        if "inverted" not in rel.message:
+            rel.message = (f"{rel.solver}: inverted; {n} elastic triangle(s) turned inside out by the increment "
+                           "(load and predictor included): a spring network's spurious minimum, not an "
+                           "elastomer's state")
+    return rel
+
+
 def refine_increment(follower, i, target, base, level):
     """Run increment ``i`` (load ``target``) from ``base`` = (load, snapshot) of the last good state
     in 2**max(level, 1) sub-steps, halving again where one inverts. level 0: the whole increment

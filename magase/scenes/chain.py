@@ -43,6 +43,7 @@ from . import chain_md
 from . import chain_phases as phases
 from .chain_setup import (DECK_L0_MM, chain_atoms, chain_model, chain_terms, contact_stiffness,
                           deepest_overlap, grip_upper, inverted, prestress, settle)
+from .chain_pins import pin_cores
 from .common import describe_terms, frame, side_by_side, write_json
 
 QS = (1.0, 0.5, 0.0, -0.5, -1.0)
@@ -84,11 +85,13 @@ def observer(chain, area, L0):
     boundary nodes pass more than a contact radius into each other (the chain interpenetrates)."""
     r = chain.model.radius
     through = float(r[r > 0].min()) if (r > 0).any() else np.inf
+    upper = pin_cores(chain.model)[-1]  # the upper pin: its atoms, radius and the elastomer nodes near it
 
     def obs(atoms):
         d = chain.end_distance()
         ov = float(atoms.calc.results.get("contact_max_overlap", 0.0))
-        row = {"strain_deck": d / L0 - 1.0, "end_distance_mm": d, "contact_max_overlap_mm": ov}
+        row = {"strain_deck": d / L0 - 1.0, "end_distance_mm": d, "contact_max_overlap_mm": ov,
+               "pin_intrusion_mm": pin_intrusion(atoms.positions, upper)}
         if ov > through:  # contact no longer holds: find where
             deep = deepest_overlap(chain)
             if deep is not None and deep[0] > through:
@@ -102,6 +105,14 @@ def observer(chain, area, L0):
         row.update(phases.row_observables(chain, c, th))
         return row
     return obs
+
+
+def pin_intrusion(positions, core):
+    """How deep (mm) the elastomer node deepest inside a pin's disk is (0: none inside); core: the
+    pin's :class:`~.chain_pins.PinCores` (its atoms, radius and nearby nodes)."""
+    c = positions[core.pin, :2].mean(0)
+    r = np.linalg.norm(positions[np.asarray(core.atoms), :2] - c, axis=1)
+    return float(max(0.0, core.radius - r.min())) if len(r) else 0.0
 
 
 def where_failed(rows, cells):
@@ -236,7 +247,8 @@ def run_one(out, Q, arrangement, cells, lc, coarse_lc, step_mm, strain_max, cuto
               **summary,
               "rows": [{k: r[k] for k in ("increment", "displacement_mm", "strain_deck", "stress_kPa", "phases",
                                           "energy_mJ", "status", "steps", "relax_s", "loading", "leg",
-                                          "contact_max_overlap_mm", "reaction_N", "released_mJ", "release_mJ",
+                                          "contact_max_overlap_mm", "pin_intrusion_mm", "reaction_N",
+                                          "released_mJ", "release_mJ",
                                           "interpenetration_cell", "inverted_triangles", "inverted_cell",
                                           "substeps", "refine_depth", "inverted_tries")
                         if k in r} | {"lambda_min_N_per_mm": r.get("lambda_min_N_per_mm")} for r in rows]}
