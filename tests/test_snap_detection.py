@@ -108,3 +108,25 @@ def test_no_snap_on_a_smooth_pull():
     res = p.run()
     assert all(r["converged"] for r in res.rows)
     assert p.follower.events == [], p.follower.events
+
+
+def test_a_snap_inside_refined_increments_is_still_found():
+    """Every increment run in four sub-increments, as protocols.refine runs one that inverted: each
+    sub-step goes through the snap test, so the snap is found and bracketed at the same limit point."""
+    from magase.protocols import PathFollower
+    atoms, grip = _structure()
+    u_lim = _u_lim()
+    us = np.linspace(0.0, u_lim - 0.3, 13)[1:]
+    p = DisplacementLoading(atoms, grip, us, direction=(1.0, 0.0), solver="exact", fmax=1e-10, bracket_tol=1e-3)
+    f = p.follower = PathFollower(p, **p.path)
+    whole = f.increment
+
+    def in_quarters(i):
+        f.level = 2  # the refinement level the next increment starts with: 1/4 of the step
+        return whole(i)
+    f.increment = in_quarters
+    res = p.run()
+    assert all(r["substeps"] == 4 for r in res.rows)
+    snaps = [e for e in f.events if e["kind"] == "snap"]
+    assert len(snaps) == 1, f.events
+    assert min(snaps[0]["bracket"]) - 2e-3 <= u_lim <= max(snaps[0]["bracket"]) + 2e-3
