@@ -54,13 +54,15 @@ def test_a_state_inside_out_at_any_step_stays_a_recorded_failure():
     Grip(np.flatnonzero(y < 0.1), name="bottom").attach(atoms)
     top = Grip(np.flatnonzero(y > y.max() - 0.1), name="top").attach(atoms)
     atoms.calc = MagnetoMechanical(model, terms=("springs",))
-    p = DisplacementLoading(atoms, top, [-3.6], direction=(0.0, 1.0), solver="exact", fmax=1e-6, refine_depth=2)
+    p = DisplacementLoading(atoms, top, [-3.6, -3.8], direction=(0.0, 1.0), solver="exact", fmax=1e-6,
+                            refine_depth=2)
     res = p.run()
-    r = res.rows[-1]
+    r = res.rows[0]
     assert r["status"] == "inverted" and r["converged"] == 0 and len(res.failures) == 1
     assert r["refine_depth"] == 2 and "not a step-size artefact" in res.failures[0]["message"]
-    assert np.allclose(top.displacement, [0.0, -3.6])
     assert inverted_triangles(model, atoms.positions).size > 0
+    assert "substeps" not in res.rows[1]  # the next increment is not refined again from the old good state
+    assert np.allclose(top.displacement, [0.0, -3.8])
 
 
 def test_the_increments_after_a_refined_one_start_with_its_sub_steps():
@@ -72,3 +74,24 @@ def test_the_increments_after_a_refined_one_start_with_its_sub_steps():
     assert a["inverted_tries"] >= 1 and a["refine_depth"] >= 1
     assert b["inverted_tries"] == 0 and b["refine_depth"] >= a["refine_depth"] - 1 and b["substeps"] >= 1
     assert not res.failures and inverted_triangles(model, atoms.positions).size == 0
+
+
+def test_a_coarser_level_that_inverts_again_is_tried_later():
+    """The follower's memory: a clean increment at its level moves one level coarser; a coarser level
+    that inverts again goes back to the level that held and doubles the clean increments it waits."""
+    from magase.protocols import PathFollower
+    from magase.protocols.refine import refine_increment
+    _, atoms, p = _strip_pull([8.0])
+    start = {"positions": atoms.positions.copy()}
+    f = PathFollower(p, **p.path)
+    assert (f.level, f.hold, f.clean) == (0, 1, 0)
+    f.level, f.coarsened_from, f.cost = 1, 2, [0, 0.0]  # as if level 2 had held and level 1 is tried
+    rel = refine_increment(f, 0, 16.0, (0.0, start), 1)  # halves of 8 mm: each inverts whole
+    assert rel.converged and rel.refinement["inverted_tries"] > 0
+    assert f.level == rel.refinement["refine_depth"] >= 2 and f.hold == 2 and f.clean == 0
+    f.prev, f.prev2 = None, None
+    f.level, f.coarsened_from, f.hold, f.cost = 1, 1, 1, [0, 0.0]
+    atoms.positions[:] = start["positions"]
+    rel = refine_increment(f, 0, 8.0, (0.0, start), 1)  # 4 mm halves of the 8 mm jump: they hold
+    assert rel.converged and rel.refinement["inverted_tries"] == 0
+    assert f.level == 0 and f.coarsened_from == 1  # one clean increment (hold 1): one level coarser

@@ -98,6 +98,8 @@ class PathFollower:
         self.predictor = bool(predictor)
         self.refine_depth = int(refine_depth)
         self.level = 0  # sub-steps of 1/2**level the next increment starts with (protocols.refine)
+        self.hold, self.clean, self.coarsened_from = 1, 0, 0  # when to try a coarser level (refine)
+        self.inside_out = False  # the last refinement inverted at its finest level (refine)
         if self.refine_depth < 0:
             raise ValueError(f"refine_depth: expected an integer >= 0, got {refine_depth!r}")
         self.prev = None  # (value, snapshot, energy) of the last stable state
@@ -195,8 +197,10 @@ class PathFollower:
         if self.level > 0 and base is not None:  # the last increments needed sub-steps: start with them
             return refine_increment(self, i, float(value), base, self.level)
         rel = self._step(i, value)
-        if rel.status == "inverted" and self.refine_depth > 0 and base is not None:
+        if rel.status == "inverted" and self.refine_depth > 0 and base is not None and not self.inside_out:
             rel = refine_increment(self, i, float(value), base, 0)
+        elif rel.converged:
+            self.inside_out = False
         return rel
 
     def _base(self, i):
@@ -253,7 +257,8 @@ class PathFollower:
         """The follower's memory as arrays for a checkpoint (states, smooth releases, events)."""
         import json
         out = {"path_smooth": np.array(self.smooth, float), "path_smooth_secant": np.array(self.smooth_secant, float),
-               "path_smooth_linear": np.array(self.smooth_linear, float), "path_level": np.array(self.level),
+               "path_smooth_linear": np.array(self.smooth_linear, float), "path_level": np.array([self.level, self.hold, self.clean, self.coarsened_from,
+                                                 int(self.inside_out)]),
                "path_events": np.array(json.dumps([{k: v for k, v in e.items() if k != "mode"}
                                                    for e in self.events], default=float))}
         for tag, st in (("prev", self.prev), ("prev2", self.prev2)):
@@ -274,7 +279,10 @@ class PathFollower:
         self.smooth_secant = list(d["path_smooth_secant"]) if "path_smooth_secant" in d else []
         self.smooth_linear = list(d["path_smooth_linear"]) if "path_smooth_linear" in d else []
         self.events = json.loads(str(d["path_events"]))
-        self.level = int(d["path_level"]) if "path_level" in d else 0
+        if "path_level" in d:
+            lv = [int(x) for x in d["path_level"]] + [0] * 5
+            self.level, self.hold, self.clean, self.coarsened_from, inside = lv[:5]
+            self.inside_out = bool(inside)
         for tag in ("prev", "prev2"):
             if f"path_{tag}_value" in d:
                 v, e = d[f"path_{tag}_value"]

@@ -13,12 +13,17 @@ events, its memory of the branch), so refining hides no snap. Only when even
 the smallest sub-step inverts is the increment recorded as inverted: then the
 load is carried on to the increment's value from the inverted state, and the
 row says "inverted" if the chain has more triangles inside out than at the
-last good state (a genuine self-penetration stays a recorded failure).
+last good state (a genuine self-penetration stays a recorded failure). The
+increments after such a failure are not refined (each would redo the whole
+descent from the last good state: 921 Newton steps measured at lc 0.2) until one
+ends at a checked minimum again.
 
 The step size adapts: the increment after one that needed sub-steps of 1/2**d
-starts with them (no inverted first try); after an increment that went clean it
-starts one level coarser, so a path leaves the refinement where it is no
-longer needed.
+starts with them (no inverted first try); after ``hold`` clean increments in a row
+it starts one level coarser, so a path leaves the refinement where it is no
+longer needed; each coarser level that inverts again doubles ``hold`` (measured at
+lc 0.2: a failed coarser try costs 77-155 Newton steps, an increment at the level
+that holds 4).
 
 What the row records (``rel.refinement``, :meth:`Protocol._row`): ``substeps``
 (sub-relaxations that reached their load), ``refine_depth`` (the finest level
@@ -81,11 +86,16 @@ def refine_increment(follower, i, target, base, level):
                            "beyond what it holds)")
         else:  # back to no more inverted than the last good state: an equilibrium, remembered as one
             follower._remember(target, got, True, smooth=False)
-        follower.level = 0  # nothing to gain from sub-steps that did not help
-    elif info["inverted_tries"] > int(level == 0):
-        follower.level = info["refine_depth"]  # a sub-step inverted: keep the level that held
-    else:
-        follower.level = max(info["refine_depth"] - 1, 0) if level else info["refine_depth"]
+            follower.inside_out = True  # the next increments are not refined from the old good state
+        follower.level, follower.clean = 0, 0  # nothing to gain from sub-steps that did not help
+    elif level == 0 or info["inverted_tries"] > 0:  # keep the level that held
+        if level and level < follower.coarsened_from:
+            follower.hold *= 2  # a coarser level tried and failed: wait longer before the next try
+        follower.level, follower.clean = info["refine_depth"], 0
+    else:  # clean at its level: one level coarser after ``hold`` clean increments in a row
+        follower.clean += 1
+        if follower.clean >= follower.hold:
+            follower.coarsened_from, follower.level, follower.clean = level, level - 1, 0
     got.steps, got.wall_s = follower.cost
     got.refinement = info
     return got
