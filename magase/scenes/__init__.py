@@ -195,8 +195,8 @@ SCENES: dict[str, Scene] = {s.name: s for s in (
                      lo=0.0, lo_open=True, solver="md"),
               magnets.model_option(_chosen("chain-tensile", "magnets", "point")), _model(),
               Option("solid_pins", "str", "auto", "", "keep the elastomer out of the pins: 'yes'; 'no' as the "
-                     "decks (only a pin's skin exists: the cap above the upper pin is drawn into it at strain "
-                     "0.37); 'auto': yes quasi-static, no with --solver md (the fused MD has no kernel for it)",
+                     "decks (only a pin's skin exists, so nothing keeps the elastomer out of its disk); "
+                     "'auto': yes quasi-static, no with --solver md (the fused MD has no kernel for it)",
                      choices=("auto", "yes", "no"))),
           checks=((lambda v: all(q in chain.QS for q in v["Q"]),
                    "option Q: expected values among 1, 0.5, 0, -0.5, -1 (the published arrangements)"),

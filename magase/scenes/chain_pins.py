@@ -3,19 +3,17 @@
 The decks bond each pin's skin atoms to the elastomer and delete its interior
 atoms (``delete_atoms group rgdi``); contact acts only between the
 elastomer's boundary atoms (type 2), and the elastomer around a pin is not
-boundary. So nothing keeps the elastomer out of the pin's disk: at large
-strain the 2 mm cap above the upper pin, bonded to the pin's top and pulled
-down by the end block's sides, is drawn into the (empty) pin -- measured on
-ten cells at lc 0.5 mm: cap nodes 0.34 mm above the rim reach 0.37 mm inside
-it at strain 0.37-0.38, 6-11 triangles turned inside out (every Q). magase
-holds only a rigid body's skin too, so it did the same. A steel pin is solid:
+boundary. So nothing keeps the elastomer out of the pin's disk, and magase, which
+holds only a rigid body's skin too, would let it in. A steel pin is solid:
 :class:`PinCores` pushes the elastomer nodes near each pin out of its disk
 (the indenter law F = K (R - r)^2, radial, its reaction put on the pin's
 atoms so that forces balance and the grip sees it), the disk following the pin.
-What it does not cure (measured, ten cells, Q = -1, strain 0.366-0.400): the cap
-pressed onto the pin folds through itself (its outer row of nodes passing its
-inner one), which a spring network without area stiffness allows; recorded as
-inverted triangles in the upper end block.
+Measured on ten cells at lc 0.5 mm: with 1 mm increments the 2 mm cap above the
+upper pin was drawn into the empty pin at strain 0.37-0.38 (6-11 triangles inside
+out, every Q) and, with solid pins, still folded through itself at Q = -1; with
+inverted increments retried in sub-steps (:mod:`magase.protocols.refine`) neither
+happens, with either pin (docs/results.md, S4: the correction). What remains is
+the pin's physics: solid is right for a steel pin.
 """
 from __future__ import annotations
 
