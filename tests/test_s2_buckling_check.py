@@ -24,11 +24,11 @@ from magase.scenes.solve import make_calc
 L_MM, H_MM, D_MM, BOW_MM = 40.0, 2.0, 0.5, 0.02
 
 
-def _strip():
+def _strip(bow=BOW_MM):
     nx, ny = int(round(L_MM / D_MM)) + 1, int(round(H_MM / D_MM)) + 1
     x, y = np.meshgrid(np.arange(ny) * D_MM, np.arange(nx) * D_MM)  # the column along y
     pts = np.c_[x.ravel(), y.ravel()]
-    pts[:, 0] += BOW_MM * np.sin(np.pi * pts[:, 1] / L_MM) ** 2  # the clamped column's first mode
+    pts[:, 0] += bow * np.sin(np.pi * pts[:, 1] / L_MM) ** 2  # the clamped column's first mode
     i, j = (g.ravel() for g in np.meshgrid(np.arange(ny - 1), np.arange(nx - 1)))
     p00, p10, p01, p11 = j * ny + i, j * ny + i + 1, (j + 1) * ny + i, (j + 1) * ny + i + 1
     flip = ((i + j) % 2 == 1)[:, None]
@@ -38,10 +38,8 @@ def _strip():
     return Model.from_mesh(mesh, {"Elastic": Elastic(E=100.0, thickness=1.0)})
 
 
-@pytest.fixture(scope="module")
-def column(tmp_path_factory):
-    out = tmp_path_factory.mktemp("column")
-    model = _strip()
+def _column(out, bow=BOW_MM):
+    model = _strip(bow)
     a = model.to_atoms()
     p = a.positions[:, :2]
     bottom, top = C.walls_for(model, p, "glued", 2000.0, 1.0)
@@ -56,6 +54,11 @@ def column(tmp_path_factory):
     E = k_axial * L / (H_MM * 1.0)
     u_euler = 4 * np.pi ** 2 * E * (H_MM ** 3 / 12) / L ** 2 / k_axial
     return prot, rows, buckling_onset(prot, rows, start, out), u_euler
+
+
+@pytest.fixture(scope="module")
+def column(tmp_path_factory):
+    return _column(tmp_path_factory.mktemp("column"))
 
 
 def test_onset_by_eigenvalue_is_the_clamped_columns_euler_load(column):
@@ -82,3 +85,39 @@ def test_cross_check_refuses_an_onset_placed_too_early(column):
     prot, rows, onset, u_euler = column
     cc = cross_check(prot, 0.6 * onset["displacement_mm"], onset["mode"], onset["before"])
     assert not cc["confirmed"] and "past it the fundamental state is still stable" in cc["not_confirmed_because"]
+
+
+@pytest.fixture(scope="module")
+def bowed_column(tmp_path_factory):
+    return _column(tmp_path_factory.mktemp("bowed"), bow=10 * BOW_MM)
+
+
+def test_cross_check_of_a_strongly_imperfect_column_uses_the_constrained_state(bowed_column):
+    """A 0.2 mm bow: the path bends from the first load, its linear continuation is 1.4 / 4 % of the
+    wall force from equilibrium (the linearized test does not apply); the fundamental state with the
+    mode's amplitude held (x_c, Newton on the bordered system) is stable before the onset, unstable past."""
+    prot, rows, onset, u_euler = bowed_column
+    assert onset is not None
+    cc = cross_check(prot, onset["displacement_mm"], onset["mode"], onset["before"])
+    b, p = cc["before"], cc["past"]
+    assert p["fmax_linear_N"] > 0.01 * p["wall_force_linear_N"]  # x_lin is no reference here
+    assert cc["reference"] == "constrained"
+    assert b["constrained_status"] == p["constrained_status"] == "minimum"
+    assert b["lambda_fundamental_N_per_mm"] > 0 > p["lambda_fundamental_N_per_mm"]
+    assert p["mode_overlap"] > 0.99
+    assert cc["confirmed"], cc["not_confirmed_because"]
+
+
+def test_constrained_state_holds_the_modes_amplitude_at_its_start(bowed_column):
+    from magase.scenes.compression_buckling import _constrained_state, _mode_amplitude
+    prot, rows, onset, u_euler = bowed_column
+    m = np.asarray(onset["mode"], float)
+    m = m / np.abs(m).max()
+    start = onset["before"][2][1]
+    prot.set_value(onset["displacement_mm"])
+    prot.atoms.set_positions(onset["before"][1][1], apply_constraint=True)
+    r = _constrained_state(prot, m, start)
+    assert r.converged
+    assert abs(_mode_amplitude(prot.atoms.get_positions(), start, m)) < 1e-9
+    # the natural path's state there has grown along the mode; x_c has not
+    assert abs(_mode_amplitude(onset["before"][1][1], start, m)) > 0.1

@@ -37,81 +37,115 @@ def _lowest(atoms, m):
     return lam, float(abs(v @ m.reshape(-1)) / (np.linalg.norm(v) * np.linalg.norm(m)))
 
 
+def _constrained_state(prot, m, ref):
+    """x_c at the wall's current load from the atoms' current state: the energy's minimum with the
+    mode's amplitude d . (x - ref) held at zero (:mod:`magase.solvers.constrained`)."""
+    from ..solvers.constrained import AtomsProblem, constrained_minimum
+    r = constrained_minimum(AtomsProblem(prot.atoms, m, ref), fmax=prot.fmax, ctol=1e-9,
+                            steps=prot.steps, max_step=prot.maxstep)
+    return r
+
+
 def cross_check(prot, uc, mode, before, eps_mm=0.05, delta=0.05):
     """Perturbed relaxations along the buckling mode just before and just past the onset ``uc`` (mm).
 
-    ``before``: (u0, positions0), (u1, positions1), two stable states before the onset; they define
-    the fundamental (pre-buckling) path's linear continuation x_lin(u). At u = uc (1 -+ delta):
+    ``before``: (u0, positions0), (u1, positions1)[, (0, positions at the start of the compression)]:
+    two stable states before the onset, which define the fundamental (pre-buckling) path's linear
+    continuation x_lin(u), and the start, the constrained reference's x_ref. At u = uc (1 -+ delta)
+    a reference state x_ref(u) is tested:
 
-    * ``lambda_fundamental_N_per_mm``: the lowest eigenvalue of the reduced Hessian at x_lin(u) (the
-      linearized-buckling test: the fundamental state is stable before the onset and loses its
-      stability past it), with ``mode_overlap``, |cos| between its mode and the onset's;
-    * x_lin(u) pushed by +eps_mm and by -eps_mm (largest atom displacement) along the mode and
-      relaxed (with saddle escape): ``amplitudes_mm`` of the two results along the mode relative to
-      x_lin(u), ``separation_mm`` (largest atom distance between them) and ``states``, 1 when they
-      ended within eps_mm of each other (one minimum: the push died out whichever its sign), 2 else.
+    * ``reference`` "linear continuation": x_lin(u), where it is near equilibrium on both sides (its
+      residual force ``fmax_fundamental_N`` within ``LINEAR_RESIDUAL`` of the wall force: a straight
+      pre-buckling path, the linearized-buckling test applies);
+    * ``reference`` "constrained" elsewhere (the curved lattices' beams bend from the first load on:
+      a strongly imperfect bifurcation, x_lin 12-1400 % of the wall force from equilibrium past the
+      onset): x_c(u), the energy's minimum at the load u with the mode's amplitude held at its value
+      at the start of the compression, m . (x - x_start) = 0 (Newton on the bordered system,
+      :mod:`magase.solvers.constrained`; ``constraint_force_N``: the force holding it, the
+      residual of x_c without the constraint). This is the fundamental state of the structure
+      with its imperfection's growth along the mode removed.
 
-    An imperfect bifurcation (the mesh or the curved shape not mirror-symmetric) has no sharp onset
-    on the natural path, which drifts into its mode before it: the amplitude a push leaves is no
-    test there (a clamped column's grows only 2.6 x across its Euler load). What does change at the
-    critical load is the stability of the fundamental state (the linearized-buckling test) and the
-    number of states: ``confirmed`` when before the onset the fundamental state is a minimum
-    (lambda > 0) and the pushes of both signs settle on one state, and past it the fundamental
-    state is unstable (lambda < 0) or the two pushes settle on two distinct minima (the opposite
-    push found the second branch), and neither push dies out (both leave the fundamental state by
-    more than the push). ``not_confirmed_because`` says which part failed; ``amplitude_ratio`` (the
-    largest amplitude past over before) is kept for reference. ``fmax_fundamental_N``: the residual
-    force at x_lin(u), how far the linear continuation is from an equilibrium: the linearized test
-    needs a straight pre-buckling path, so an onset is not confirmed where it exceeds
-    ``LINEAR_RESIDUAL`` of the wall force (the curved lattices' beams bend from the first load on).
+    At the reference: ``lambda_fundamental_N_per_mm``, the lowest eigenvalue of the (unconstrained)
+    reduced Hessian, with ``mode_overlap``, |cos| between its mode and the onset's; the reference
+    pushed by +eps_mm and -eps_mm (largest atom displacement) along the mode and relaxed (with
+    saddle escape): ``amplitudes_mm`` of the results along the mode relative to the reference,
+    ``separation_mm`` between them and ``states``, 1 when they ended within eps_mm of each other, 2 else.
+
+    ``confirmed`` when before the onset the reference is a minimum (lambda > 0) and both pushes
+    settle on one state, and past it the reference is unstable (lambda < 0) or the pushes settle
+    on two distinct minima; with the linear continuation also neither push may die out (both
+    leave the fundamental state by more than the push; x_c is no equilibrium, so a push from it
+    always moves). ``not_confirmed_because`` says which part failed; ``amplitude_ratio`` (the
+    largest amplitude past over before) is kept for reference.
     """
     a = prot.atoms
-    (u0, p0), (u1, p1) = before
+    (u0, p0), (u1, p1) = before[:2]
+    ref0 = before[2][1] if len(before) > 2 else None
     m = np.asarray(mode, float)
     m = m / np.abs(m).max()
     out = {"eps_mm": eps_mm, "delta": delta}
+    loads = {}
     for tag, u in (("before", uc * (1 - delta)), ("past", uc * (1 + delta))):
         lin = p1 + (u - u1) / (u1 - u0) * (p1 - p0) if u1 != u0 else p1
         prot.set_value(u)
         a.set_positions(lin, apply_constraint=True)
+        fm = float(generalized_fmax(a))
+        loads[tag] = (u, lin, fm, _wall_force(a))
+    straight = all(fm <= LINEAR_RESIDUAL * w for (_, _, fm, w) in loads.values())
+    use_c = not straight and ref0 is not None
+    out["reference"] = "constrained" if use_c else "linear continuation"
+    for tag, (u, lin, fm_lin, w_lin) in loads.items():
+        prot.set_value(u)
+        a.set_positions(lin, apply_constraint=True)
+        rec = {"displacement_mm": u, "fmax_linear_N": fm_lin, "wall_force_linear_N": w_lin}
+        if use_c:
+            rc = _constrained_state(prot, m, ref0)
+            rec.update(constrained_status=rc.status, constrained_steps=rc.steps,
+                       constraint_force_N=float(generalized_fmax(a)), constraint_multiplier=rc.multiplier,
+                       constrained_ok=rc.status in ("minimum", "saddle"))
+        x0 = a.get_positions().copy()
         lam_lin, ov = _lowest(a, m)
-        fm_lin = float(generalized_fmax(a))
-        res, ends, loads = [], [], []
+        fm0 = float(generalized_fmax(a))
+        res, ends, walls = [], [], []
         for sgn in (1.0, -1.0):
-            pos = lin.copy()
+            pos = x0.copy()
             pos[:, :2] += sgn * eps_mm * m
             a.set_positions(pos, apply_constraint=True)
             r = relax(a, prot.solver, prot.fmax, prot.steps, prot.maxstep, prot.md, escape=True)
             ends.append(a.get_positions().copy())
-            loads.append(_wall_force(a))
-            res.append({"sign": sgn, "amplitude_mm": _mode_amplitude(a.get_positions(), lin, m),
+            walls.append(_wall_force(a))
+            res.append({"sign": sgn, "amplitude_mm": _mode_amplitude(a.get_positions(), x0, m),
                         "energy_mJ": r.energy_mJ, "converged": r.converged, "status": r.status})
         sep = float(np.linalg.norm(ends[0][:, :2] - ends[1][:, :2], axis=1).max())
-        out[tag] = {"displacement_mm": u, "lambda_fundamental_N_per_mm": lam_lin, "mode_overlap": ov,
-                    "fmax_fundamental_N": fm_lin, "wall_force_N": max(loads),
+        rec.update({"lambda_fundamental_N_per_mm": lam_lin, "mode_overlap": ov,
+                    "fmax_fundamental_N": fm0, "wall_force_N": max(walls),
                     "relaxations": res, "amplitudes_mm": [x["amplitude_mm"] for x in res],
                     "largest_amplitude_mm": max(abs(x["amplitude_mm"]) for x in res),
                     "separation_mm": sep, "states": 1 if sep < eps_mm else 2,
-                    "converged": all(x["converged"] for x in res)}
+                    "converged": all(x["converged"] for x in res)})
+        out[tag] = rec
     b, p = out["before"], out["past"]
     out["amplitude_ratio"] = (float(p["largest_amplitude_mm"] / b["largest_amplitude_mm"])
                               if b["largest_amplitude_mm"] > 0 else np.inf)
     why = []
     if not (b["converged"] and p["converged"]):
         why.append("a relaxation did not converge")
+    ref = "x_c" if use_c else "the fundamental state"
+    if use_c:
+        for t, x in (("before", b), ("past", p)):
+            if not x["constrained_ok"]:
+                why.append(f"the constrained relaxation {t} ended '{x['constrained_status']}'")
     if not b["lambda_fundamental_N_per_mm"] > 0:
-        why.append(f"the fundamental state before is not a minimum (lambda {b['lambda_fundamental_N_per_mm']:.3g} N/mm)")
+        why.append(f"{ref} before is not a minimum (lambda {b['lambda_fundamental_N_per_mm']:.3g} N/mm)")
     if b["states"] != 1:
         why.append(f"the pushes before end {b['separation_mm']:.3g} mm apart (two states before the onset)")
-    for t, x in (("before", b), ("past", p)):
-        if not x["fmax_fundamental_N"] <= LINEAR_RESIDUAL * x["wall_force_N"]:
-            why.append(f"the linear continuation {t} is {x['fmax_fundamental_N']:.3g} N from equilibrium (wall "
-                       f"force {x['wall_force_N']:.3g} N): the pre-buckling path is not straight, the "
-                       "linearized test does not apply")
+    if not straight and not use_c:
+        why.append("the linear continuation is not near equilibrium (residual " + " / ".join(
+            f"{loads[t][2]:.3g} N" for t in loads) + ") and no start state was given for x_c")
     if not (p["lambda_fundamental_N_per_mm"] < 0 or p["states"] == 2):
-        why.append(f"past it the fundamental state is still stable (lambda {p['lambda_fundamental_N_per_mm']:.3g} "
+        why.append(f"past it {ref} is still stable (lambda {p['lambda_fundamental_N_per_mm']:.3g} "
                    "N/mm) and both pushes settle on one state")
-    if not min(abs(x) for x in p["amplitudes_mm"]) > eps_mm:
+    if not use_c and not min(abs(x) for x in p["amplitudes_mm"]) > eps_mm:
         why.append("a push past the onset died out")
     out["confirmed"] = not why
     out["not_confirmed_because"] = "; ".join(why) or None
@@ -146,7 +180,7 @@ def buckling_onset(prot, rows, start, folder):
                 "eigenvalues_unstable_end_N_per_mm": e.get("eigenvalues_unstable_end_N_per_mm"),
                 "mode": e["mode"], "state": positions(k - 1),
                 "before": ((u[k - 2] if k >= 2 else 0.0, positions(k - 2)), (u[k - 1] if k >= 1 else 0.0,
-                                                                             positions(k - 1)))}
+                                                                             positions(k - 1)), (0.0, start))}
     ok = np.isfinite(lam)
     if ok.sum() < 3:
         return None
@@ -213,7 +247,7 @@ def buckling_onset(prot, rows, start, folder):
             "lambda_min_at_onset_N_per_mm": float(cache[best][0]), "lambda_min_first_N_per_mm": float(lam[0]),
             "lambda_min_dip_row_N_per_mm": float(lam[i]),
             "ideal_displacement_mm": ideal, "mode": cache[best][1], "state": cache[best][2],
-            "before": ((u[i - 2] if i >= 2 else 0.0, positions(i - 2)), (u[i - 1], p_prev))}
+            "before": ((u[i - 2] if i >= 2 else 0.0, positions(i - 2)), (u[i - 1], p_prev), (0.0, start))}
 
 
 def plot_mode(path, atoms_frame, mode, title):
