@@ -100,7 +100,7 @@ def test_cross_check_of_a_strongly_imperfect_column_uses_the_constrained_state(b
     assert onset is not None
     cc = cross_check(prot, onset["displacement_mm"], onset["mode"], onset["before"])
     b, p = cc["before"], cc["past"]
-    assert p["fmax_linear_N"] > 0.01 * p["wall_force_linear_N"]  # x_lin is no reference here
+    assert p["fmax_linear_N"] > 0.01 * cc["wall_force_path_N"]  # x_lin is no reference here
     assert cc["reference"] == "constrained"
     assert b["constrained_status"] == p["constrained_status"] == "minimum"
     assert b["lambda_fundamental_N_per_mm"] > 0 > p["lambda_fundamental_N_per_mm"]

@@ -55,8 +55,10 @@ def cross_check(prot, uc, mode, before, eps_mm=0.05, delta=0.05):
     a reference state x_ref(u) is tested:
 
     * ``reference`` "linear continuation": x_lin(u), where it is near equilibrium on both sides (its
-      residual force ``fmax_fundamental_N`` within ``LINEAR_RESIDUAL`` of the wall force: a straight
-      pre-buckling path, the linearized-buckling test applies);
+      residual force ``fmax_linear_N`` within ``LINEAR_RESIDUAL`` of ``wall_force_path_N``, the wall
+      force of the last stable state before: a straight pre-buckling path, the linearized-buckling
+      test applies; ``wall_force_linear_N``, the wall force at x_lin, is inflated where x_lin presses
+      into a wall);
     * ``reference`` "constrained" elsewhere (the curved lattices' beams bend from the first load on:
       a strongly imperfect bifurcation, x_lin 12-1400 % of the wall force from equilibrium past the
       onset): x_c(u), the energy's minimum at the load u with the mode's amplitude held at its value
@@ -65,7 +67,8 @@ def cross_check(prot, uc, mode, before, eps_mm=0.05, delta=0.05):
       residual of x_c without the constraint). This is the fundamental state of the structure
       with its imperfection's growth along the mode removed.
 
-    At the reference: ``lambda_fundamental_N_per_mm``, the lowest eigenvalue of the (unconstrained)
+    At the reference: ``fmax_fundamental_N``, its residual force (x_c's: the force holding the
+    mode), ``lambda_fundamental_N_per_mm``, the lowest eigenvalue of the (unconstrained)
     reduced Hessian, with ``mode_overlap``, |cos| between its mode and the onset's; the reference
     pushed by +eps_mm and -eps_mm (largest atom displacement) along the mode and relaxed (with
     saddle escape): ``amplitudes_mm`` of the results along the mode relative to the reference,
@@ -84,6 +87,11 @@ def cross_check(prot, uc, mode, before, eps_mm=0.05, delta=0.05):
     m = np.asarray(mode, float)
     m = m / np.abs(m).max()
     out = {"eps_mm": eps_mm, "delta": delta}
+    prot.set_value(u1)  # the wall force of the last stable state: x_lin may press into a wall (20 mT: 7 x)
+    a.set_positions(p1, apply_constraint=True)
+    generalized_fmax(a)
+    w_path = _wall_force(a)
+    out["wall_force_path_N"] = w_path
     loads = {}
     for tag, u in (("before", uc * (1 - delta)), ("past", uc * (1 + delta))):
         lin = p1 + (u - u1) / (u1 - u0) * (p1 - p0) if u1 != u0 else p1
@@ -91,7 +99,7 @@ def cross_check(prot, uc, mode, before, eps_mm=0.05, delta=0.05):
         a.set_positions(lin, apply_constraint=True)
         fm = float(generalized_fmax(a))
         loads[tag] = (u, lin, fm, _wall_force(a))
-    straight = all(fm <= LINEAR_RESIDUAL * w for (_, _, fm, w) in loads.values())
+    straight = all(fm <= LINEAR_RESIDUAL * w_path for (_, _, fm, w) in loads.values())
     use_c = not straight and ref0 is not None
     out["reference"] = "constrained" if use_c else "linear continuation"
     for tag, (u, lin, fm_lin, w_lin) in loads.items():
