@@ -7,7 +7,9 @@ shape) makes it an imperfect bifurcation, as the lattices are: the lowest eigenv
 about zero and rises, and the path drifts into the mode before the onset, so the amplitude a
 push leaves grows only 2.6 x across the onset. The cross-check instead tests what changes at
 a critical load: the fundamental state's stability (a minimum before, unstable past) and the
-pushes of both signs (one state before, both leaving the fundamental state past).
+pushes of both signs (one state before, both leaving the fundamental state past). A column
+bowed 10 x more bends from the first load: its linear continuation is no equilibrium, and the
+check tests x_c, the minimum with the mode's amplitude held (magase/solvers/constrained.py).
 """
 from __future__ import annotations
 
