@@ -123,3 +123,38 @@ def test_constrained_state_holds_the_modes_amplitude_at_its_start(bowed_column):
     assert abs(_mode_amplitude(prot.atoms.get_positions(), start, m)) < 1e-9
     # the natural path's state there has grown along the mode; x_c has not
     assert abs(_mode_amplitude(onset["before"][1][1], start, m)) > 0.1
+
+
+def test_mode_held_onset_of_the_bowed_column_is_near_euler_and_confirmed(bowed_column):
+    """The second onset, where x_c's lowest eigenvalue crosses zero (a bracketed search over the load),
+    is Euler's load of the column to the mesh's 2 %, below the natural path's dip onset (5.5 % above
+    Euler for this bow); the perturbed relaxations just before and just past it confirm it."""
+    prot, rows, onset, u_euler = bowed_column
+    cc = cross_check(prot, onset["displacement_mm"], onset["mode"], onset["before"])
+    mh = cc["mode_held_onset"]
+    assert mh["found"], mh["why_not"]
+    assert mh["displacement_mm"] == pytest.approx(u_euler, rel=0.04)
+    assert mh["displacement_mm"] < onset["displacement_mm"]
+    lo, hi = mh["bracket_mm"]
+    assert hi - lo < 0.005 * hi and len(mh["evaluations"]) <= 8
+    c2 = mh["cross_check"]
+    assert c2["reference"] == "constrained"
+    assert c2["before"]["lambda_fundamental_N_per_mm"] > 0 > c2["past"]["lambda_fundamental_N_per_mm"]
+    assert c2["before"]["states"] == 1
+    assert c2["confirmed"], c2["not_confirmed_because"]
+
+
+def test_mode_held_onset_says_so_where_x_c_does_not_lose_stability_in_the_travel(bowed_column):
+    from magase.scenes.compression_xc import _lam_xc, mode_held_onset
+    prot, rows, onset, u_euler = bowed_column
+    m = np.asarray(onset["mode"], float)
+    m = m / np.abs(m).max()
+    start = onset["before"][2][1]
+    seeds = []
+    for u in (0.4 * u_euler, 0.5 * u_euler):
+        lam, _, pos, status = _lam_xc(prot, m, start, u, onset["before"][1][1])
+        assert lam > 0 and status == "minimum"
+        seeds.append((u, lam, pos, status))
+    mh = mode_held_onset(prot, m, start, seeds, u_max=0.8 * u_euler)
+    assert not mh["found"] and mh["displacement_mm"] is None
+    assert "still stable at the travel's end" in mh["why_not"]

@@ -46,7 +46,8 @@ def _constrained_state(prot, m, ref):
     return r
 
 
-def cross_check(prot, uc, mode, before, eps_mm=0.05, delta=0.05):
+def cross_check(prot, uc, mode, before, eps_mm=0.05, delta=0.05, reference="auto", starts=None,
+                mode_held=True):
     """Perturbed relaxations along the buckling mode just before and just past the onset ``uc`` (mm).
 
     ``before``: (u0, positions0), (u1, positions1)[, (0, positions at the start of the compression)]:
@@ -80,6 +81,13 @@ def cross_check(prot, uc, mode, before, eps_mm=0.05, delta=0.05):
     leave the fundamental state by more than the push; x_c is no equilibrium, so a push from it
     always moves). ``not_confirmed_because`` says which part failed; ``amplitude_ratio`` (the
     largest amplitude past over before) is kept for reference.
+
+    ``reference`` "constrained" forces x_c (else chosen as above); ``starts``: a callable u ->
+    positions the constrained relaxation starts from (default x_lin(u)). ``mode_held``: also
+    the second onset, x_c's own zero (:func:`magase.scenes.compression_xc.mode_held_onset`,
+    seeded with this check's x_c at both loads), and its cross-check at 1 -+ 0.03 x it with x_c
+    as the reference: ``mode_held_onset`` (``ratio_to_onset``: its load over ``uc``;
+    ``cross_check``: the same rule as above).
     """
     a = prot.atoms
     (u0, p0), (u1, p1) = before[:2]
@@ -100,19 +108,24 @@ def cross_check(prot, uc, mode, before, eps_mm=0.05, delta=0.05):
         fm = float(generalized_fmax(a))
         loads[tag] = (u, lin, fm, _wall_force(a))
     straight = all(fm <= LINEAR_RESIDUAL * w_path for (_, _, fm, w) in loads.values())
-    use_c = not straight and ref0 is not None
+    use_c = ref0 is not None and (not straight or reference == "constrained")
+    xc = {}
     out["reference"] = "constrained" if use_c else "linear continuation"
     for tag, (u, lin, fm_lin, w_lin) in loads.items():
         prot.set_value(u)
         a.set_positions(lin, apply_constraint=True)
         rec = {"displacement_mm": u, "fmax_linear_N": fm_lin, "wall_force_linear_N": w_lin}
         if use_c:
+            if starts is not None:
+                a.set_positions(starts(u), apply_constraint=True)
             rc = _constrained_state(prot, m, ref0)
             rec.update(constrained_status=rc.status, constrained_steps=rc.steps,
                        constraint_force_N=float(generalized_fmax(a)), constraint_multiplier=rc.multiplier,
                        constrained_ok=rc.status in ("minimum", "saddle"))
         x0 = a.get_positions().copy()
         lam_lin, ov = _lowest(a, m)
+        if use_c:
+            xc[tag] = (u, lam_lin, x0, rc.status)
         fm0 = float(generalized_fmax(a))
         res, ends, walls = [], [], []
         for sgn in (1.0, -1.0):
@@ -157,7 +170,38 @@ def cross_check(prot, uc, mode, before, eps_mm=0.05, delta=0.05):
         why.append("a push past the onset died out")
     out["confirmed"] = not why
     out["not_confirmed_because"] = "; ".join(why) or None
+    if mode_held and ref0 is not None:
+        out["mode_held_onset"] = _mode_held(prot, uc, m, before, xc, eps_mm)
     return out
+
+
+def _mode_held(prot, uc, m, before, xc, eps_mm):
+    """x_c's own zero (seeded with the check's x_c states, or two new ones) and its cross-check."""
+    from .compression_xc import DELTA, _lam_xc, mode_held_onset
+    ref0 = before[2][1]
+    (u0, p0), (u1, p1) = before[:2]
+    if len(xc) < 2:
+        for tag, u in (("before", uc * 0.95), ("past", uc * 1.05)):
+            lin = p1 + (u - u1) / (u1 - u0) * (p1 - p0) if u1 != u0 else p1
+            lam, _, pos, st = _lam_xc(prot, m, ref0, u, lin)
+            xc[tag] = (u, lam, pos, st)
+    seeds = [xc["before"], xc["past"]]
+    u_max = float(max(prot.values))
+    res = mode_held_onset(prot, m, ref0, seeds, u_max)
+    states = res.pop("_states")
+    res["ratio_to_onset"] = None if not res["found"] else float(res["displacement_mm"] / uc)
+    if res["found"]:
+        us = np.array(sorted(states))
+
+        def starts(u):
+            k = int(np.clip(np.searchsorted(us, u), 1, len(us) - 1))
+            f = (u - us[k - 1]) / (us[k] - us[k - 1])
+            return states[us[k - 1]] + f * (states[us[k]] - states[us[k - 1]])
+        cc = cross_check(prot, res["displacement_mm"], m, before, eps_mm=eps_mm, delta=DELTA,
+                         reference="constrained", starts=starts, mode_held=False)
+        res["cross_check"] = cc
+    prot.set_value(max(prot.values))
+    return res
 
 
 def buckling_onset(prot, rows, start, folder):
