@@ -47,7 +47,7 @@ def _constrained_state(prot, m, ref):
 
 
 def cross_check(prot, uc, mode, before, eps_mm=0.05, delta=0.05, reference="auto", starts=None,
-                mode_held=True):
+                mode_held=True, loads_mm=None, given=None):
     """Perturbed relaxations along the buckling mode just before and just past the onset ``uc`` (mm).
 
     ``before``: (u0, positions0), (u1, positions1)[, (0, positions at the start of the compression)]:
@@ -83,7 +83,9 @@ def cross_check(prot, uc, mode, before, eps_mm=0.05, delta=0.05, reference="auto
     largest amplitude past over before) is kept for reference.
 
     ``reference`` "constrained" forces x_c (else chosen as above); ``starts``: a callable u ->
-    positions the constrained relaxation starts from (default x_lin(u)). ``mode_held``: also
+    positions the constrained relaxation starts from (default x_lin(u)); ``loads_mm``: the two loads
+    (default uc (1 -+ delta)); ``given``: {"before"/"past": (lambda, overlap, x_c positions, status)}
+    already found there (the search's own points: not solved again). ``mode_held``: also
     the second onset, x_c's own zero (:func:`magase.scenes.compression_xc.mode_held_onset`,
     seeded with this check's x_c at both loads), and its cross-check at 1 -+ 0.03 x it with x_c
     as the reference: ``mode_held_onset`` (``ratio_to_onset``: its load over ``uc``;
@@ -101,7 +103,8 @@ def cross_check(prot, uc, mode, before, eps_mm=0.05, delta=0.05, reference="auto
     w_path = _wall_force(a)
     out["wall_force_path_N"] = w_path
     loads = {}
-    for tag, u in (("before", uc * (1 - delta)), ("past", uc * (1 + delta))):
+    given = given or {}
+    for tag, u in zip(("before", "past"), loads_mm or (uc * (1 - delta), uc * (1 + delta))):
         lin = p1 + (u - u1) / (u1 - u0) * (p1 - p0) if u1 != u0 else p1
         prot.set_value(u)
         a.set_positions(lin, apply_constraint=True)
@@ -115,7 +118,13 @@ def cross_check(prot, uc, mode, before, eps_mm=0.05, delta=0.05, reference="auto
         prot.set_value(u)
         a.set_positions(lin, apply_constraint=True)
         rec = {"displacement_mm": u, "fmax_linear_N": fm_lin, "wall_force_linear_N": w_lin}
-        if use_c:
+        if use_c and tag in given:
+            lam_g, ov_g, pos_g, st_g = given[tag]
+            a.set_positions(pos_g, apply_constraint=True)
+            rec.update(constrained_status=st_g, constrained_steps=0, constraint_force_N=float(generalized_fmax(a)),
+                       constraint_multiplier=None, constrained_ok=st_g in ("minimum", "saddle"),
+                       from_search=True)
+        elif use_c:
             if starts is not None:
                 a.set_positions(starts(u), apply_constraint=True)
             rc = _constrained_state(prot, m, ref0)
@@ -123,9 +132,9 @@ def cross_check(prot, uc, mode, before, eps_mm=0.05, delta=0.05, reference="auto
                        constraint_force_N=float(generalized_fmax(a)), constraint_multiplier=rc.multiplier,
                        constrained_ok=rc.status in ("minimum", "saddle"))
         x0 = a.get_positions().copy()
-        lam_lin, ov = _lowest(a, m)
+        lam_lin, ov = given[tag][:2] if use_c and tag in given else _lowest(a, m)
         if use_c:
-            xc[tag] = (u, lam_lin, x0, rc.status)
+            xc[tag] = (u, lam_lin, x0, rec["constrained_status"])
         fm0 = float(generalized_fmax(a))
         res, ends, walls = [], [], []
         for sgn in (1.0, -1.0):
@@ -177,7 +186,7 @@ def cross_check(prot, uc, mode, before, eps_mm=0.05, delta=0.05, reference="auto
 
 def _mode_held(prot, uc, m, before, xc, eps_mm):
     """x_c's own zero (seeded with the check's x_c states, or two new ones) and its cross-check."""
-    from .compression_xc import DELTA, _lam_xc, mode_held_onset
+    from .compression_xc import DELTA, NEAR, _lam_xc, mode_held_onset
     ref0 = before[2][1]
     (u0, p0), (u1, p1) = before[:2]
     if len(xc) < 2:
@@ -187,8 +196,11 @@ def _mode_held(prot, uc, m, before, xc, eps_mm):
             xc[tag] = (u, lam, pos, st)
     seeds = [xc["before"], xc["past"]]
     u_max = float(max(prot.values))
+    import time
+    c0 = time.process_time()
     res = mode_held_onset(prot, m, ref0, seeds, u_max)
-    states = res.pop("_states")
+    states, pts = res.pop("_states"), res.pop("_points")
+    res["cpu_search_s"] = time.process_time() - c0
     res["ratio_to_onset"] = None if not res["found"] else float(res["displacement_mm"] / uc)
     if res["found"]:
         us = np.array(sorted(states))
@@ -197,8 +209,17 @@ def _mode_held(prot, uc, m, before, xc, eps_mm):
             k = int(np.clip(np.searchsorted(us, u), 1, len(us) - 1))
             f = (u - us[k - 1]) / (us[k] - us[k - 1])
             return states[us[k - 1]] + f * (states[us[k]] - states[us[k - 1]])
-        cc = cross_check(prot, res["displacement_mm"], m, before, eps_mm=eps_mm, delta=DELTA,
-                         reference="constrained", starts=starts, mode_held=False)
+        z = res["displacement_mm"]
+        # the search's own points 1-6 % before / past u*, where it has them (else new ones at 1 -+ DELTA)
+        lo = [u for u in pts if z * (1 - NEAR[1]) <= u <= z * (1 - NEAR[0]) and pts[u][0] > 0]
+        hi = [u for u in pts if z * (1 + NEAR[0]) <= u <= z * (1 + NEAR[1]) and pts[u][0] < 0]
+        loads = [max(lo) if lo else z * (1 - DELTA), min(hi) if hi else z * (1 + DELTA)]
+        given = {t: pts[u] for t, u, ok in (("before", loads[0], lo), ("past", loads[1], hi)) if ok}
+        c0 = time.process_time()
+        cc = cross_check(prot, z, m, before, eps_mm=eps_mm, delta=DELTA, reference="constrained",
+                         starts=starts, mode_held=False, loads_mm=loads, given=given)
+        cc["load_ratios"] = [u / z for u in loads]
+        res["cpu_check_s"] = time.process_time() - c0
         res["cross_check"] = cc
     prot.set_value(max(prot.values))
     return res

@@ -26,7 +26,8 @@ import numpy as np
 
 TOL = 0.005  # the bracket's width relative to the load at which the search stops
 EVALUATIONS = 6  # constrained minimizations the search may add to its two seeds
-DELTA = 0.03  # the cross-check of x_c's zero at u* (1 -+ DELTA)
+DELTA = 0.03  # the cross-check of x_c's zero at u* (1 -+ DELTA) where the search has no point
+NEAR = (0.01, 0.06)  # ... at the search's nearest points this far (relative) before / past u*
 
 
 def _lam_xc(prot, m, ref0, u, start):
@@ -108,7 +109,8 @@ def mode_held_onset(prot, m, ref0, seeds, u_max, u_min=None):
     lam = [pts[v][0] for v in us]
     br = next((k for k in range(len(us) - 1) if lam[k] > 0 > lam[k + 1]), None)
     out = {"evaluations": [(u, pts[u][0], pts[u][3], pts[u][2]) for u in order],
-           "_states": {u: pts[u][1] for u in pts}}
+           "_states": {u: pts[u][1] for u in pts},
+           "_points": {u: (pts[u][0], pts[u][3], pts[u][1], pts[u][2]) for u in pts}}
     if br is None:
         out.update(found=False, displacement_mm=None, bracket_mm=None,
                    why_not=why or "lambda_c does not cross zero from + to - at the loads tried")
