@@ -171,33 +171,34 @@ def turn_moments(mu, order, body_of, th, synced, out, ang):
     """Every body atom's moment turned by (its body's angle - synced) into ``out``; ang = that angle.
 
     ``out`` must hold a copy of ``mu`` already (np.copyto is a memcpy; a 2D slice
-    assignment here measured 7x slower), or be ``mu`` itself (each row is read before it is written). Returns the indices of the atoms whose
-    moment is nonzero (the magnets).
+    assignment here measured 7x slower), or be ``mu`` itself (each row is read before it is written);
+    ``synced`` may be ``ang`` itself (turned in place from the angles last synced). Returns the indices
+    of the atoms whose moment is nonzero (the magnets).
     """
     rows = np.empty(order.shape[0], np.int64)
     n = 0
     for a in range(order.shape[0]):
         i = order[a]
         t = th[body_of[a]]
-        ang[i] = t
         mx, my, mz = mu[i, 0], mu[i, 1], mu[i, 2]
         if mx != 0.0 or my != 0.0 or mz != 0.0:
-            d = t - synced[i]
+            d = t - synced[i]  # read before ang[i] is written: synced may be ang itself
             c = np.cos(d)
             s = np.sin(d)
             out[i, 0] = c * mx - s * my
             out[i, 1] = s * mx + c * my
             rows[n] = i
             n += 1
+        ang[i] = t
     return rows[:n]
 
 
 @numba.njit(cache=True)
-def _adjust_positions(old, new, order, starts, ref, w, tmask, tdir, rmask):
-    """FixRigid.adjust_positions in one pass: each body's rigid increment from ``old`` to ``new``
-    (reduced to its dof: tmask 0 none, 1 along tdir, 2 free; rmask 0 no rotation) applied exactly,
-    body rows of ``new`` placed rigidly and given ``old``'s z. Returns True when a body turned
-    (or its increment is not finite): then the moments must follow (:func:`_sync_in_place`)."""
+def rigid_increment(old, new, order, starts, ref, w, tmask, tdir, rmask):
+    """Each body's rigid increment from ``old`` to ``new`` (reduced to its dof: tmask 0 none, 1 along
+    tdir, 2 free; rmask 0 no rotation) applied exactly: the body rows of ``new`` placed rigidly (x, y).
+    Returns True when a body turned (or its increment is not finite): then the moments must follow.
+    FixRigid.adjust_positions and the fused MD step both move bodies by it."""
     c0, th0 = _poses(old, order, starts, ref, w)
     dc, dth = _increments(old, new, order, starts, w)
     turned = False
@@ -217,6 +218,14 @@ def _adjust_positions(old, new, order, starts, ref, w, tmask, tdir, rmask):
         c0[b, 1] += dc[b, 1]
         th0[b] += dth[b]
     _place(new, order, starts, ref, c0, th0)
+    return turned
+
+
+@numba.njit(cache=True)
+def _adjust_positions(old, new, order, starts, ref, w, tmask, tdir, rmask):
+    """FixRigid.adjust_positions in one pass: :func:`rigid_increment`, the body rows given ``old``'s z.
+    Returns True when a body turned: then the moments must follow (:func:`_sync_in_place`)."""
+    turned = rigid_increment(old, new, order, starts, ref, w, tmask, tdir, rmask)
     for a in range(order.shape[0]):
         new[order[a], 2] = old[order[a], 2]
     return turned
@@ -225,19 +234,9 @@ def _adjust_positions(old, new, order, starts, ref, w, tmask, tdir, rmask):
 @numba.njit(cache=True)
 def _sync_in_place(mu, ang, positions, order, starts, ref, w, body_of):
     """RigidBodies.sync_moments without its copies: every body atom's moment turned by (its body's
-    angle at ``positions`` - ang), in place, and ang set to that angle (turn_moments' arithmetic)."""
+    angle at ``positions`` - ang), in place, and ang set to that angle."""
     _, th = _poses(positions, order, starts, ref, w)
-    for a in range(order.shape[0]):
-        i = order[a]
-        t = th[body_of[a]]
-        mx, my, mz = mu[i, 0], mu[i, 1], mu[i, 2]
-        if mx != 0.0 or my != 0.0 or mz != 0.0:
-            d = t - ang[i]
-            c = np.cos(d)
-            s = np.sin(d)
-            mu[i, 0] = c * mx - s * my
-            mu[i, 1] = s * mx + c * my
-        ang[i] = t
+    turn_moments(mu, order, body_of, th, ang, mu, ang)
 
 
 class RigidBodies:

@@ -5,7 +5,7 @@ The paper's protocols are long runs of damped rigid-body dynamics. With
 through ASE (``set_positions`` with the constraints, ``get_forces`` through
 the calculator's cache, ``set_momenta``): array copies and checks that cost
 more than the physics. Here the same step -- the same splitting, the same
-rigid-body placement (:func:`magase.rigid._increments`, ``_place``), the same
+rigid-body placement (:func:`magase.rigid.rigid_increment`, as FixRigid.adjust_positions), the same
 moment-turning law, the same force kernels -- runs inside one numba function
 for all the steps between two observer calls, so ASE's ``attach``,
 observers and trajectories work unchanged and see exactly the states the
@@ -42,7 +42,7 @@ from ..calculators.walls import HarmonicWall, SoftWall, harmonic_wall, soft_wall
 from ..constraints import FixPlanar, FixRigid
 from ..errors import ParameterError
 from ..grips import Grip
-from ..rigid import _increments, _place, _poses, _project, _torque_forces, turn_moments
+from ..rigid import _poses, _project, _torque_forces, rigid_increment, turn_moments
 
 
 @numba.njit(cache=True)
@@ -88,25 +88,7 @@ def _fused_steps(nsteps, dt, damp, pos, mom, masses, f,
         _grip_positions(new, masses, g_starts, g_idx, g_target, g_kind, g_dir)
         # FixRigid.adjust_positions: the rigid increment of each body, applied exactly
         if K > 0:
-            c0, th0 = _poses(pos, order, starts, ref, w)
-            dc, dth = _increments(pos, new, order, starts, w)
-            moved = False
-            for b in range(K):
-                if tmask[b] == 1:
-                    p = dc[b, 0] * tdir[b, 0] + dc[b, 1] * tdir[b, 1]
-                    dc[b, 0] = p * tdir[b, 0]
-                    dc[b, 1] = p * tdir[b, 1]
-                elif tmask[b] == 0:
-                    dc[b, 0] = 0.0
-                    dc[b, 1] = 0.0
-                if rmask[b] == 0:
-                    dth[b] = 0.0
-                if dth[b] != 0.0:
-                    moved = True
-                c0[b, 0] += dc[b, 0]
-                c0[b, 1] += dc[b, 1]
-                th0[b] += dth[b]
-            _place(new, order, starts, ref, c0, th0)
+            moved = rigid_increment(pos, new, order, starts, ref, w, tmask, tdir, rmask)
             if moved:  # the moments follow their bodies (RigidBodies.sync_moments), turned in place
                 _, th = _poses(new, order, starts, ref, w)
                 turn_moments(mu, order, body_of, th, synced, mu, ang)
