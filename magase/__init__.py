@@ -8,7 +8,12 @@ numba's compiled-function cache goes to a user folder, never into the
 installed package (where leftover ``__pycache__/*.nbi`` files would outlive
 ``pip uninstall`` and shadow a later editable install): ``$NUMBA_CACHE_DIR``
 if set, else ``$MAGASE_CACHE_DIR/numba``, else
-``$XDG_CACHE_HOME/magase/numba`` (``~/.cache/magase/numba``).
+``$XDG_CACHE_HOME/magase/numba`` (``~/.cache/magase/numba``), and inside it a
+folder named by a hash of magase's sources, ``magase-src-<hash>``. numba
+checks a cached kernel against its own file only: a kernel that calls a
+kernel of another module keeps the callee's old code after that module
+changes (a silently stale result; seen here as a crash after an update), so
+each version of the sources gets its own cache.
 """
 import os as _os
 
@@ -24,14 +29,32 @@ def _numba_cache_dir():
     return _os.path.join(_os.path.abspath(_os.path.expanduser(root)), "numba")
 
 
+def _sources_hash():
+    """16 hex digits hashing every .py file of the package (names and bytes): about 10 ms."""
+    import hashlib
+    root = _os.path.dirname(_os.path.abspath(__file__))
+    h = hashlib.blake2b(digest_size=8)
+    for d, dirs, files in sorted(_os.walk(root)):
+        dirs[:] = sorted(x for x in dirs if x != "__pycache__")
+        for f in sorted(x for x in files if x.endswith(".py")):
+            path = _os.path.join(d, f)
+            h.update(_os.path.relpath(path, root).encode())
+            with open(path, "rb") as fh:
+                h.update(fh.read())
+    return h.hexdigest()
+
+
 def _set_numba_cache_dir():
-    """Point NUMBA_CACHE_DIR at the user cache (only if the user has not set it). Before numba loads."""
-    if _os.environ.get("NUMBA_CACHE_DIR"):
-        return
-    _os.environ["NUMBA_CACHE_DIR"] = _numba_cache_dir()
+    """Point NUMBA_CACHE_DIR at <the user's NUMBA_CACHE_DIR or the user cache>/magase-src-<hash of
+    the sources> (idempotent: worker processes inherit it unchanged). Before numba loads."""
+    leaf = "magase-src-" + _sources_hash()
+    base = _os.environ.get("NUMBA_CACHE_DIR") or _numba_cache_dir()
+    if _os.path.basename(_os.path.normpath(base)) != leaf:
+        base = _os.path.join(base, leaf)
+    _os.environ["NUMBA_CACHE_DIR"] = base
     import sys
     config = sys.modules.get("numba.core.config")
-    if config is not None and not getattr(config, "CACHE_DIR", ""):  # numba was imported first
+    if config is not None:  # numba was imported first
         config.CACHE_DIR = _os.environ["NUMBA_CACHE_DIR"]
 
 

@@ -144,14 +144,54 @@ def _python(code, env):
 
 
 def test_numba_cache_goes_to_a_user_folder(tmp_path):
+    import magase
+    leaf = "magase-src-" + magase._sources_hash()
     env = {k: v for k, v in os.environ.items() if k not in ("NUMBA_CACHE_DIR", "MAGASE_CACHE_DIR")}
     code = "import magase, numba; print(numba.config.CACHE_DIR)"
     got = _python(code, {**env, "MAGASE_CACHE_DIR": str(tmp_path / "c")})
-    assert got == str(tmp_path / "c" / "numba")
+    assert got == str(tmp_path / "c" / "numba" / leaf)
     got = _python(code, {**env, "XDG_CACHE_HOME": str(tmp_path / "xdg")})
-    assert got == str(tmp_path / "xdg" / "magase" / "numba")
-    got = _python(code, {**env, "NUMBA_CACHE_DIR": str(tmp_path / "mine")})  # the user's choice stays
-    assert got == str(tmp_path / "mine")
+    assert got == str(tmp_path / "xdg" / "magase" / "numba" / leaf)
+    got = _python(code, {**env, "NUMBA_CACHE_DIR": str(tmp_path / "mine")})  # the user's folder, per version
+    assert got == str(tmp_path / "mine" / leaf)
+    # a worker inherits the folder unchanged (not nested twice)
+    got = _python(code, {**env, "NUMBA_CACHE_DIR": str(tmp_path / "mine" / leaf)})
+    assert got == str(tmp_path / "mine" / leaf)
     # numba imported first: still redirected
     got = _python("import numba, magase; print(numba.config.CACHE_DIR)", {**env, "MAGASE_CACHE_DIR": str(tmp_path / "d")})
-    assert got == str(tmp_path / "d" / "numba")
+    assert got == str(tmp_path / "d" / "numba" / leaf)
+
+
+def test_numba_cache_is_per_version_of_the_sources(tmp_path):
+    """numba's cache checks a kernel against its own file only: a cached caller keeps the old code
+    of a callee in another module after that module changes (shown first on a bare package). The
+    folder named by magase's sources' hash gives changed sources a fresh cache."""
+    import shutil
+    import magase
+    callee = "import numba\n\n@numba.njit(cache=True)\ndef f():\n    return {}\n"
+    caller = "import numba\nfrom ._probe_callee import f\n\n@numba.njit(cache=True)\ndef g():\n    return f()\n"
+    env = {k: v for k, v in os.environ.items() if k not in ("NUMBA_CACHE_DIR", "MAGASE_CACHE_DIR", "PYTHONPATH")}
+
+    def run(pkg, cache, first):
+        code = (first + "; " if first else "") + f"from {pkg}._probe_caller import g; print(g())"
+        e = {**env, "PYTHONPATH": str(tmp_path), **cache}
+        return subprocess.run([sys.executable, "-c", code], env=e, capture_output=True, text=True, cwd=tmp_path,
+                              check=True).stdout.strip()
+
+    bare = tmp_path / "bare"
+    bare.mkdir()
+    (bare / "__init__.py").write_text("")
+    pkg = tmp_path / "magase"
+    shutil.copytree(Path(magase.__file__).parent, pkg, ignore=shutil.ignore_patterns("__pycache__"))
+    for p in (bare, pkg):
+        (p / "_probe_callee.py").write_text(callee.format(1))
+        (p / "_probe_caller.py").write_text(caller)
+    plain = {"NUMBA_CACHE_DIR": str(tmp_path / "plain")}
+    ours = {"MAGASE_CACHE_DIR": str(tmp_path / "cache")}
+    assert run("bare", plain, "") == "1" and run("magase", ours, "import magase") == "1"
+    for p in (bare, pkg):
+        (p / "_probe_callee.py").write_text(callee.format(2))
+    assert run("bare", plain, "") == "1"  # numba alone: the caller's cached code is stale
+    assert run("magase", ours, "import magase") == "2"
+    folders = sorted(p.name for p in (tmp_path / "cache" / "numba").iterdir())
+    assert len(folders) == 2 and all(f.startswith("magase-src-") for f in folders)
