@@ -9,7 +9,8 @@ installed package (where leftover ``__pycache__/*.nbi`` files would outlive
 ``pip uninstall`` and shadow a later editable install): ``$NUMBA_CACHE_DIR``
 if set, else ``$MAGASE_CACHE_DIR/numba``, else
 ``$XDG_CACHE_HOME/magase/numba`` (``~/.cache/magase/numba``), and inside it a
-folder named by a hash of magase's sources, ``magase-src-<hash>``. numba
+folder named by a hash of magase's kernel sources (the files that use numba),
+``magase-src-<hash>``. numba
 checks a cached kernel against its own file only: a kernel that calls a
 kernel of another module keeps the callee's old code after that module
 changes (a silently stale result; seen here as a crash after an update), so
@@ -30,17 +31,19 @@ def _numba_cache_dir():
 
 
 def _sources_hash():
-    """16 hex digits hashing every .py file of the package (names and bytes): about 10 ms."""
+    """16 hex digits hashing the package's .py files that mention numba (names and bytes; about
+    10 ms): an edit elsewhere keeps the compiled kernels."""
     import hashlib
     root = _os.path.dirname(_os.path.abspath(__file__))
     h = hashlib.blake2b(digest_size=8)
-    for d, dirs, files in sorted(_os.walk(root)):
-        dirs[:] = sorted(x for x in dirs if x != "__pycache__")
+    for d, _, files in sorted(_os.walk(root)):
         for f in sorted(x for x in files if x.endswith(".py")):
             path = _os.path.join(d, f)
-            h.update(_os.path.relpath(path, root).encode())
             with open(path, "rb") as fh:
-                h.update(fh.read())
+                text = fh.read()
+            if b"numba" in text:
+                h.update(_os.path.relpath(path, root).encode())
+                h.update(text)
     return h.hexdigest()
 
 

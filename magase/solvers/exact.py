@@ -30,6 +30,7 @@ from __future__ import annotations
 
 import numpy as np
 from ..errors import CoincidentMagnetsError, NonFiniteError
+from .contact_model import ClosingContacts, predicted_step
 from .coordinates import Coordinates
 from .factor import factor as factor_shifted
 from .hessian import HessianAssembler
@@ -44,12 +45,14 @@ class ExactNewton:
     escape : step off saddles (True) or report them at once.
     diverge_mm : displacement from the start that counts as divergence (default: 10 x the
         structure's size).
+    predict_contacts : put the contacts a step would close into its model
+        (:mod:`~magase.solvers.contact_model`; the direct linear algebra only).
     """
 
     linear = "direct"  # the linear algebra, recorded in Relaxation.linear
 
     def __init__(self, atoms, fmax=1e-6, max_step=0.5, escape=True, escapes=6, stall_limit=4,
-                 diverge_mm=None, coords=None):
+                 diverge_mm=None, coords=None, predict_contacts=True):
         self.atoms = atoms
         self.coords = Coordinates(atoms) if coords is None else coords
         self.hess = HessianAssembler(self.coords, atoms.calc)
@@ -63,6 +66,8 @@ class ExactNewton:
         self.H = self.lu = None
         self.lam = 0.0
         self.energy_now = self.fmax_now = np.nan
+        self.contacts = ClosingContacts(atoms.calc) if predict_contacts and self.linear == "direct" else None
+        self.predicted = 0  # contact pairs put into step models
 
     # ------------------------------------------------------------ pieces
     def gradient(self, pos):
@@ -137,20 +142,14 @@ class ExactNewton:
                                       "; stepping along its mode (both signs) did not lower the energy")
                 continue
             p = self._direction(H, g)
-            big = co.fmax(p)
-            if big > self.max_step:
-                p *= self.max_step / big
-            slope = g @ p
-            alpha, ok = 1.0, False
-            for _ in range(40):
-                try:
-                    e1 = self.energy(co.move(pos, alpha * p))
-                except (NonFiniteError, CoincidentMagnetsError):  # a trial past a singularity
-                    e1 = np.inf
-                if e1 <= e0 + 1e-4 * alpha * slope or (abs(e1 - e0) <= 1e-13 * max(abs(e0), 1.0) and alpha < 1e-3):
-                    ok = True
-                    break
-                alpha *= 0.5
+            ok, alpha = False, 0.0
+            if self.contacts:
+                q, added = predicted_step(self, H, g, pos, p, self.contacts)
+                if added and g @ q < 0:  # a descent direction of the true energy: try it first
+                    self.predicted += added
+                    ok, alpha = self._line_search(pos, q, g, e0)
+            if not ok or alpha < 1e-6:  # the prediction was wrong: the plain Newton step
+                ok, alpha = self._line_search(pos, p, g, e0)
             self.nsteps += 1
             if ok and alpha < 1e-6:  # accepted only because nothing moved: no progress either
                 ok = False
@@ -167,6 +166,24 @@ class ExactNewton:
                 if alpha == 1.0:
                     lam_rel = lam / scale / 10 if lam / scale > 1e-9 else 0.0
         return self._stop("budget", f"fmax {self.fmax_now:.3g} N after {self.nsteps} steps")
+
+    def _line_search(self, pos, p, g, e0):
+        """Backtracking (Armijo) along p clipped to max_step; (accepted, alpha), atoms at the trial."""
+        co = self.coords
+        big = co.fmax(p)
+        if big > self.max_step:
+            p = p * (self.max_step / big)
+        slope = g @ p
+        alpha = 1.0
+        for _ in range(40):
+            try:
+                e1 = self.energy(co.move(pos, alpha * p))
+            except (NonFiniteError, CoincidentMagnetsError):  # a trial past a singularity
+                e1 = np.inf
+            if e1 <= e0 + 1e-4 * alpha * slope or (abs(e1 - e0) <= 1e-13 * max(abs(e0), 1.0) and alpha < 1e-3):
+                return True, alpha
+            alpha *= 0.5
+        return False, alpha
 
     # ------------------------------------------------------------ the linear algebra (iterative.py overrides)
     def _prepare(self, H, scale, converged, lam_rel):
