@@ -95,3 +95,24 @@ def test_a_coarser_level_that_inverts_again_is_tried_later():
     rel = refine_increment(f, 0, 8.0, (0.0, start), 1)  # 4 mm halves of the 8 mm jump: they hold
     assert rel.converged and rel.refinement["inverted_tries"] == 0
     assert f.level == 0 and f.coarsened_from == 1  # one clean increment (hold 1): one level coarser
+
+
+def test_a_try_that_stays_inside_out_is_stopped_early(monkeypatch):
+    """The 8 mm pull's first try ends inverted; watched every 2 Newton steps and stopped once
+    inside out at 2 counts in a row (the defaults, 10 and 4, are for the S4 chain's 100-500 step
+    tries; this strip's try is shorter), the refinement reaches the same smooth bend for fewer
+    steps in all than with the try run to its end."""
+    from functools import partial
+    import pytest
+    import magase.protocols.refine as refine
+    original = refine.inversion_watch
+    monkeypatch.setattr(refine, "inversion_watch", partial(original, every=2, persist=2))
+    _, _, p = _strip_pull([8.0])
+    watched = p.run().rows[-1]
+    monkeypatch.setattr(refine, "inversion_watch", lambda atoms, before: (lambda newton: False))
+    _, _, q = _strip_pull([8.0])
+    plain = q.run().rows[-1]
+    assert watched["status"] == plain["status"] == "minimum"
+    assert watched["energy_mJ"] == pytest.approx(plain["energy_mJ"], rel=1e-6)
+    assert watched["inverted_tries"] >= 1 and plain["inverted_tries"] >= 1
+    assert watched["steps"] < plain["steps"]

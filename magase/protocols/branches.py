@@ -107,10 +107,17 @@ class PathFollower:
         self.prev_eigs = None
 
     # ------------------------------------------------------------ pieces
-    def _relax(self, escape):
+    def _relax(self, escape, watch=None):
+        """watch: the inverted-triangle count before the increment: a try that stays inside out
+        stops early (:func:`.refine.inversion_watch`) where refinement would follow."""
         p = self.p
+        cb = None
+        if watch is not None and getattr(self, "watching", False) and self.refine_depth > 0 and not self.inside_out \
+                and p.solver in ("exact", "auto"):
+            from .refine import inversion_watch
+            cb = inversion_watch(p.atoms, watch)
         return relax(p.atoms, p.solver, p.fmax, p.steps, p.maxstep, p.md, escape=escape,
-                     progress=getattr(p, "on_step", None))
+                     progress=getattr(p, "on_step", None), callback=cb)
 
     def _release(self, value, snap=None, increment=None):
         """Energy (mJ) at ``value`` of the previous state, the load applied, before relaxing.
@@ -194,6 +201,7 @@ class PathFollower:
         from .refine import refine_increment
         base = self._base(i)
         self.cost = [0, 0.0]
+        self.watching = base is not None  # a try stopped early is refined from base (_relax)
         if self.level > 0 and base is not None:  # the last increments needed sub-steps: start with them
             return refine_increment(self, i, float(value), base, self.level)
         rel = self._step(i, value)
@@ -223,11 +231,11 @@ class PathFollower:
                 self._release(value, increment=i)
             else:
                 p.apply(i)
-            rel = mark_inverted(self._relax(escape=True), p.atoms, before)
+            rel = mark_inverted(self._relax(escape=True, watch=before), p.atoms, before)
             self._remember(value, rel, True)
             return self._count(rel)
         e_start, scale = self._start(value, self._release(value, increment=i))
-        rel = mark_inverted(self._relax(escape=False), p.atoms, before)
+        rel = mark_inverted(self._relax(escape=False, watch=before), p.atoms, before)
         self._count(rel)
         release = e_start - rel.energy_mJ
         rel.release_mJ = float(release)  # recorded in the protocol's row (release_mJ)

@@ -43,12 +43,31 @@ def inverted_count(atoms):
     return 0 if model is None else int(inverted_triangles(model, atoms.positions).size)
 
 
+WATCH_EVERY, WATCH_PERSIST = 10, 4  # Newton steps between counts; counts in a row that end a try
+
+
+def inversion_watch(atoms, before, every=WATCH_EVERY, persist=WATCH_PERSIST):
+    """A relax() callback that stops a Newton relaxation once more triangles than ``before`` have
+    been inside out at ``persist`` counts in a row, ``every`` steps apart: a try that ends inverted
+    is refined anyway, and at lc 0.2 such tries ran 100-500 steps each. Stopped early, the try is
+    marked "inverted" by :func:`mark_inverted`; a try that is inside out for fewer steps and
+    recovers runs on (a wrongly stopped try costs sub-steps, never a wrong state)."""
+    seen = [0]
+
+    def check(newton):
+        if newton.nsteps == 0 or newton.nsteps % every:
+            return False
+        seen[0] = seen[0] + 1 if inverted_count(atoms) > before else 0
+        return seen[0] >= persist
+    return check
+
+
 def mark_inverted(rel, atoms, before):
     """``rel`` marked "inverted" (not converged) if the atoms have more triangles inside out than
     ``before``, the count before the increment's load and predictor moved them. (relax() counts from
     the start it is given: a secant start already inside out would pass as a minimum.)"""
     n = inverted_count(atoms) - int(before)
-    if n > 0 and rel.status in ("minimum", "saddle", "budget", "stall"):
+    if n > 0 and rel.status in ("minimum", "saddle", "budget", "stall", "stopped"):
         rel.converged, rel.status = False, "inverted"
         rel.inverted_triangles = n
         if "inverted" not in rel.message:
