@@ -66,20 +66,23 @@ def test_singular_is_refused(use, name):
 
 
 @NEEDS_CHOLMOD
-def test_cholmod_reuses_the_analysis_only_for_the_same_pattern(use):
+def test_cholmod_reuses_the_analysis_only_for_a_pattern_it_has(use):
     use("cholmod")
     H1 = _laplacian_like(200, 4, 0.0)
     H2 = H1.copy()
     H2.data *= 1.7  # same pattern, new values
     H3 = _laplacian_like(200, 5, 0.0)  # another pattern (a contact switched)
     b = np.ones(200)
+    fz.SYMBOLIC.kept = []
     n0 = fz.SYMBOLIC.analyses
     f1, _ = fz.factor(H1, 1e-2)
     f2, _ = fz.factor(H2, 1e-2)
     assert fz.SYMBOLIC.analyses == n0 + 1
     f3, _ = fz.factor(H3, 1e-2)
     assert fz.SYMBOLIC.analyses == n0 + 2
-    for H, f in ((H1, f1), (H2, f2), (H3, f3)):  # every factor handed out stays the factor of its matrix
+    f4, _ = fz.factor(H1, 1e-2)  # back to the first pattern (the contact switched back): kept
+    assert fz.SYMBOLIC.analyses == n0 + 2
+    for H, f in ((H1, f1), (H2, f2), (H3, f3), (H1, f4)):  # every factor handed out stays the factor of its matrix
         A = (H + 1e-2 * sp.identity(200)).tocsc()
         assert np.allclose(A @ f.solve(b), b, atol=1e-10)
 

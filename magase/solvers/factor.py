@@ -7,8 +7,9 @@ without pivoting), which certifies a minimum and drives the Levenberg shift.
 * ``"cholmod"`` (scikit-sparse, ``pip install ".[fast]"``, needs SuiteSparse:
   ``apt-get install libsuitesparse-dev``): CHOLMOD's simplicial LDL^T with an
   AMD ordering. The symbolic analysis (ordering, elimination tree) depends only
-  on the sparsity pattern, which changes only where a contact switches: it is
-  kept and reused while the pattern stays the same. On the S4 chain at the
+  on the sparsity pattern, which changes only where a contact switches: the
+  analyses of the last four patterns are kept and reused (contacts switching on
+  and off make a run alternate between a few). On the S4 chain at the
   published mesh (61,541 coordinates) one factorization takes 0.05 s CPU
   against SuperLU's 0.41 s (benchmarks/bench_factor.py).
 * ``"superlu"`` (scipy, always there): SuperLU in symmetric mode with diagonal
@@ -75,21 +76,27 @@ class LDLFactor:
 
 
 class _Symbolic:
-    """The last symbolic analysis and the pattern it was made for (reused while it matches)."""
+    """The last few symbolic analyses and the patterns they were made for (reused while one
+    matches: contacts switching on and off make a Newton run alternate between a few patterns)."""
+
+    KEEP = 4
 
     def __init__(self):
-        self.indptr = self.indices = self.F = None
+        self.kept = []  # (indptr, indices, analysis), most recent first
         self.analyses = 0
 
     def get(self, A):
-        if self.F is not None and self.indptr.shape == A.indptr.shape and self.indices.shape == A.indices.shape \
-                and np.array_equal(self.indptr, A.indptr) and np.array_equal(self.indices, A.indices):
-            return self.F
+        for k, (indptr, indices, F) in enumerate(self.kept):
+            if indptr.shape == A.indptr.shape and indices.shape == A.indices.shape \
+                    and np.array_equal(indptr, A.indptr) and np.array_equal(indices, A.indices):
+                if k:
+                    self.kept.insert(0, self.kept.pop(k))
+                return F
         # simplicial: an LDL^T (CHOLMOD's supernodal factor is LL^T only and gives no inertia)
-        self.F = _cholmod_analyze(A, mode="simplicial", ordering_method="amd")
-        self.indptr, self.indices = A.indptr.copy(), A.indices.copy()
+        F = _cholmod_analyze(A, mode="simplicial", ordering_method="amd")
+        self.kept = [(A.indptr.copy(), A.indices.copy(), F)] + self.kept[:self.KEEP - 1]
         self.analyses += 1
-        return self.F
+        return F
 
 
 SYMBOLIC = _Symbolic()
