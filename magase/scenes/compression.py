@@ -133,6 +133,7 @@ class Compression(DisplacementLoading):
     def __init__(self, atoms, bottom, top, displacements_mm, Lx0, Ly0, thickness, **kw):
         self.bottom, self.top = bottom, top
         self.Lx0, self.Ly0, self.h = float(Lx0), float(Ly0), float(thickness)
+        self.states = {}  # row index -> relaxed positions (N, 3)
         super().__init__(atoms, top, displacements_mm, direction=(0.0, -1.0), **kw)
 
     def observe(self):
@@ -149,6 +150,21 @@ class Compression(DisplacementLoading):
         row["deepest_mm"] = -min(s_lo, s_hi)
         return row
 
+
+    def _row(self, i, rel):
+        # the relaxed state of every row, for the onset analysis (compression_buckling.buckling_onset: read
+        # back from the trajectory it costs 0.3 s a frame, rounded to its 8 decimals)
+        self.states[i] = self.atoms.get_positions().copy()
+        return super()._row(i, rel)
+
+    def _write_frame(self, path, row):  # Protocol's, with the faster writer of the same bytes
+        from ..protocols.base import viewer_frame
+        from .compression_frames import append_frame
+        f = self.atoms.get_forces(apply_constraint=False)
+        a = viewer_frame(self.atoms)
+        a.new_array("forces_raw", f)
+        a.info.update({k: v for k, v in row.items() if isinstance(v, (int, float, str))})
+        append_frame(path, a)
 
     def inverted(self):
         """(all, off the walls): triangles inside out against the locked rest state (those of earlier

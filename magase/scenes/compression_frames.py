@@ -1,0 +1,45 @@
+"""S2 compression: the trajectory's frames written as ASE's extxyz writer writes them, three times faster.
+
+``ase.io.write(..., format="extxyz")`` formats each atom's line from ``tuple(data[i])`` of a numpy
+record array: on the 12,000-15,000-atom S2 lattices 0.33 s per frame, 7 s of a 21-increment curve
+(10-15 % of its CPU). :func:`append_frame` builds the same record array and header with ASE's own
+``output_column_format`` and formats the lines from ``data.tolist()`` (Python scalars, the same
+``%`` formats): the same bytes (``tests/test_s2_compression_frames.py`` compares them) in 0.1 s.
+Frames it does not cover (a calculator's results, constraints, a periodic cell written as
+pseudo-atoms) go to ASE's writer.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+SKIP = ("symbols", "positions", "numbers", "species", "pos")  # the columns ASE's writer puts first or drops
+
+
+def frame_text(atoms):
+    """The extxyz text of one frame of ``atoms`` (no calculator, no constraints), as ASE's writer makes it."""
+    from ase.io.extxyz import output_column_format
+    n = len(atoms)
+    cols = ["symbols", "positions"] + [k for k in atoms.arrays if k not in SKIP]
+    arrays = {"symbols": np.array([*atoms.symbols]), "positions": atoms.arrays["positions"]}
+    arrays.update({k: atoms.arrays[k] for k in cols[2:]})
+    comm, ncols, dtype, fmt = output_column_format(atoms, cols, arrays, True)
+    data = np.zeros(n, dtype)
+    for c, nc in zip(cols, ncols):
+        v = arrays[c]
+        if nc == 1:
+            data[c] = np.squeeze(v)
+        else:
+            for k in range(nc):
+                data[c + str(k)] = v[:, k]
+    return f"{n}\n{comm}\n" + "".join(fmt % row for row in data.tolist())
+
+
+def append_frame(path, atoms):
+    """Append one frame of ``atoms`` to the extxyz file ``path`` (ASE's writer where :func:`frame_text`
+    does not apply)."""
+    if atoms.calc is not None or atoms.constraints or "move_mask" in atoms.arrays or not len(atoms):
+        from ase.io import write
+        write(path, atoms, format="extxyz", append=True)
+        return
+    with open(path, "a") as f:
+        f.write(frame_text(atoms))
