@@ -83,6 +83,10 @@ DECK = {"travel_mm": 8.0, "rate_mm_per_s": 0.1, "free_travel_mm": 0.5, "soft_A_m
 ACTUATION_STEP_MT = 20.0
 CURVED_FIELDS = (0.0, 20.0, 40.0, 60.0, 80.0, 100.0)  # mT: the authors' compression-curved/*.lam
 FINE, FINE_STRAIN = 6, 0.012  # six steps of 0.2 % strain first
+# snaps and bifurcations of the path bracketed to 1e-4 of Ly0 (0.01 % strain, the last digit the S2 tables
+# give strains to; the follower's default, 1e-3 of the first step, is 2e-6 of Ly0: six more bisection
+# trials of two relaxations each per snap, 14 s of the builder's 80 mT curve)
+BRACKET_STRAIN = 1e-4
 
 
 def actuate(B, lc, solver, backend, md, out, source="builder"):
@@ -265,7 +269,7 @@ def compress_one(B, out, solver, backend, md, source, lc, wall, wall_stiffness, 
     area_text = float(np.ptp(c0[:, 0]) * h) if len(c0) > 1 else None
     u = displacement_path(travel_mm, increments, Ly0)
     prot = Compression(a, bottom, top, u, Lx0, Ly0, h, solver=solver, fmax=1e-6 if solver == "exact" else 1e-5,
-                       steps=500, md=md, dynamic=solver == "md", maxstep=None)
+                       steps=500, md=md, dynamic=solver == "md", maxstep=None, bracket_tol=BRACKET_STRAIN * Ly0)
     if after_inversion == "stop":
         prot.stop_when = passes_through_itself
     start = a.get_positions().copy()
