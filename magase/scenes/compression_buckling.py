@@ -158,7 +158,7 @@ def cross_check(prot, uc, mode, before, eps_mm=0.05, delta=0.05, reference="auto
             pos = x0.copy()
             pos[:, :2] += sgn * eps_mm * m
             a.set_positions(pos, apply_constraint=True)
-            r = relax(a, prot.solver, prot.fmax, prot.steps, prot.maxstep, prot.md, escape=True)
+            r = relax(a, prot.solver, prot.fmax, prot.steps, prot.maxstep, prot.md, escape=True, modes=1)
             ends.append(a.get_positions().copy())
             walls.append(_wall_force(a))
             res.append({"sign": sgn, "amplitude_mm": _mode_amplitude(a.get_positions(), x0, m),
@@ -307,9 +307,12 @@ def buckling_onset(prot, rows, start, folder):
 
     def lam_at(x):
         if x not in cache:
-            a.set_positions(start_at(x), apply_constraint=True)
+            x0 = start_at(x)
+            a.set_positions(x0, apply_constraint=True)
+            if x in path:  # a row's own relaxed state: set again, so the bodies' poses are its own (the rigid
+                a.set_positions(x0, apply_constraint=True)  # bodies follow a far move only approximately)
             prot.set_value(x)
-            r = relax(a, prot.solver, prot.fmax, prot.steps, prot.maxstep, prot.md, escape=False)
+            r = relax(a, prot.solver, prot.fmax, prot.steps, prot.maxstep, prot.md, escape=False, modes=1)
             st = r.stability
             cache[x] = (st.eigenvalues[0] if st is not None and st.eigenvalues else np.inf,
                         None if st is None else st.mode, a.get_positions().copy())
