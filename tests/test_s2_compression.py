@@ -126,3 +126,24 @@ def test_md_without_settling_says_it_is_not_at_equilibrium(tmp_path):
 def test_scene_refuses_a_travel_past_the_walls_overlap_before_compressing(tmp_path):
     with pytest.raises(ParameterError, match=r"travel of 60 mm would push the walls through each other"):
         SCENES["lattice-compression"].run(tmp_path / "o", quick=True, fields=(0,), travel_mm=60.0, mesh_mm=1.5)
+
+
+def test_md_timestep_is_chosen_stable_or_refused_by_name(tmp_path):
+    from magase.scenes.compression_md import DECK_TIMESTEP_MS, fit_timestep
+    from magase.scenes.common import md_settings
+    from magase.solvers.md import stable_timestep
+    model = compact_square_lattice(lc=1.5)
+    a = model.to_atoms()
+    a.calc = make_calc(model, [Springs()], "numba")
+    cap = 0.9 * stable_timestep(a)
+    auto = md_settings(0.0, 0.1, 10)
+    assert fit_timestep(auto, a, "test").timestep == pytest.approx(min(DECK_TIMESTEP_MS, cap))
+    big = 10 * cap / DECK_TIMESTEP_MS  # a stage whose deck step (x big) is past the limit: auto takes the limit
+    assert fit_timestep(auto, a, "test", scale=big).timestep == pytest.approx(cap)
+    assert fit_timestep(md_settings(0.5 * cap, 0.1, 10), a, "test").timestep == pytest.approx(0.5 * cap)
+    with pytest.raises(ParameterError, match="md_timestep"):
+        fit_timestep(md_settings(2 * cap, 0.1, 10), a, "test")
+    # the scene refuses it before any MD step (the actuation's, its step x sqrt(2400 / 3))
+    with pytest.raises(ParameterError, match="option md_timestep = 1 ms"):
+        SCENES["lattice-compression"].run(tmp_path, quick=True, solver="md", fields=(0,), travel_mm=0.2,
+                                          increments=1, mesh_mm=1.5, md_timestep=1.0)

@@ -147,8 +147,9 @@ SCENES: dict[str, Scene] = {s.name: s for s in (
               Option("cross_check_buckling", "bool", True, "", "perturbed relaxations along the mode just "
                      "before and past the buckling load", quick=False),
               _positive("mesh_mm", 0.25, "mm", "mesh size of the compact lattice", quick=0.75),
-              Option("md_timestep", "float", 1e-4, "ms", "MD time step (the deck's 1e-7 s)", lo=0.0,
-                     lo_open=True, solver="md"),
+              Option("md_timestep", "float", 0.0, "ms", "MD time step (0: the deck's 1e-7 s = 1e-4 ms where the "
+                     "lattice is stable at it, else 0.9 x its stable limit, 2/omega_max from the stiffest springs "
+                     "and lightest nodes: 7.0e-5 ms on the published 0.25 mm mesh)", lo=0.0, solver="md"),
               Option("md_damping", "float", 0.1, "ms", "MD damping time (friction = 1 / damping; about critical "
                      "for the locked lattice's slowest mode: the paper's 1 ms settles it ten times slower)",
                      lo=0.0, lo_open=True, solver="md"),

@@ -74,6 +74,7 @@ from ..structures import compact_square_lattice
 from .._progress import bars, note
 from .common import frame, md_settings
 from .compression_buckling import buckling_onset, cross_check, plot_mode
+from .compression_md import fit_timestep
 from .compression_walls import FLAT_K, _glue, _pin, check_travel, check_walls, walls_for  # noqa: F401
 from .solve import make_calc
 
@@ -101,7 +102,8 @@ def actuate(B, lc, solver, backend, md, out, source="builder"):
     if md is not None:  # the unlocked lattice's time scale is sqrt(E_locked / E) longer: the same MD, rescaled
         import dataclasses
         s = float(np.sqrt(E_LOCKED_MPA / model.modulus()))
-        md = dataclasses.replace(md, timestep=md.timestep * s, friction=md.friction / s)
+        md = fit_timestep(dataclasses.replace(md, timestep=md.timestep * s, friction=md.friction / s), a,
+                          "the actuation at 3 MPa, its step x %.3g" % s, scale=s)
     res = FieldRamp(a, fields, angle_deg=90.0, solver=solver, fmax=1e-6 if solver == "exact" else 1e-5,
                     steps=500, md=md, dynamic=solver == "md", maxstep=5.0 if solver == "exact" else None
                     ).run(out, progress=bars(), plot=False)
@@ -265,6 +267,8 @@ def compress_one(B, out, solver, backend, md, source, lc, wall, wall_stiffness, 
     a.calc = make_calc(locked, terms, backend)
     pin = _pin(a) if wall != "glued" else None
     glued = _glue(a) if wall == "glued" else None
+    if md is not None:
+        md = fit_timestep(md, a, "the locked lattice between the walls")
     c0 = analysis.body_centroids(a)  # the paper's text: area = end magnets' centre distance x h
     area_text = float(np.ptp(c0[:, 0]) * h) if len(c0) > 1 else None
     u = displacement_path(travel_mm, increments, Ly0)
@@ -300,7 +304,8 @@ def compress_one(B, out, solver, backend, md, source, lc, wall, wall_stiffness, 
            "events": [{k: v for k, v in e.items() if k != "mode"} for e in prot.follower.events]
            if prot.follower else [],
            "failures": failures, "stopped": prot.stopped, "self_contact_N_per_mm": float(self_contact),
-           "wall_time_actuation_s": t_act, "wall_time_compression_s": t_comp}
+           "wall_time_actuation_s": t_act, "wall_time_compression_s": t_comp,
+           "md_timestep_ms": None if md is None else md.timestep}
     if fit is not None:
         inner = np.abs(fit)[_inner(act)]
         rec["magnet_rotation_inner_deg"] = float(inner.mean())
@@ -399,7 +404,8 @@ def lattice_compression(out, quick, solver, backend, fields, source, walls, wall
     rate = None
     if md is not None:  # mm/s: each increment's displacement over md_steps steps
         steps = np.diff(np.r_[0.0, displacement_path(travel_mm, increments, recs[0]["Ly0_mm"])])
-        rate = [float(1e3 * steps.min() / (md.steps * md.timestep)), float(1e3 * steps.max() / (md.steps * md.timestep))]
+        dt = recs[0]["md_timestep_ms"]  # the compression's, as chosen for the first curve (md_timestep 0: auto)
+        rate = [float(1e3 * steps.min() / (md.steps * dt)), float(1e3 * steps.max() / (md.steps * dt))]
     return {"paper": {"trend": "curvier (higher B): lower effective modulus, later onset of global buckling",
                       "published_wall_time": "about 5.5 days per curve (LAMMPS, 8e8 steps)"},
             "deck": DECK, "parameters": {"E_locked_MPa": E_LOCKED_MPA, "walls": list(walls),
