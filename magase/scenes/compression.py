@@ -54,7 +54,9 @@ the fundamental state's stability and by pushes of both signs along the mode.
 then holds it and runs up to ``md_settle_steps`` more until the equilibrium check
 (fmax 1e-5 N, not a saddle) passes; the actuation stage runs the same MD with its
 time step and damping time scaled by sqrt(2.4 GPa / 3 MPa) (the soft lattice's
-slower time scale). The deck's constant rate is not reproduced (docs/results.md).
+slower time scale). The deck's constant rate is not reproduced (docs/results.md). ``md_timestep`` 0
+(the default) is the deck's 1e-4 ms where each stage is stable at it, else 0.9 x its stable limit
+(:mod:`~magase.scenes.compression_md`); an explicit step above that is refused by name.
 """
 from __future__ import annotations
 
@@ -85,8 +87,8 @@ ACTUATION_STEP_MT = 20.0
 CURVED_FIELDS = (0.0, 20.0, 40.0, 60.0, 80.0, 100.0)  # mT: the authors' compression-curved/*.lam
 FINE, FINE_STRAIN = 6, 0.012  # six steps of 0.2 % strain first
 # snaps and bifurcations of the path bracketed to 1e-4 of Ly0 (0.01 % strain, the last digit the S2 tables
-# give strains to; the follower's default, 1e-3 of the first step, is 2e-6 of Ly0: six more bisection
-# trials of two relaxations each per snap, 14 s of the builder's 80 mT curve)
+# give strains to; the follower's default, 1e-3 of the first step, is 2e-6 of Ly0: up to six more bisection
+# trials of two relaxations each per snap or suspected snap, 8-15 s of the slowest curves' paths)
 BRACKET_STRAIN = 1e-4
 
 

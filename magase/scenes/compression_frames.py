@@ -1,10 +1,10 @@
-"""S2 compression: the trajectory's frames written as ASE's extxyz writer writes them, three times faster.
+"""S2 compression: the trajectory's frames written as ASE's extxyz writer writes them, 2.4 x faster.
 
 ``ase.io.write(..., format="extxyz")`` formats each atom's line from ``tuple(data[i])`` of a numpy
-record array: on the 12,000-15,000-atom S2 lattices 0.33 s per frame, 7 s of a 21-increment curve
-(10-15 % of its CPU). :func:`append_frame` builds the same record array and header with ASE's own
+record array: on the 12,000-15,000-atom S2 lattices 0.15 s CPU per frame (0.33 s under load), 3-7 s
+of a 21-increment curve. :func:`append_frame` builds the same record array and header with ASE's own
 ``output_column_format`` and formats the lines from ``data.tolist()`` (Python scalars, the same
-``%`` formats): the same bytes (``tests/test_s2_compression_frames.py`` compares them) in 0.1 s.
+``%`` formats): the same bytes (``tests/test_s2_compression_frames.py`` compares them) in 0.06 s.
 Frames it does not cover (a calculator's results, constraints, a periodic cell written as
 pseudo-atoms) go to ASE's writer.
 """
