@@ -54,7 +54,9 @@ the fundamental state's stability and by pushes of both signs along the mode.
 then holds it and runs up to ``md_settle_steps`` more until the equilibrium check
 (fmax 1e-5 N, not a saddle) passes; the actuation stage runs the same MD with its
 time step and damping time scaled by sqrt(2.4 GPa / 3 MPa) (the soft lattice's
-slower time scale). The deck's constant rate is not reproduced (docs/results.md).
+slower time scale). The deck's constant rate is not reproduced (docs/results.md). ``md_timestep`` 0
+(the default) is the deck's 1e-4 ms where each stage is stable at it, else 0.9 x its stable limit
+(:mod:`~magase.scenes.compression_md`); an explicit step above that is refused by name.
 """
 from __future__ import annotations
 
@@ -74,6 +76,7 @@ from ..structures import compact_square_lattice
 from .._progress import bars, note
 from .common import frame, md_settings
 from .compression_buckling import buckling_onset, cross_check, plot_mode
+from .compression_md import fit_timestep
 from .compression_walls import FLAT_K, _glue, _pin, check_travel, check_walls, walls_for  # noqa: F401
 from .solve import make_calc
 
@@ -83,6 +86,10 @@ DECK = {"travel_mm": 8.0, "rate_mm_per_s": 0.1, "free_travel_mm": 0.5, "soft_A_m
 ACTUATION_STEP_MT = 20.0
 CURVED_FIELDS = (0.0, 20.0, 40.0, 60.0, 80.0, 100.0)  # mT: the authors' compression-curved/*.lam
 FINE, FINE_STRAIN = 6, 0.012  # six steps of 0.2 % strain first
+# snaps and bifurcations of the path bracketed to 1e-4 of Ly0 (0.01 % strain, the last digit the S2 tables
+# give strains to; the follower's default, 1e-3 of the first step, is 2e-6 of Ly0: up to six more bisection
+# trials of two relaxations each per snap or suspected snap, 8-15 s of the slowest curves' paths)
+BRACKET_STRAIN = 1e-4
 
 
 def actuate(B, lc, solver, backend, md, out, source="builder"):
@@ -97,7 +104,8 @@ def actuate(B, lc, solver, backend, md, out, source="builder"):
     if md is not None:  # the unlocked lattice's time scale is sqrt(E_locked / E) longer: the same MD, rescaled
         import dataclasses
         s = float(np.sqrt(E_LOCKED_MPA / model.modulus()))
-        md = dataclasses.replace(md, timestep=md.timestep * s, friction=md.friction / s)
+        md = fit_timestep(dataclasses.replace(md, timestep=md.timestep * s, friction=md.friction / s), a,
+                          "the actuation at 3 MPa, its step x %.3g" % s, scale=s)
     res = FieldRamp(a, fields, angle_deg=90.0, solver=solver, fmax=1e-6 if solver == "exact" else 1e-5,
                     steps=500, md=md, dynamic=solver == "md", maxstep=5.0 if solver == "exact" else None
                     ).run(out, progress=bars(), plot=False)
@@ -133,6 +141,7 @@ class Compression(DisplacementLoading):
     def __init__(self, atoms, bottom, top, displacements_mm, Lx0, Ly0, thickness, **kw):
         self.bottom, self.top = bottom, top
         self.Lx0, self.Ly0, self.h = float(Lx0), float(Ly0), float(thickness)
+        self.states = {}  # row index -> relaxed positions (N, 3)
         super().__init__(atoms, top, displacements_mm, direction=(0.0, -1.0), **kw)
 
     def observe(self):
@@ -149,6 +158,21 @@ class Compression(DisplacementLoading):
         row["deepest_mm"] = -min(s_lo, s_hi)
         return row
 
+
+    def _row(self, i, rel):
+        # the relaxed state of every row, for the onset analysis (compression_buckling.buckling_onset: read
+        # back from the trajectory it costs 0.3 s a frame, rounded to its 8 decimals)
+        self.states[i] = self.atoms.get_positions().copy()
+        return super()._row(i, rel)
+
+    def _write_frame(self, path, row):  # Protocol's, with the faster writer of the same bytes
+        from ..protocols.base import viewer_frame
+        from .compression_frames import append_frame
+        f = self.atoms.get_forces(apply_constraint=False)
+        a = viewer_frame(self.atoms)
+        a.new_array("forces_raw", f)
+        a.info.update({k: v for k, v in row.items() if isinstance(v, (int, float, str))})
+        append_frame(path, a)
 
     def inverted(self):
         """(all, off the walls): triangles inside out against the locked rest state (those of earlier
@@ -245,11 +269,13 @@ def compress_one(B, out, solver, backend, md, source, lc, wall, wall_stiffness, 
     a.calc = make_calc(locked, terms, backend)
     pin = _pin(a) if wall != "glued" else None
     glued = _glue(a) if wall == "glued" else None
+    if md is not None:
+        md = fit_timestep(md, a, "the locked lattice between the walls")
     c0 = analysis.body_centroids(a)  # the paper's text: area = end magnets' centre distance x h
     area_text = float(np.ptp(c0[:, 0]) * h) if len(c0) > 1 else None
     u = displacement_path(travel_mm, increments, Ly0)
     prot = Compression(a, bottom, top, u, Lx0, Ly0, h, solver=solver, fmax=1e-6 if solver == "exact" else 1e-5,
-                       steps=500, md=md, dynamic=solver == "md", maxstep=None)
+                       steps=500, md=md, dynamic=solver == "md", maxstep=None, bracket_tol=BRACKET_STRAIN * Ly0)
     if after_inversion == "stop":
         prot.stop_when = passes_through_itself
     start = a.get_positions().copy()
@@ -280,7 +306,8 @@ def compress_one(B, out, solver, backend, md, source, lc, wall, wall_stiffness, 
            "events": [{k: v for k, v in e.items() if k != "mode"} for e in prot.follower.events]
            if prot.follower else [],
            "failures": failures, "stopped": prot.stopped, "self_contact_N_per_mm": float(self_contact),
-           "wall_time_actuation_s": t_act, "wall_time_compression_s": t_comp}
+           "wall_time_actuation_s": t_act, "wall_time_compression_s": t_comp,
+           "md_timestep_ms": None if md is None else md.timestep}
     if fit is not None:
         inner = np.abs(fit)[_inner(act)]
         rec["magnet_rotation_inner_deg"] = float(inner.mean())
@@ -379,7 +406,8 @@ def lattice_compression(out, quick, solver, backend, fields, source, walls, wall
     rate = None
     if md is not None:  # mm/s: each increment's displacement over md_steps steps
         steps = np.diff(np.r_[0.0, displacement_path(travel_mm, increments, recs[0]["Ly0_mm"])])
-        rate = [float(1e3 * steps.min() / (md.steps * md.timestep)), float(1e3 * steps.max() / (md.steps * md.timestep))]
+        dt = recs[0]["md_timestep_ms"]  # the compression's, as chosen for the first curve (md_timestep 0: auto)
+        rate = [float(1e3 * steps.min() / (md.steps * dt)), float(1e3 * steps.max() / (md.steps * dt))]
     return {"paper": {"trend": "curvier (higher B): lower effective modulus, later onset of global buckling",
                       "published_wall_time": "about 5.5 days per curve (LAMMPS, 8e8 steps)"},
             "deck": DECK, "parameters": {"E_locked_MPa": E_LOCKED_MPA, "walls": list(walls),
