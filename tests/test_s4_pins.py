@@ -114,3 +114,16 @@ def test_pin_cores_parameters_do_not_move_with_the_pin():
     st = SimpleNamespace(positions=m.positions[:, :2] + [0.0, 3.0], forces=np.zeros((len(m.positions), 2)))
     t.compute(st)
     assert t.state_key() == k0 and np.allclose(t.center, t.center0 + [0.0, 3.0])
+
+
+def test_loading_stops_where_the_chain_passes_through_itself():
+    """A row inside out even in the smallest sub-steps, or with cells interpenetrating, ends the load
+    leg (the chain is unloaded from there, as S2's compression stops); a clean row does not."""
+    from magase.scenes.chain import passes_through_itself
+    assert passes_through_itself({"status": "minimum", "strain_deck": 0.31}) is None
+    why = passes_through_itself({"status": "inverted", "strain_deck": 0.321, "inverted_triangles": 34,
+                                 "inverted_cell": 11})
+    assert "34 triangles" in why and "0.3210" in why and "cell 11" in why
+    why = passes_through_itself({"status": "minimum", "strain_deck": 0.2, "interpenetration_cell": 4,
+                                 "interpenetration_mm": 0.31})
+    assert "cell 4" in why and "0.2000" in why

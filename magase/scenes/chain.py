@@ -148,6 +148,22 @@ def where_failed(rows, cells):
     return out
 
 
+def passes_through_itself(row):
+    """The load legs' stop rule: triangles inside out even in the smallest sub-steps (status "inverted":
+    not a step-size artefact, :mod:`magase.protocols.refine`) or boundary nodes deeper in each other
+    than a contact radius. The path beyond is a spring network's artefact (at lc 0.2, Q = 1 the upper
+    end block folds over the pin from strain 0.321: 34, then 151, 339 triangles inside out at 450-630
+    Newton steps an increment); the chain is unloaded from there."""
+    if row.get("status") == "inverted":
+        return (f"{row.get('inverted_triangles', 'some')} triangles inside out at strain {row['strain_deck']:.4f} "
+                f"even in the smallest sub-steps (cell {row.get('inverted_cell', '?')}): the chain passes through "
+                "itself; loading stopped, unloaded from here")
+    if "interpenetration_cell" in row:
+        return (f"cells interpenetrate at strain {row['strain_deck']:.4f} (cell {row['interpenetration_cell']}, "
+                f"{row['interpenetration_mm']:.3g} mm): loading stopped, unloaded from here")
+    return None
+
+
 def run_one(out, Q, arrangement, cells, lc, coarse_lc, step_mm, strain_max, cutoff, taper, bracket_tol_mm,
             solver, backend, md, fmax, plots=True, mass_scale=1.0, magnets="point", md_pull=None, solid_pins=True):
     """Settle and pull one chain; returns its results dict (also written to out/results.json).
@@ -196,6 +212,8 @@ def run_one(out, Q, arrangement, cells, lc, coarse_lc, step_mm, strain_max, cuto
         nonlocal wall
         offset = float(grip.displacement[1])  # a leg's displacements are relative to where the grip is
         proto = DisplacementLoading(chain.atoms, grip, np.asarray(values) - offset, name=f"chain-{name}", **kw)
+        if kind == "load" and solver != "md":  # MD increments need not be equilibria
+            proto.stop_when = passes_through_itself
         res = proto.run(out / name, progress=bars(), plot=plots)
         for r in res.rows:
             r["displacement_mm"] += offset
@@ -207,7 +225,11 @@ def run_one(out, Q, arrangement, cells, lc, coarse_lc, step_mm, strain_max, cuto
         failures.extend({**f, "leg": name, "displacement_mm": f.get("displacement_mm", 0.0) + offset}
                         for f in res.failures)
         wall += res.wall_s
-        legs.append({"leg": name, "increments": len(values), "wall_time_s": res.wall_s, "complete": res.complete})
+        legs.append({"leg": name, "increments": len(values), "wall_time_s": res.wall_s, "complete": res.complete,
+                     **({"stopped": proto.stopped} if proto.stopped else {})})
+        if proto.stopped:
+            note(f"{_qname(Q)}: {name} stopped after increment {proto.stopped['after_increment']}: "
+                 f"{proto.stopped['reason']}")
         return res
 
     # load: the end blocks stretch too, so the pin moves farther than the magnets; legs are added,
@@ -220,7 +242,7 @@ def run_one(out, Q, arrangement, cells, lc, coarse_lc, step_mm, strain_max, cuto
         vals = u_now + np.linspace(0.0, target, n + 1)[1:]
         e0 = rows[-1]["strain_deck"]
         leg(f"load{k}", vals, "load")
-        u_now = float(vals[-1])
+        u_now = float(grip.displacement[1])  # where the leg ended (a stopped leg short of vals[-1])
         e1 = rows[-1]["strain_deck"]
         if e1 >= strain_max - 1e-9 or (failures and solver != "md"):  # MD increments need not be equilibria
             break
