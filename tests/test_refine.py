@@ -4,12 +4,20 @@ that is inside out at any step size stays a recorded failure."""
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
 from magase import Grip
 from magase.calculators import MagnetoMechanical
 from magase.protocols import DisplacementLoading
 from magase.solvers.inversion import inverted_triangles
 from protocol_models import clamped_strip, strip_model
+
+
+@pytest.fixture(autouse=True)
+def plain_starts(monkeypatch):
+    """These tests need increments that invert: started as before the tangent predictor (which lands
+    the 8 mm pull on the smooth bend at once: test_the_tangent_start_needs_no_refinement)."""
+    monkeypatch.setattr(DisplacementLoading, "tangent_predictor", property(lambda self: False))
 
 
 def _strip_pull(u, **kw):
@@ -29,6 +37,18 @@ def test_one_big_increment_that_inverts_is_refined_to_the_true_minimum():
     assert r["energy_mJ"] < 0.5 and inverted_triangles(model, atoms.positions).size == 0
     assert r["substeps"] >= 2 and r["refine_depth"] >= 1 and r["inverted_tries"] >= 1
     assert r["displacement_mm"] == 8.0 and np.allclose(p.target.displacement, [0.0, 8.0])
+
+
+def test_the_tangent_start_needs_no_refinement(monkeypatch):
+    """From the tangent predictor (the first-order bend, solved where the strip stands) the same 8 mm
+    increment reaches the smooth bend directly: no inverted try, no sub-steps."""
+    monkeypatch.setattr(DisplacementLoading, "tangent_predictor", property(lambda self: True))
+    model, atoms, p = _strip_pull([8.0])
+    res = p.run()
+    r = res.rows[-1]
+    assert r["status"] == "minimum" and not res.failures and p.follower.tangents == 1
+    assert r["energy_mJ"] < 0.5 and inverted_triangles(model, atoms.positions).size == 0
+    assert "substeps" not in r
 
 
 def test_refinement_off_keeps_the_inverted_increment():

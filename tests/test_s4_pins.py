@@ -59,9 +59,10 @@ def test_pin_core_forces_are_the_gradient_and_balance():
 def test_upper_pin_end_block_pulled_to_0_42_without_inverting(tmp_path, solid):
     """One cell, lc 0.5 mm, pulled to strain 0.42 in 0.5 mm increments. With the decks' pin (its skin
     only) increments at strain 0.33-0.39 turned triangles of the upper end block inside out when
-    relaxed whole (11 triangles from 0.33 on, recorded as failures before increments were refined);
-    in sub-increments (protocols.refine) none stays inverted and no node enters the pin's disk: the
-    inversion was the step's, not the pin's. The solid pin needs no refinement."""
+    relaxed whole from the plain move (11 triangles from 0.33 on, recorded as failures before
+    increments were refined; refined in sub-increments, none stayed inverted): the inversion was
+    the step's, not the pin's. Started from the tangent predictor (the pin's pull solved where the
+    block stands) no increment inverts, with either pin, and no node enters the pin's disk."""
     from magase.scenes.chain import run_one
     r = run_one(tmp_path, 1.0, "published", 1, 0.5, 0.0, 0.5, 0.42, None, None, 0.2, "exact", "numba", None,
                 fmax=1e-5, plots=False, solid_pins=solid)
@@ -69,11 +70,7 @@ def test_upper_pin_end_block_pulled_to_0_42_without_inverting(tmp_path, solid):
     assert not inv and r["loading"]["strain_deck_max"] >= 0.42
     assert not any(x.get("inverted_triangles") for x in r["rows"])
     assert max(x.get("pin_intrusion_mm", 0.0) for x in r["rows"]) < 0.05
-    refined = [x for x in r["rows"] if x.get("inverted_tries")]
-    if solid:
-        assert not refined
-    else:
-        assert refined and all(0.3 < x["strain_deck"] < 0.4 and x["status"] == "minimum" for x in refined)
+    assert not [x for x in r["rows"] if x.get("inverted_tries")]
 
 
 def test_inverted_triangles_are_located_and_recorded_with_the_strain():
@@ -127,3 +124,31 @@ def test_loading_stops_where_the_chain_passes_through_itself():
     why = passes_through_itself({"status": "minimum", "strain_deck": 0.2, "interpenetration_cell": 4,
                                  "interpenetration_mm": 0.31})
     assert "cell 4" in why and "0.2000" in why
+
+
+def test_a_stopped_leg_is_unloaded_from_its_last_stable_state():
+    """The stopped row's state is the artefact the stop is for: the atoms and the grip go back to
+    the last row the rule let pass (here the stop comes at the third of four pulls: back to the
+    second), exactly as a run that ended there left them."""
+    import sys
+    from pathlib import Path
+    sys.path.insert(0, str(Path(__file__).parent))
+    from protocol_models import clamped_strip
+    from magase.protocols import DisplacementLoading
+    from magase.scenes.chain import LastGood
+
+    def pulled(values, rule=None):
+        _, atoms, _, right = clamped_strip(nx=13, ny=3)
+        p = DisplacementLoading(atoms, right, values, direction=(0.0, 1.0), solver="exact", fmax=1e-9)
+        if rule is not None:
+            p.stop_when = LastGood(p, rule)
+        p.run()
+        return p, atoms, right
+    p, atoms, right = pulled([0.5, 1.0, 1.5, 2.0], lambda r: "too far" if r["displacement_mm"] > 1.2 else None)
+    assert p.stopped["after_increment"] == 2 and np.allclose(right.displacement, [0.0, 1.5])
+    assert p.stop_when.restore() == 1.0
+    _, ref, _ = pulled([0.5, 1.0])
+    assert np.allclose(right.displacement, [0.0, 1.0]) and np.abs(atoms.positions - ref.positions).max() < 1e-9
+    p, atoms, right = pulled([0.5, 1.0], lambda r: "at once")  # stopped at the first row: back to the start
+    assert p.stop_when.restore() == 0.0 and np.allclose(right.displacement, [0.0, 0.0])
+    assert np.abs(atoms.positions - pulled([])[1].positions).max() == 0.0

@@ -25,11 +25,14 @@ each increment so that both are found, not stumbled on:
    previous state with only the load moved, the release would include the
    load's own local distortion -- a grip moving its atoms alone stretches what
    it holds -- which can hide a snap many times smaller.) Where no secant exists
-   (the first increments, right after an event) the release is measured from
-   the previous state with the load moved and carried by one Newton step with
-   the Hessian there where it is positive definite (the linear predictor,
-   :mod:`magase.solvers.linear_predictor`; release scaled as (v - v1)^4), else
-   left there (scaled as (v - v1)^2), each against releases of the same kind. Its limit point is bracketed by bisection: each
+   (the first increments, right after an event) the start is the tangent
+   predictor where the protocol has one (a grip: the first-order solution at
+   the new load from the Hessian where the structure stood,
+   :func:`~magase.solvers.linear_predictor.tangent_step`), else the previous
+   state with the load moved and carried by one Newton step with the Hessian
+   there where it is positive definite (the linear predictor); both miss by
+   O(step^2) (release scaled as (v - v1)^4, one baseline); else the moved state
+   (scaled as (v - v1)^2), each against releases of the same kind. Its limit point is bracketed by bisection: each
    trial is carried from the old branch by the same secant and has snapped when
    it lands on the branch the increment snapped to (followed back to the trial's
    load); the snap is recorded, with its energy release (the old branch carried
@@ -51,7 +54,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..solvers import relax
-from ..solvers.linear_predictor import linear_step
+from ..solvers.linear_predictor import linear_step, tangent_step
 
 
 def _snapshot(atoms):
@@ -105,6 +108,7 @@ class PathFollower:
         self.prev = None  # (value, snapshot, energy) of the last stable state
         self.prev2 = None  # the one before, for the secant predictor (None after an event)
         self.prev_eigs = None
+        self.tangents = 0  # starts carried by the tangent predictor
 
     # ------------------------------------------------------------ pieces
     def _relax(self, escape, watch=None):
@@ -139,18 +143,28 @@ class PathFollower:
     def _trial(self, value):
         """Relax at ``value`` from the last stable state (carried by the secant where there is one)
         without escape: (relaxation, release, scale) -- :meth:`_start`."""
-        _, snap, _ = self.prev
-        e_start, scale = self._start(value, self._release(value, snap))
+        v1, snap, _ = self.prev
+        e_start, scale = self._start(value, self._release(value, snap), base=(v1, snap))
         rel = self._relax(escape=False)
         return rel, e_start - rel.energy_mJ, scale
 
-    def _start(self, value, e_moved):
-        """Carry the state (the load already at ``value``, energy ``e_moved``) by the secant predictor;
-        returns (energy of the start, scale): scale ("secant", (v - v1)(v - v0)) or ("plain", v - v1)."""
+    def _start(self, value, e_moved, base=None):
+        """Carry the state (the load already at ``value``, energy ``e_moved``) by the secant predictor,
+        else the tangent from ``base`` = (load, snapshot) where the atoms stood before the load moved
+        (protocols with ``tangent_predictor``), else the linear predictor; returns (energy of the
+        start, scale): scale ("secant", (v - v1)(v - v0)), ("linear", (v - v1)^2) or ("plain", v - v1).
+        (The tangent and the linear predictor both miss by O(dv^2) and share a baseline.)"""
         if self._predict(value):
             v1, v0 = self.prev[0], self.prev2[0]
             return float(self.p.atoms.get_potential_energy()), ("secant", (value - v1) * (value - v0))
         dv = 0.0 if self.prev is None else float(value - self.prev[0])
+        if self.predictor and self.p.solver in ("exact", "auto") and base is not None \
+                and getattr(self.p, "tangent_predictor", False):
+            _restore(self.p.atoms, base[1])
+            e_tan = tangent_step(self.p.atoms, self.p.set_value, base[0], value, self.p.maxstep or 0.5)
+            if e_tan is not None:
+                self.tangents += 1
+                return e_tan, ("linear", dv * dv)
         if self.predictor and self.p.solver in ("exact", "auto"):
             e_lin = linear_step(self.p.atoms, e_moved, self.p.maxstep or 0.5)
             if e_lin is not None:  # misses the relaxed state by O(dv^2), as the secant
@@ -211,6 +225,16 @@ class PathFollower:
             self.inside_out = False
         return rel
 
+    def _standing(self, i):
+        """(load, snapshot) of the atoms as they stand, where that load is known: the last stable
+        state (the atoms still there), or the protocol's start before its first increment; else None."""
+        a = self.p.atoms
+        if self.prev is not None:
+            return self.prev[:2] if np.array_equal(a.positions, self.prev[1]["positions"]) else None
+        if i == 0 and getattr(self.p, "start_value", None) is not None:
+            return float(self.p.start_value), _snapshot(a)
+        return None
+
     def _base(self, i):
         """(load, snapshot) of the last good state before increment i: the last stable state, or at
         the first increment the protocol's start (``start_value``, e.g. a grip not yet moved); else None."""
@@ -234,7 +258,8 @@ class PathFollower:
             rel = mark_inverted(self._relax(escape=True, watch=before), p.atoms, before)
             self._remember(value, rel, True)
             return self._count(rel)
-        e_start, scale = self._start(value, self._release(value, increment=i))
+        base = self._standing(i)
+        e_start, scale = self._start(value, self._release(value, increment=i), base=base)
         rel = mark_inverted(self._relax(escape=False, watch=before), p.atoms, before)
         self._count(rel)
         release = e_start - rel.energy_mJ
@@ -414,7 +439,7 @@ class PathFollower:
                 scale_hi = ("plain", hi - lo)
         else:
             e_old_lo = self.prev[2]
-            old, scale_hi = self._start(hi, self._release(hi, self.prev[1]))
+            old, scale_hi = self._start(hi, self._release(hi, self.prev[1]), base=self.prev[:2])
         new = (rel if rel_hi is None else rel_hi).energy_mJ  # hi is this increment's load unless narrowed
         # a snap leaves two branches at lo: the new one, followed back there from after the jump, ends
         # apart from the old. On one smooth branch that only bends sharply (a cell closing over the

@@ -71,6 +71,12 @@ class DisplacementLoading(Protocol):
         self.length0, self.area = length0, area
         super().__init__(atoms, np.asarray(displacements_mm, float), **kw)
 
+    @property
+    def tangent_predictor(self):
+        """A gripped load is carried by the tangent predictor (:func:`~magase.solvers.linear_predictor.tangent_step`;
+        measured on the S4 chain); walls and indenters keep the linear predictor they were measured with."""
+        return isinstance(self.target, Grip)
+
     def set_value(self, u):
         p = self._origin + float(u) * self.direction
         t = self.target

@@ -38,6 +38,7 @@ import numpy as np
 from .._progress import bars, note
 from ..parallel import map_tasks, star
 from ..protocols import DisplacementLoading
+from ..protocols.branches import _restore, _snapshot
 from ..solvers.hessian import calculator_terms
 from . import chain_md
 from . import chain_phases as phases
@@ -153,15 +154,42 @@ def passes_through_itself(row):
     not a step-size artefact, :mod:`magase.protocols.refine`) or boundary nodes deeper in each other
     than a contact radius. The path beyond is a spring network's artefact (at lc 0.2, Q = 1 the upper
     end block folds over the pin from strain 0.321: 34, then 151, 339 triangles inside out at 450-630
-    Newton steps an increment); the chain is unloaded from there."""
+    Newton steps an increment); the chain is unloaded from the leg's last stable state
+    (:class:`LastGood`)."""
     if row.get("status") == "inverted":
         return (f"{row.get('inverted_triangles', 'some')} triangles inside out at strain {row['strain_deck']:.4f} "
                 f"even in the smallest sub-steps (cell {row.get('inverted_cell', '?')}): the chain passes through "
-                "itself; loading stopped, unloaded from here")
+                "itself; loading stopped, unloaded")
     if "interpenetration_cell" in row:
         return (f"cells interpenetrate at strain {row['strain_deck']:.4f} (cell {row['interpenetration_cell']}, "
-                f"{row['interpenetration_mm']:.3g} mm): loading stopped, unloaded from here")
+                f"{row['interpenetration_mm']:.3g} mm): loading stopped, unloaded")
     return None
+
+
+class LastGood:
+    """A load leg's stop rule (``rule``: row -> reason or None, e.g. :func:`passes_through_itself`)
+    that remembers the last converged row it let pass, so a stopped leg can be unloaded from there:
+    the stopped row's state is the artefact the stop is for (unloading from it carried 27 triangles
+    inside out through the whole unload at lc 0.2)."""
+
+    def __init__(self, proto, rule):
+        self.proto, self.rule = proto, rule
+        self.state = (_snapshot(proto.atoms), 0.0)  # (snapshot, load value): the leg's start
+
+    def __call__(self, row):
+        why = self.rule(row)
+        if why is None and row.get("converged"):
+            self.state = (_snapshot(self.proto.atoms), float(row[self.proto.parameter]))
+        return why
+
+    def restore(self):
+        """Atoms and load back at the last good row (or the leg's start); returns its load value."""
+        snap, value = self.state
+        a = self.proto.atoms
+        _restore(a, snap)
+        self.proto.set_value(value)
+        a.set_positions(a.get_positions(), apply_constraint=True)
+        return value
 
 
 def run_one(out, Q, arrangement, cells, lc, coarse_lc, step_mm, strain_max, cutoff, taper, bracket_tol_mm,
@@ -213,7 +241,7 @@ def run_one(out, Q, arrangement, cells, lc, coarse_lc, step_mm, strain_max, cuto
         offset = float(grip.displacement[1])  # a leg's displacements are relative to where the grip is
         proto = DisplacementLoading(chain.atoms, grip, np.asarray(values) - offset, name=f"chain-{name}", **kw)
         if kind == "load" and solver != "md":  # MD increments need not be equilibria
-            proto.stop_when = passes_through_itself
+            proto.stop_when = LastGood(proto, passes_through_itself)
         res = proto.run(out / name, progress=bars(), plot=plots)
         for r in res.rows:
             r["displacement_mm"] += offset
@@ -228,8 +256,11 @@ def run_one(out, Q, arrangement, cells, lc, coarse_lc, step_mm, strain_max, cuto
         legs.append({"leg": name, "increments": len(values), "wall_time_s": res.wall_s, "complete": res.complete,
                      **({"stopped": proto.stopped} if proto.stopped else {})})
         if proto.stopped:
+            back = proto.stop_when.restore() + offset
+            proto.stopped.update({"unloaded_from_mm": back, "unloaded_from_strain": chain.end_distance() / L0 - 1.0})
             note(f"{_qname(Q)}: {name} stopped after increment {proto.stopped['after_increment']}: "
-                 f"{proto.stopped['reason']}")
+                 f"{proto.stopped['reason']} (from the last stable state, pin at {back:.3f} mm, strain "
+                 f"{proto.stopped['unloaded_from_strain']:.4f})")
         return res
 
     # load: the end blocks stretch too, so the pin moves farther than the magnets; legs are added,

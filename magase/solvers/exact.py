@@ -148,6 +148,8 @@ class ExactNewton:
                 if added and g @ q < 0:  # a descent direction of the true energy: try it first
                     self.predicted += added
                     ok, alpha = self._line_search(pos, q, g, e0)
+                    if ok and alpha < 1.0:  # backtracked: the model's active branch was wrong somewhere
+                        ok, alpha = self._better_of(pos, p, g, e0, alpha)
             if not ok or alpha < 1e-6:  # the prediction was wrong: the plain Newton step
                 ok, alpha = self._line_search(pos, p, g, e0)
             self.nsteps += 1
@@ -166,6 +168,19 @@ class ExactNewton:
                 if alpha == 1.0:
                     lam_rel = lam / scale / 10 if lam / scale > 1e-9 else 0.0
         return self._stop("budget", f"fmax {self.fmax_now:.3g} N after {self.nsteps} steps")
+
+    def _better_of(self, pos, p, g, e0, alpha_q):
+        """The predicted step's line search backtracked to ``alpha_q`` (atoms at its trial): search
+        the plain step ``p`` too and keep whichever ends lower; returns (True, alpha of the kept).
+        (A pair in the model attracts while it is still apart -- its active branch -- and a step
+        that is steered by it can be nearly orthogonal to the gradient: measured at lc 0.2 on the
+        S4 chain, 55 accepted steps in a row at alpha 1/1024-1/64 that moved nothing.)"""
+        at_q, e_q = self.atoms.positions.copy(), self.energy()
+        ok, alpha = self._line_search(pos, p, g, e0)
+        if ok and alpha >= 1e-6 and self.energy() < e_q:
+            return True, alpha
+        self.coords.set(at_q)
+        return True, alpha_q
 
     def _line_search(self, pos, p, g, e0):
         """Backtracking (Armijo) along p clipped to max_step; (accepted, alpha), atoms at the trial."""
