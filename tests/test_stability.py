@@ -248,6 +248,37 @@ def test_magnet_pitchfork_at_the_closed_form_field():
     assert res.rows[-1]["converged"] and abs(res.rows[-1]["rot_magnet_deg"]) > 10  # took a tilted branch
 
 
+def test_the_eigenvalue_crossing_is_bracketed_from_its_interpolation(monkeypatch):
+    """The pinwheel's lowest eigenvalue falls linearly with the field (kappa - m B): the two trials
+    placed 0.45 tolerance either side of its interpolated zero bracket B_cr, where halving the
+    20 mT increment (65 -> 85 mT) down to 1e-3 mT takes 15; the bracket is as valid either way."""
+    from magase.protocols.branches import PathFollower
+    B_cr = 8 * K_SPRING * 1.0**2 / MOMENT
+    calls = {"n": 0}
+    trial = PathFollower._trial
+
+    def counted(self, value):
+        calls["n"] += 1
+        return trial(self, value)
+    monkeypatch.setattr(PathFollower, "_trial", counted)
+
+    def bracket():
+        calls["n"] = 0
+        _, atoms = pinwheel_atoms()
+        p = FieldRamp(atoms, B_mT=np.arange(25.0, 126.0, 20.0), angle_deg=180.0, solver="exact", fmax=1e-10,
+                      bracket_tol=1e-3)
+        p.run()
+        ev = [e for e in p.follower.events if e["kind"] == "bifurcation"]
+        assert len(ev) == 1 and ev[0]["bracket"][0] <= B_cr <= ev[0]["bracket"][1]
+        assert np.ptp(ev[0]["bracket"]) <= 1e-3 + 1e-12
+        return calls["n"]
+    guessed = bracket()
+    bisect = PathFollower._bisect
+    monkeypatch.setattr(PathFollower, "_bisect", lambda self, lo, hi, unstable, lam=None: bisect(self, lo, hi, unstable))
+    halved = bracket()
+    assert guessed <= 2 < 14 <= halved
+
+
 def _snap_structure():
     """A magnet on a spring, pushed by its grip toward a fixed magnet that attracts it, a stop in front;
     returns (atoms, grip, 1D energy(x, u), x_far(u), limit displacement u_lim, C, k)."""

@@ -185,19 +185,35 @@ class PathFollower:
         floor = 1e-8 * max(abs(self.prev[2]), abs(release))  # round-off of the energies compared
         return release > max(self.snap_ratio * typical, floor)
 
-    def _bisect(self, lo, hi, unstable):
-        """Narrow [lo, hi] (lo stable, hi not) to bracket_tol; returns (lo, hi, relaxation at hi)."""
-        rel_hi = None
+    def _bisect(self, lo, hi, unstable, lam=None):
+        """Narrow [lo, hi] (lo stable, hi not) to bracket_tol; returns (lo, hi, relaxation at hi,
+        relaxation at lo), the relaxations None where an end was not narrowed.
+
+        lam : (lowest eigenvalue at lo, at hi) where the instability is the lowest eigenvalue
+            crossing zero: the first two trials go 0.45 tolerance either side of where it
+            interpolates linearly to zero (as it runs near a pitchfork), which brackets the crossing
+            in two trials where the bisection takes five (1 mm to 0.05); every end is still a trial
+            judged by ``unstable``, and the bisection goes on from whatever the two leave."""
+        rel_hi = rel_lo = None
+        tries = []
+        if lam is not None and lam[0] is not None and lam[1] is not None and lam[0] > 0 > lam[1] \
+                and abs(hi - lo) > self.bracket_tol:
+            v = lo + (hi - lo) * lam[0] / (lam[0] - lam[1])
+            h = 0.45 * self.bracket_tol * np.sign(hi - lo)  # inside the tolerance: two trials end it
+            tries = [m for m in (v - h, v + h) if min(lo, hi) < m < max(lo, hi)]
         for _ in range(60):
             if abs(hi - lo) <= self.bracket_tol:
                 break
-            mid = 0.5 * (lo + hi)
+            mid = tries.pop(0) if tries else 0.5 * (lo + hi)
+            if not min(lo, hi) < mid < max(lo, hi):  # a guess the bracket has passed
+                continue
             rel, release, scale = self._trial(mid)
             if unstable(rel, release, scale, mid):
                 hi, rel_hi = mid, rel
+                tries = []  # the crossing lies below the guess: bisect from here
             else:
-                lo = mid
-        return lo, hi, rel_hi
+                lo, rel_lo = mid, rel
+        return lo, hi, rel_hi, rel_lo
 
     # ------------------------------------------------------------ one increment
     def increment(self, i):
@@ -352,11 +368,15 @@ class PathFollower:
         v0 = self.prev[0]
         # past the bifurcation: the trial is a saddle, or it left the branch (a jump of its own, which
         # ends at a minimum of another branch: counting it as stable would push the bracket past it)
-        lo, hi, rel_hi = self._bisect(v0, float(value),
-                                      lambda r, rl, sc, m: r.status == "saddle" or self._snapped(rl, sc))
+        lam = (self.prev_eigs[0] if self.prev_eigs else None, rel.eigenvalues[0] if rel.eigenvalues else None)
+        lo, hi, rel_hi, rel_lo = self._bisect(v0, float(value),
+                                              lambda r, rl, sc, m: r.status == "saddle" or self._snapped(rl, sc),
+                                              lam=lam)
         stab_hi = (rel_hi or rel).stability
         stab_lo = None
-        if rel_hi is not None or lo != v0:
+        if rel_lo is not None:  # the bracket's stable end, relaxed by the bisection
+            stab_lo = rel_lo.stability
+        elif rel_hi is not None or lo != v0:
             rlo, _, _ = self._trial(lo)
             stab_lo = rlo.stability
         # back on the unstable branch at this increment's load, then take the branch asked for
@@ -422,8 +442,8 @@ class PathFollower:
         after = _snapshot(a)
         v0 = self.prev[0]
         try:
-            lo, hi, rel_hi = self._bisect(v0, float(value),
-                                          lambda r, rl, sc, m: self._landing(after, r, rl, m, (v0, value, release)))
+            lo, hi, rel_hi, _ = self._bisect(v0, float(value),
+                                             lambda r, rl, sc, m: self._landing(after, r, rl, m, (v0, value, release)))
         except _Bend:  # the jump shrinks with the step: one branch bending sharply, nothing to record
             self._release(value, after, increment=i)
             return
