@@ -165,14 +165,6 @@ class Compression(DisplacementLoading):
         self.states[i] = self.atoms.get_positions().copy()
         return super()._row(i, rel)
 
-    def _write_frame(self, path, row):  # Protocol's, with the faster writer of the same bytes
-        from ..protocols.base import viewer_frame
-        from .compression_frames import append_frame
-        f = self.atoms.get_forces(apply_constraint=False)
-        a = viewer_frame(self.atoms)
-        a.new_array("forces_raw", f)
-        a.info.update({k: v for k, v in row.items() if isinstance(v, (int, float, str))})
-        append_frame(path, a)
 
     def inverted(self):
         """(all, off the walls): triangles inside out against the locked rest state (those of earlier

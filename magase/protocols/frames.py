@@ -1,10 +1,11 @@
-"""S2 compression: the trajectory's frames written as ASE's extxyz writer writes them, 2.4 x faster.
+"""The protocols' trajectory frames, written as ASE's extxyz writer writes them, 2.4 x faster.
 
 ``ase.io.write(..., format="extxyz")`` formats each atom's line from ``tuple(data[i])`` of a numpy
 record array: on the 12,000-15,000-atom S2 lattices 0.15 s CPU per frame (0.33 s under load), 3-7 s
 of a 21-increment curve. :func:`append_frame` builds the same record array and header with ASE's own
 ``output_column_format`` and formats the lines from ``data.tolist()`` (Python scalars, the same
-``%`` formats): the same bytes (``tests/test_s2_compression_frames.py`` compares them) in 0.06 s.
+``%`` formats): the same bytes (``tests/test_frames.py`` compares them) in 0.06 s. (Measured on S2;
+on the S4 chain at lc 0.2, 32,660 atoms, ASE's writer took 0.47 s a frame, 5 % of a run.)
 Frames it does not cover (a calculator's results, constraints, a periodic cell written as
 pseudo-atoms) go to ASE's writer.
 """

@@ -1,9 +1,9 @@
-"""The S2 compression's fast trajectory writer writes what ASE's extxyz writer writes, byte for byte."""
+"""The protocols' fast trajectory writer writes what ASE's extxyz writer writes, byte for byte."""
 import numpy as np
 from ase.io import read, write
 
 from magase.protocols.base import viewer_frame
-from magase.scenes.compression_frames import append_frame, frame_text
+from magase.protocols.frames import append_frame, frame_text
 from magase.structures import compact_square_lattice
 
 
