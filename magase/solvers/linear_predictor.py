@@ -56,12 +56,18 @@ def linear_step(atoms, energy_mJ=None, max_step=0.5):
     big = co.fmax(p)
     if big > max_step:
         p *= max_step / big
+    return _moved_if_lower(atoms, co, pos, p, e0, model, inverted)
+
+
+def _moved_if_lower(atoms, co, pos, p, e_ref, model, inverted):
+    """Move by the step p from ``pos``; its energy if below ``e_ref`` with no more than ``inverted``
+    triangles inside out, else None with the atoms back at ``pos``."""
     try:
         co.set(co.move(pos, p))
         e1 = float(atoms.get_potential_energy())
     except (NonFiniteError, CoincidentMagnetsError):
         e1 = np.inf
-    if not e1 < e0 or (model is not None and inverted_triangles(model, atoms.positions).size > inverted):
+    if not e1 < e_ref or (model is not None and inverted_triangles(model, atoms.positions).size > inverted):
         co.restore(pos)
         return None
     return e1
@@ -120,12 +126,4 @@ def tangent_step(atoms, set_value, v_from, v_to, max_step=0.5):
     p = -lu.solve(g0 + dv * (gp - gm) / (2.0 * h))
     if co.fmax(p) > 2.0 * travel + max_step:
         return None
-    try:
-        co.set(co.move(pos1, p))
-        e1 = float(atoms.get_potential_energy())
-    except (NonFiniteError, CoincidentMagnetsError):
-        e1 = np.inf
-    if not e1 < e_moved or (model is not None and inverted_triangles(model, atoms.positions).size > inverted):
-        co.restore(pos1)
-        return None
-    return e1
+    return _moved_if_lower(atoms, co, pos1, p, e_moved, model, inverted)
