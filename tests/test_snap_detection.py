@@ -130,3 +130,24 @@ def test_a_snap_inside_refined_increments_is_still_found():
     snaps = [e for e in f.events if e["kind"] == "snap"]
     assert len(snaps) == 1, f.events
     assert min(snaps[0]["bracket"]) - 2e-3 <= u_lim <= max(snaps[0]["bracket"]) + 2e-3
+
+
+def test_a_branch_followed_back_starts_from_its_tangent():
+    """The snap test follows the new branch back from the state after the jump (PathFollower._carried):
+    that state is carried to the trial's load by the tangent predictor, not moved plainly (on the S4
+    chain at lc 0.2 a pin moved 0.5-1 mm past the elastomer started 70-130 Newton steps, 324 N)."""
+    from magase.solvers import relax
+    atoms, grip = _structure()
+    p = DisplacementLoading(atoms, grip, np.linspace(0.0, -0.5, 6)[1:], direction=(1.0, 0.0), solver="exact",
+                            fmax=1e-10)
+    p.run()
+    f = p.follower
+    v, snap = f.prev[0], f.prev[1]
+    dv = 0.05  # back toward the start, as a follow-back goes
+    e_plain = f._release(v + dv, snap)
+    tangents = f.tangents
+    e_carried = f._carried(v + dv, snap, v)
+    assert f.tangents == tangents + 1
+    e_min = relax(atoms, "exact", fmax=1e-10, escape=False).energy_mJ
+    assert e_plain - e_min > 1.0  # the link alone stores K_STIFF dv^2 = 5 mJ
+    assert 0.0 <= e_carried - e_min < 1e-3 * (e_plain - e_min)

@@ -171,6 +171,24 @@ class PathFollower:
                 return e_lin, ("linear", dv * dv)
         return e_moved, ("plain", dv)
 
+    def _carried(self, value, snap, v_snap):
+        """Energy (mJ) at load ``value`` of ``snap``, a minimum at load ``v_snap`` (another branch's
+        state), carried there as :meth:`_start` carries the last stable state: by the tangent where the
+        protocol has ``tangent_predictor``, else the linear predictor, else moved plainly. (Following a
+        branch back from a plain move of a grip cost 70-130 Newton steps on the S4 chain at lc 0.2:
+        the pin, moved 0.5-1 mm past the elastomer, crushes it, 324 N at the start.)"""
+        e_moved = self._release(value, snap)
+        if not self.predictor or self.p.solver not in ("exact", "auto"):
+            return e_moved
+        if getattr(self.p, "tangent_predictor", False):
+            _restore(self.p.atoms, snap)
+            e_tan = tangent_step(self.p.atoms, self.p.set_value, v_snap, value, self.p.maxstep or 0.5)
+            if e_tan is not None:
+                self.tangents += 1
+                return e_tan
+        e_lin = linear_step(self.p.atoms, e_moved, self.p.maxstep or 0.5)
+        return e_moved if e_lin is None else e_lin
+
     def _baseline(self, kind):
         return {"secant": self.smooth_secant, "linear": self.smooth_linear}.get(kind, self.smooth)
 
@@ -408,17 +426,18 @@ class PathFollower:
         self.events.append(event)
         return out[pick][0]
 
-    def _landed_on(self, after, rel, release, value):
+    def _landed_on(self, after, rel, release, value, v_after):
         """Did the trial at ``value`` (relaxed from the old branch, ``release`` below its start) land on
-        the branch the increment snapped to? That branch is followed back to ``value`` from ``after``;
-        it landed there when it released more than half the gap from its start to that branch.
+        the branch the increment snapped to? That branch is followed back to ``value`` from ``after``
+        (its state at load ``v_after``, carried by :meth:`_carried`); it landed there when it released
+        more than half the gap from its start to that branch.
         (On the old branch near its limit point the secant's own miss grows: a fixed multiple of a
         smooth release would call the last stable loads snapped and place the bracket early.)"""
         a = self.p.atoms
         trial = _snapshot(a)
         e_trial = rel.energy_mJ
         e_start = e_trial + release
-        self._release(value, after)
+        self._carried(value, after, v_after)
         e_new = self._relax(escape=False).energy_mJ
         _restore(a, trial)
         gap = e_start - e_new
@@ -431,8 +450,8 @@ class PathFollower:
         sharply the release falls with the step, as the predictors' misses do (as dv^2): the S2
         lattices' buckling bends cost a dozen bisection trials each before the two-branch test found
         a single branch."""
-        landed = self._landed_on(after, rel, release, value)
         v0, v, full = increment
+        landed = self._landed_on(after, rel, release, value, v)
         if landed and full > 0 and release < full * abs(value - v0) / abs(v - v0):
             raise _Bend
         return landed
@@ -464,8 +483,7 @@ class PathFollower:
         # a snap leaves two branches at lo: the new one, followed back there from after the jump, ends
         # apart from the old. On one smooth branch that only bends sharply (a cell closing over the
         # increment) both end alike, and the bisection, every trial "landing", ran down to lo.
-        e_moved = self._release(lo, after)
-        linear_step(a, e_moved, self.p.maxstep or 0.5)
+        self._carried(lo, after, float(value))
         e_new_lo = self._relax(escape=False).energy_mJ
         two = abs(e_old_lo - e_new_lo) > 1e-6 * max(abs(e_old_lo), 1.0)
         if two and self._snapped(old - new, scale_hi):  # still a jump at the narrowed bracket: a snap

@@ -198,7 +198,11 @@ SCENES: dict[str, Scene] = {s.name: s for s in (
               Option("solid_pins", "str", "auto", "", "keep the elastomer out of the pins: 'yes'; 'no' as the "
                      "decks (only a pin's skin exists, so nothing keeps the elastomer out of its disk); "
                      "'auto': yes quasi-static, no with --solver md (the fused MD has no kernel for it)",
-                     choices=("auto", "yes", "no"))),
+                     choices=("auto", "yes", "no")),
+              Option("area_guard", "str", "auto", "", "a barrier on elastic triangles squeezed below half "
+                     "their rest area (the elastomer's resistance to collapse, which springs lack; zero "
+                     "above it): 'yes'; 'no' as the decks; 'auto': yes quasi-static on numba, no with "
+                     "--solver md or --backend lammps", choices=("auto", "yes", "no"))),
           checks=((lambda v: all(q in chain.QS for q in v["Q"]),
                    "option Q: expected values among 1, 0.5, 0, -0.5, -1 (the published arrangements)"),
                   (lambda v: v["taper_mm"] == 0 or 0 < v["taper_mm"] < v["cutoff_mm"],

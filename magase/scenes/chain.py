@@ -35,11 +35,13 @@ from functools import partial
 
 import numpy as np
 
+from ..errors import ParameterError
 from .._progress import bars, note
 from ..parallel import map_tasks, star
 from ..protocols import DisplacementLoading
 from ..protocols.branches import _restore, _snapshot
 from ..solvers.hessian import calculator_terms
+from ..solvers.inversion import signed_areas
 from . import chain_md
 from . import chain_phases as phases
 from .chain_setup import (DECK_L0_MM, chain_atoms, chain_model, chain_terms, contact_stiffness,
@@ -60,14 +62,15 @@ def _qname(Q):
 
 
 def build(Q, arrangement, cells, lc, cutoff, taper, backend, prestretched=True, mass_scale=1.0, magnets="point",
-          driven_pin=False, solid_pins=True):
-    """driven_pin: the upper pin made heavy (:func:`.chain_md.heavy_pin`), for MD at a set velocity."""
+          driven_pin=False, solid_pins=True, area_guard=False):
+    """driven_pin: the upper pin made heavy (:func:`.chain_md.heavy_pin`), for MD at a set velocity;
+    area_guard: the barrier on collapsing triangles (:func:`.chain_setup.area_guard_term`)."""
     model = chain_model(Q, arrangement, cells, lc, prestretched)
     if mass_scale != 1.0:  # the decks' scaled density (rho_factor 1e4) for damped MD
         model.masses = model.masses * float(mass_scale)
     if driven_pin:
         chain_md.heavy_pin(model, model.info["pins"][1])
-    terms = chain_terms(model, contact_stiffness(Q), cutoff, taper, magnets, solid_pins)
+    terms = chain_terms(model, contact_stiffness(Q), cutoff, taper, magnets, solid_pins, area_guard)
     return chain_atoms(model, terms, backend)
 
 
@@ -82,11 +85,16 @@ def deck_L0(cells):
 
 
 def observer(chain, area, L0):
-    """Row observables: deck strain, nominal stress (kPa), end distance, phases per cell, and where
-    boundary nodes pass more than a contact radius into each other (the chain interpenetrates)."""
+    """Row observables: deck strain, nominal stress (kPa), end distance, phases per cell, where
+    boundary nodes pass more than a contact radius into each other (the chain interpenetrates), the
+    smallest area ratio of an elastic triangle, and what the area guard holds (where it is on)."""
     r = chain.model.radius
     through = float(r[r > 0].min()) if (r > 0).any() else np.inf
     upper = pin_cores(chain.model)[-1]  # the upper pin: its atoms, radius and the elastomer nodes near it
+    tri = chain.model.triangles
+    rest = signed_areas(tri, chain.model.positions)
+    body = chain.model.body[tri]
+    live = (rest != 0) & ~((body[:, 0] >= 0) & (body[:, 0] == body[:, 1]) & (body[:, 1] == body[:, 2]))
 
     def obs(atoms):
         d = chain.end_distance()
@@ -102,10 +110,31 @@ def observer(chain, area, L0):
             row.update({"inverted_triangles": inv["count"], "inverted_cell": inv["cell"],
                         "inverted_atoms": " ".join(map(str, inv["atoms"])),
                         "inverted_x_mm": inv["xy_mm"][0], "inverted_y_mm": inv["xy_mm"][1]})
+        row["area_ratio_min"] = float((signed_areas(tri, atoms.positions)[live] / rest[live]).min()) \
+            if live.any() else 1.0
+        res = atoms.calc.results
+        if "area_guard_active" in res:  # the barrier holds these triangles below half their area
+            row["area_guard_triangles"] = int(res["area_guard_active"])
+            row["area_guard_mJ"] = float(res.get("term_energies", {}).get("area guard", 0.0))
         c, th = chain.magnet_centres()
         row.update(phases.row_observables(chain, c, th))
         return row
     return obs
+
+
+def guard_summary(rows):
+    """Where the area guard held triangles below half their rest area (the rows where the decks'
+    spring model alone would have let them collapse further), and the smallest area ratio."""
+    held = [r for r in rows if r.get("area_guard_triangles")]
+    ratios = [r["area_ratio_min"] for r in rows if "area_ratio_min" in r]
+    out = {"on": any("area_guard_triangles" in r for r in rows), "rows_held": len(held),
+           "area_ratio_min": min(ratios) if ratios else None}
+    if held:
+        big = max(held, key=lambda r: r["area_guard_triangles"])
+        out.update({"strain_first": held[0]["strain_deck"], "strain_last": held[-1]["strain_deck"],
+                    "triangles_max": big["area_guard_triangles"], "at_strain": big["strain_deck"],
+                    "leg": big.get("leg"), "energy_max_mJ": max(r["area_guard_mJ"] for r in held)})
+    return out
 
 
 def pin_intrusion(positions, core):
@@ -193,20 +222,21 @@ class LastGood:
 
 
 def run_one(out, Q, arrangement, cells, lc, coarse_lc, step_mm, strain_max, cutoff, taper, bracket_tol_mm,
-            solver, backend, md, fmax, plots=True, mass_scale=1.0, magnets="point", md_pull=None, solid_pins=True):
+            solver, backend, md, fmax, plots=True, mass_scale=1.0, magnets="point", md_pull=None, solid_pins=True,
+            area_guard=False):
     """Settle and pull one chain; returns its results dict (also written to out/results.json).
 
     solver "md": md_pull = dict(rate_mm_s, timestep (ms), friction (1/ms), hold_ms[, record_mm]) for
     :func:`.chain_md.pull` (the deck's dynamics); md is then unused."""
     out.mkdir(parents=True, exist_ok=True)
     chain = build(Q, arrangement, cells, lc, cutoff, taper, backend, mass_scale=mass_scale, magnets=magnets,
-                  driven_pin=solver == "md", solid_pins=solid_pins)
+                  driven_pin=solver == "md", solid_pins=solid_pins, area_guard=area_guard)
     note(f"{_qname(Q)}: {len(chain.atoms)} atoms, {len(chain.model.bonds)} bonds, "
          f"{arrangement} arrangement, Q = {chain.model.info['Q']:.3g}")
     coarse = None
     if coarse_lc and coarse_lc > lc:
         coarse = lambda: build(Q, arrangement, cells, coarse_lc, cutoff, taper, "numba", magnets=magnets,  # noqa: E731
-                               solid_pins=solid_pins)
+                               solid_pins=solid_pins, area_guard=area_guard)
     start = frame(chain.atoms)
     rel, stages = settle(chain, coarse, fmax=fmax)
     if not rel.converged:
@@ -296,14 +326,15 @@ def run_one(out, Q, arrangement, cells, lc, coarse_lc, step_mm, strain_max, cuto
               "loading": {"u_max_mm": u_max, "legs": legs, "step_mm": step_mm,
                           "strain_deck_max": last_up["strain_deck"], "stress_at_max_kPa": last_up["stress_kPa"],
                           "area_mm2": area, "wall_time_s": wall, "failures": failures,
-                          "converged": not failures},
+                          "converged": not failures, "area_guard": guard_summary(rows)},
               **summary,
               "rows": [{k: r[k] for k in ("increment", "displacement_mm", "strain_deck", "stress_kPa", "phases",
                                           "energy_mJ", "status", "steps", "relax_s", "loading", "leg",
                                           "contact_max_overlap_mm", "pin_intrusion_mm", "reaction_N",
                                           "released_mJ", "release_mJ",
                                           "interpenetration_cell", "inverted_triangles", "inverted_cell",
-                                          "substeps", "refine_depth", "inverted_tries")
+                                          "substeps", "refine_depth", "inverted_tries", "area_ratio_min",
+                                          "area_guard_triangles", "area_guard_mJ")
                         if k in r} | {"lambda_min_N_per_mm": r.get("lambda_min_N_per_mm")} for r in rows]}
     frames = [start, settled, frame(chain.atoms)]
     if plots:
@@ -353,12 +384,13 @@ def _run_md(out, chain, Q, arrangement, cells, lc, strain_max, md_pull, start, s
 def tensile(out, quick, solver, backend, Q, arrangement, cells, lc_mm, coarse_lc_mm, step_mm, strain_max,
             cutoff_mm, taper_mm, bracket_tol_mm, md_timestep=0.0, md_damping=chain_md.DECK_DAMPING_MS,
             md_rate_mm_s=0.0, md_hold_ms=chain_md.DECK_HOLD_MS, md_compare=True, md_density_scale=1e4,
-            magnets="point", solid_pins="auto"):
+            magnets="point", solid_pins="auto", area_guard="auto"):
     """solver "md": the deck's damped pull per Q (md_timestep, md_rate_mm_s 0: the deck's for that Q);
     md_compare: also the quasi-static run of the same chain, and the two compared away from snaps."""
     cutoff = None if cutoff_mm == 0 else cutoff_mm
     taper = None if taper_mm == 0 else taper_mm
     solid_pins = {"yes": True, "no": False}.get(solid_pins, solver != "md")  # "auto": see the option
+    area_guard = guard_choice(area_guard, solver, backend)
     runs = {}
     md_of = {}
     if solver == "md":
@@ -368,8 +400,8 @@ def tensile(out, quick, solver, backend, Q, arrangement, cells, lc_mm, coarse_lc
                                     friction=1.0 / md_damping, hold_ms=md_hold_ms)
     scale = md_density_scale if solver == "md" else 1.0
     args = [(out / _qname(q), q, arrangement, cells, lc_mm, coarse_lc_mm, step_mm, strain_max, cutoff, taper,
-             bracket_tol_mm, solver, backend, None, 1e-5, True, scale, magnets, md_of.get(_qname(q)), solid_pins)
-            for q in Q]  # one chain per Q, independent: tasks
+             bracket_tol_mm, solver, backend, None, 1e-5, True, scale, magnets, md_of.get(_qname(q)), solid_pins,
+             area_guard) for q in Q]  # one chain per Q, independent: tasks
     for q, res in zip(Q, map_tasks(partial(star, run_one), args, labels=map(_qname, Q), what="chain")):
         runs[_qname(q)] = res
         note(f"{_qname(q)}: transitions {res['transitions_summary']}; {len(res['snaps'])} snaps; "
@@ -380,17 +412,27 @@ def tensile(out, quick, solver, backend, Q, arrangement, cells, lc_mm, coarse_lc
             name = _qname(q)
             qs = run_one(out / name / "quasi-static", q, arrangement, cells, lc_mm, coarse_lc_mm, step_mm, strain_max,
                          cutoff, taper, bracket_tol_mm, "exact", backend, None, fmax=1e-5, magnets=magnets,
-                         solid_pins=solid_pins)
+                         solid_pins=solid_pins, area_guard=area_guard)
             comparisons[name] = md_against_qs(out / name, name, qs, runs[name])
             note(f"{name}: MD against quasi-static away from snaps: largest difference "
                  f"{comparisons[name]['max_abs_difference_kPa']} kPa")
     phases.plot_all(out, runs)
     return {"paper": PAPER, "arrangement": arrangement, "dipole_cutoff_mm": cutoff, "taper_mm": taper,
-            "solid_pins": solid_pins,
+            "solid_pins": solid_pins, "area_guard": area_guard,
             "magnets": magnets,
             "runs": {k: {kk: vv for kk, vv in v.items() if kk != "rows"} for k, v in runs.items()},
             "plots": ["stress_strain.png", "phase_map.png"] + [f"{k}/md_vs_qs.png" for k in comparisons],
             **({"md_vs_quasi_static": comparisons} if comparisons else {})}
+
+
+def guard_choice(option, solver, backend):
+    """The area_guard option ("auto", "yes", "no") as a bool: "auto" is yes for the quasi-static pull
+    on the numba backend, no for --solver md (the fused MD has no kernel for it, and the MD keeps the
+    decks' model) and for --backend lammps (LAMMPS has no such potential)."""
+    if option == "yes" and backend == "lammps":
+        raise ParameterError("option area_guard=yes: LAMMPS has no area barrier; use --backend numba or "
+                             "-o area_guard=no")
+    return {"yes": True, "no": False}.get(option, solver != "md" and backend != "lammps")
 
 
 def md_against_qs(out, name, qs, md):

@@ -11,13 +11,14 @@ loading; ``error_vs_time.png`` charts one against the other.
 ``taper``); 0 is the published hard cutoff, whose energy jumps as magnet
 pairs cross it (at 24 mm the chain's magnets sit two cells apart, exactly on
 it), so Newton may stall there: such runs are recorded as failed, not hidden.
+Every run has chain-tensile's default area guard (on quasi-statically on numba).
 """
 from __future__ import annotations
 
 import numpy as np
 
 from .._progress import note
-from .chain import run_one
+from .chain import guard_choice, run_one
 
 
 def _curve(rows, leg):
@@ -44,12 +45,14 @@ def max_difference(rows, ref_rows, leg):
 def study(out, quick, solver, backend, cutoffs_mm, taper_mm, Q, arrangement, cells, lc_mm, step_mm, strain_max,
           bracket_tol_mm, md_timestep, md_damping, md_steps):
     runs = {}
+    guard = guard_choice("auto", solver, backend)  # as chain-tensile's default
     for rc in [0.0] + [c for c in cutoffs_mm if c > 0]:
         name = "all-pairs" if rc == 0 else f"cutoff-{rc:g}mm"
         taper = taper_mm if rc > 0 and taper_mm > 0 else None
         try:
             res = run_one(out / name, Q, arrangement, cells, lc_mm, 0.0, step_mm, strain_max,
-                          None if rc == 0 else rc, taper, bracket_tol_mm, solver, backend, None, fmax=1e-5)
+                          None if rc == 0 else rc, taper, bracket_tol_mm, solver, backend, None, fmax=1e-5,
+                          area_guard=guard)
         except RuntimeError as err:  # a settle that failed: recorded, the study goes on
             runs[name] = {"cutoff_mm": rc or None, "failed": str(err)}
             note(f"{name}: failed: {err}")
@@ -71,7 +74,7 @@ def study(out, quick, solver, backend, cutoffs_mm, taper_mm, Q, arrangement, cel
             row["failed"] = r.get("failed")
         table.append(row)
     _plot(out, runs, table)
-    return {"Q": Q, "arrangement": arrangement, "cells": cells, "lc_mm": lc_mm, "table": table,
+    return {"Q": Q, "arrangement": arrangement, "cells": cells, "lc_mm": lc_mm, "area_guard": guard, "table": table,
             "runs": {k: {kk: vv for kk, vv in v.items() if kk != "result"} |
                      ({"settle": v["result"]["settle"], "snaps": v["result"]["snaps"],
                        "transitions_summary": v["result"]["transitions_summary"]} if "result" in v else {})

@@ -76,10 +76,12 @@ def chain_model(Q, arrangement="published", cells=10, lc=0.2, prestretched=True)
     return prestretch(model) if prestretched else model
 
 
-def chain_terms(model, contact_N_per_mm, cutoff=None, taper=None, magnets="point", solid_pins=True):
+def chain_terms(model, contact_N_per_mm, cutoff=None, taper=None, magnets="point", solid_pins=True,
+                area_guard=False):
     """Springs, the magnets' term and contact. magnets: "point" (Dipoles, optional taper) or a finite
     model of :mod:`magase.magnets` (the 3.10 x 3.18 mm cylinders; no taper). solid_pins: the elastomer
-    kept out of the pins (:mod:`.chain_pins`); False as the decks (nothing inside a pin's skin)."""
+    kept out of the pins (:mod:`.chain_pins`); False as the decks (nothing inside a pin's skin).
+    area_guard: the barrier on collapsing elastic triangles (:func:`area_guard_term`); False as the decks."""
     if magnets != "point":
         if taper is not None:
             raise ParameterError(f"magnets={magnets!r}: the smooth cutoff (taper_mm) is for point dipoles only")
@@ -91,7 +93,19 @@ def chain_terms(model, contact_N_per_mm, cutoff=None, taper=None, magnets="point
     if solid_pins:
         from .chain_pins import pin_cores
         terms += pin_cores(model)
+    if area_guard:
+        terms.append(area_guard_term(model))
     return terms
+
+
+def area_guard_term(model):
+    """:class:`~magase.calculators.area_guard.AreaGuard` with kappa = E x thickness of the elastomer
+    (its area stiffness scale), acting below half a triangle's rest area."""
+    from ..calculators.area_guard import AreaGuard
+    el = [m for m in model.materials.values() if getattr(m, "kind", "") == "elastic"]
+    if len(el) != 1:
+        raise ParameterError(f"area guard: expected one elastic material, got {[m for m in model.materials]}")
+    return AreaGuard(float(el[0].E) * float(el[0].thickness))
 
 
 def chain_atoms(model, terms, backend="numba"):

@@ -97,7 +97,7 @@ CHOICES = {
         "magnet_dipoles)", magnets="cell-buckling:magnets"),
     "chain-tensile": ModelChoice(
         "chain-tensile", {"cutoff_mm": "cutoff_mm"},
-        {"lc_mm": 0.2, "cutoff_mm": 24.0, "magnets": "point"},
+        {"lc_mm": 0.2, "cutoff_mm": 24.0, "magnets": "point", "area_guard": "no"},
         "the study's meshes (3 cells, 0.8-0.3 mm, none within tolerance) are coarser than the scene's "
         "published 0.2 mm, which stays; the study's fmax is the scene's (1e-5 N)", magnets="chain-tensile:magnets"),
     "distributed-dipoles": ModelChoice(

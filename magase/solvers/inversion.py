@@ -8,7 +8,9 @@ zero). Measured: a 40 x 1.7 mm strip whose end is moved 8 mm across in one
 increment relaxes to 3.30 mJ with 3 inverted triangles (exact Newton,
 PreconLBFGS, PreconFIRE) or 2.60 mJ with 4 (L-BFGS), where 16 increments
 reach the true 0.21 mJ with none. :func:`relax` reports such an end as
-status "inverted", never as converged.
+status "inverted", never as converged. A model can add the elastomer's missing
+resistance where an element collapses (:class:`~magase.calculators.area_guard.AreaGuard`,
+zero above half the rest area): the same one jump then reaches the 0.21 mJ bend.
 """
 from __future__ import annotations
 
