@@ -69,3 +69,14 @@ def test_a_path_set_to_stop_at_inversion_stops_and_says_so(tmp_path):
     free = loading()
     free.stop_when = None
     assert len(free.run(None).rows) == 3  # without the rule the whole path runs
+
+
+def test_a_grip_moved_onto_its_neighbour_is_named_at_once():
+    """The 12.5 mm strip's grip moved 1 mm: its atoms land exactly on the nodes two columns in, a bond
+    of zero length whose stiffness has no direction (Hessian entries ~1e300). Before, exact Newton spent
+    its whole budget under a shift of 1e301 and ended "budget"; now it stops at once and names the bond."""
+    model, atoms, _, right = clamped_strip()
+    right.displacement = np.array([-1.0, 0.0])
+    r = relax(atoms, "exact", fmax=1e-8, steps=500)
+    assert r.status == "diverged" and r.steps == 0
+    assert "coincide" in r.message and "bonded atoms" in r.message

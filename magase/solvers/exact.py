@@ -37,6 +37,20 @@ from .hessian import HessianAssembler
 from .stability import lowest_modes, step_off
 
 
+def _coincident(atoms):
+    """A message naming a bond whose two atoms coincide (length below 1e-9 of its rest length), or ''."""
+    model = getattr(atoms.calc, "model", None)
+    if model is None or not len(getattr(model, "bonds", ())):
+        return ""
+    b = model.bonds
+    r = np.linalg.norm(atoms.positions[b[:, 0], :2] - atoms.positions[b[:, 1], :2], axis=1)
+    k = int(np.argmin(r / np.maximum(model.bond_r0, 1e-300)))
+    if r[k] > 1e-9 * model.bond_r0[k]:
+        return ""
+    return (f"bonded atoms {b[k, 0]} and {b[k, 1]} coincide (bond {k}, rest length {model.bond_r0[k]:.3g} mm): "
+            "a load moved one onto the other; apply it in smaller increments")
+
+
 class ExactNewton:
     """Minimize ``atoms`` (calculator and constraints) by exact sparse Newton steps.
 
@@ -125,6 +139,9 @@ class ExactNewton:
                 return self._stop("budget", f"fmax {self.fmax_now:.3g} N after {self.nsteps} steps")
             H = self.hess.reduced(pos)
             scale = float(np.abs(H.diagonal()).mean()) or 1.0
+            if not scale < 1e100:  # a bond of zero length: its stiffness has no direction (1 / r)
+                return self._stop("diverged", _coincident(self.atoms) or
+                                  f"the Hessian is not finite (mean diagonal {scale:.3g} N/mm)")
             converged = self.fmax_now < self.fmax
             lam_rel = self._prepare(H, scale, converged, lam_rel)
             lam = self.lam
