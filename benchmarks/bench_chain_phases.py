@@ -13,40 +13,28 @@ Measured on the S4 chain at lc 0.2 (docs/results.md, S4, stop 25): 624 s user in
 from __future__ import annotations
 
 import atexit
-import collections
 import sys
 import time
+
+from bench_chain_settle import CALLS, SECONDS, _timed  # noqa: E402 (this folder is on sys.path)
 
 from magase.cli import main
 from magase.protocols import branches, refine
 
 PHASES = ("increment", "_step", "_snap", "_bifurcation", "_bisect", "_trial", "_landed_on")
-cpu = collections.defaultdict(float)
-calls = collections.Counter()
-
-
-def timed(name, f):
-    def g(*a, **k):
-        t = time.process_time()
-        try:
-            return f(*a, **k)
-        finally:
-            cpu[name] += time.process_time() - t
-            calls[name] += 1
-    return g
 
 
 def report():
     print(f"\n{'phase':14s} {'calls':>6s} {'CPU s':>9s}   (process CPU {time.process_time():.1f} s)", file=sys.stderr)
     for name in PHASES + ("refine",):
-        if calls[name]:
-            print(f"{name:14s} {calls[name]:6d} {cpu[name]:9.1f}", file=sys.stderr)
+        if CALLS[name]:
+            print(f"{name:14s} {CALLS[name]:6d} {SECONDS[name]:9.1f}", file=sys.stderr)
 
 
 if __name__ == "__main__":
     for name in PHASES:
-        setattr(branches.PathFollower, name, timed(name, getattr(branches.PathFollower, name)))
-    refine.refine_increment = timed("refine", refine.refine_increment)  # imported at each call
+        setattr(branches.PathFollower, name, _timed(name, getattr(branches.PathFollower, name), time.process_time))
+    refine.refine_increment = _timed("refine", refine.refine_increment, time.process_time)  # imported at each call
     atexit.register(report)
     sys.argv = ["magase"] + sys.argv[1:]
     sys.exit(main())

@@ -25,13 +25,14 @@ from magase.solvers.coordinates import Coordinates
 SECONDS, CALLS = collections.defaultdict(float), collections.Counter()
 
 
-def _timed(name, f):
+def _timed(name, f, clock=time.perf_counter):
+    """f, its calls and seconds (by ``clock``) added to SECONDS[name] and CALLS[name]."""
     def g(*a, **k):
-        t = time.perf_counter()
+        t = clock()
         try:
             return f(*a, **k)
         finally:
-            SECONDS[name] += time.perf_counter() - t
+            SECONDS[name] += clock() - t
             CALLS[name] += 1
     return g
 

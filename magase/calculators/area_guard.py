@@ -49,6 +49,15 @@ def _phi(s, c, s_floor):
 
 
 @numba.njit(cache=True)
+def _phis(s, c, s_floor):
+    """(n, 3): (phi, phi', phi'') at each area ratio of s (n,)."""
+    out = np.empty((s.shape[0], 3))
+    for t in range(s.shape[0]):
+        out[t, 0], out[t, 1], out[t, 2] = _phi(s[t], c, s_floor)
+    return out
+
+
+@numba.njit(cache=True)
 def guard_energy_forces(pos, tri, a0, kappa, c, s_floor, forces):
     """Energy (mJ) of the barrier over triangles tri (T, 3) with signed rest areas a0 (T,);
     adds forces (N) into ``forces``; returns (energy, triangles below c)."""
@@ -105,14 +114,10 @@ class AreaGuard(Term):
         self.active = 0
 
     def bind(self, model):
-        from ..solvers.inversion import signed_areas
-        tri = np.asarray(model.triangles, np.int64).reshape(-1, 3)
-        body = np.asarray(model.body)[tri]
-        rigid = (body[:, 0] >= 0) & (body[:, 0] == body[:, 1]) & (body[:, 1] == body[:, 2])
-        a0 = signed_areas(tri, model.positions) if len(tri) else np.zeros(0)
-        keep = ~rigid & (a0 != 0)
-        self.tri = frozen(tri[keep], np.int64)
-        self.a0 = frozen(a0[keep])
+        from ..solvers.inversion import elastic_triangles
+        tri, a0 = elastic_triangles(model)
+        self.tri = frozen(tri, np.int64)
+        self.a0 = frozen(a0)
 
     def compute(self, state: State) -> float:
         e, self.active = guard_energy_forces(state.positions, self.tri, self.a0, self.kappa, self.threshold,
@@ -136,7 +141,7 @@ class AreaGuard(Term):
         if not on.size:
             return EMPTY
         tri, a0 = self.tri[on], self.a0[on]
-        d = np.array([_phi(x, self.threshold, self.floor) for x in s[on]]).reshape(-1, 3)
+        d = _phis(s[on], self.threshold, self.floor)
         x, y = p[tri, 0], p[tri, 1]  # (n, 3): corners i, j, k
         dA = 0.5 * np.stack([np.roll(y, -1, 1) - np.roll(y, -2, 1),  # d A / d x_a = (y_b - y_c) / 2
                              np.roll(x, -2, 1) - np.roll(x, -1, 1)], axis=2)  # d A / d y_a = (x_c - x_b) / 2
@@ -162,8 +167,7 @@ class AreaGuard(Term):
             tri = self.tri[on]
             p = state.positions
             edge = np.linalg.norm(p[tri] - p[np.roll(tri, 1, 1)], axis=2).max(1)
-            k = np.array([self.kappa * _phi(x, self.threshold, self.floor)[2] for x in s[on]]) \
-                * edge ** 2 / (2 * np.abs(self.a0[on]))
+            k = self.kappa * _phis(s[on], self.threshold, self.floor)[:, 2] * edge ** 2 / (2 * np.abs(self.a0[on]))
             np.add.at(out, tri.ravel(), np.repeat(k, 3))
         return out
 

@@ -158,36 +158,31 @@ class PathFollower:
             v1, v0 = self.prev[0], self.prev2[0]
             return float(self.p.atoms.get_potential_energy()), ("secant", (value - v1) * (value - v0))
         dv = 0.0 if self.prev is None else float(value - self.prev[0])
-        if self.predictor and self.p.solver in ("exact", "auto") and base is not None \
-                and getattr(self.p, "tangent_predictor", False):
+        return self._first_order(value, e_moved, base, dv)
+
+    def _first_order(self, value, e_moved, base, dv):
+        """The tangent from ``base`` (protocols with ``tangent_predictor``), else the linear predictor,
+        else the moved state as it is (atoms there, load at ``value``, energy ``e_moved``); returns
+        (energy of the start, scale) as :meth:`_start`, both predictors missing by O(dv^2)."""
+        if not self.predictor or self.p.solver not in ("exact", "auto"):
+            return e_moved, ("plain", dv)
+        if base is not None and getattr(self.p, "tangent_predictor", False):
             _restore(self.p.atoms, base[1])
             e_tan = tangent_step(self.p.atoms, self.p.set_value, base[0], value, self.p.maxstep or 0.5)
             if e_tan is not None:
                 self.tangents += 1
                 return e_tan, ("linear", dv * dv)
-        if self.predictor and self.p.solver in ("exact", "auto"):
-            e_lin = linear_step(self.p.atoms, e_moved, self.p.maxstep or 0.5)
-            if e_lin is not None:  # misses the relaxed state by O(dv^2), as the secant
-                return e_lin, ("linear", dv * dv)
+        e_lin = linear_step(self.p.atoms, e_moved, self.p.maxstep or 0.5)
+        if e_lin is not None:  # misses the relaxed state by O(dv^2), as the secant
+            return e_lin, ("linear", dv * dv)
         return e_moved, ("plain", dv)
 
     def _carried(self, value, snap, v_snap):
         """Energy (mJ) at load ``value`` of ``snap``, a minimum at load ``v_snap`` (another branch's
-        state), carried there as :meth:`_start` carries the last stable state: by the tangent where the
-        protocol has ``tangent_predictor``, else the linear predictor, else moved plainly. (Following a
-        branch back from a plain move of a grip cost 70-130 Newton steps on the S4 chain at lc 0.2:
-        the pin, moved 0.5-1 mm past the elastomer, crushes it, 324 N at the start.)"""
-        e_moved = self._release(value, snap)
-        if not self.predictor or self.p.solver not in ("exact", "auto"):
-            return e_moved
-        if getattr(self.p, "tangent_predictor", False):
-            _restore(self.p.atoms, snap)
-            e_tan = tangent_step(self.p.atoms, self.p.set_value, v_snap, value, self.p.maxstep or 0.5)
-            if e_tan is not None:
-                self.tangents += 1
-                return e_tan
-        e_lin = linear_step(self.p.atoms, e_moved, self.p.maxstep or 0.5)
-        return e_moved if e_lin is None else e_lin
+        state), carried there as :meth:`_start` carries the last stable state (:meth:`_first_order`).
+        (Following a branch back from a plain move of a grip cost 70-130 Newton steps on the S4 chain
+        at lc 0.2: the pin, moved 0.5-1 mm past the elastomer, crushes it, 324 N at the start.)"""
+        return self._first_order(value, self._release(value, snap), (v_snap, snap), value - v_snap)[0]
 
     def _baseline(self, kind):
         return {"secant": self.smooth_secant, "linear": self.smooth_linear}.get(kind, self.smooth)

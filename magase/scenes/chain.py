@@ -41,7 +41,7 @@ from ..parallel import map_tasks, star
 from ..protocols import DisplacementLoading
 from ..protocols.branches import _restore, _snapshot
 from ..solvers.hessian import calculator_terms
-from ..solvers.inversion import signed_areas
+from ..solvers.inversion import elastic_triangles, signed_areas
 from . import chain_md
 from . import chain_phases as phases
 from .chain_setup import (DECK_L0_MM, chain_atoms, chain_model, chain_terms, contact_stiffness,
@@ -91,10 +91,7 @@ def observer(chain, area, L0):
     r = chain.model.radius
     through = float(r[r > 0].min()) if (r > 0).any() else np.inf
     upper = pin_cores(chain.model)[-1]  # the upper pin: its atoms, radius and the elastomer nodes near it
-    tri = chain.model.triangles
-    rest = signed_areas(tri, chain.model.positions)
-    body = chain.model.body[tri]
-    live = (rest != 0) & ~((body[:, 0] >= 0) & (body[:, 0] == body[:, 1]) & (body[:, 1] == body[:, 2]))
+    tri, rest = elastic_triangles(chain.model)
 
     def obs(atoms):
         d = chain.end_distance()
@@ -110,8 +107,7 @@ def observer(chain, area, L0):
             row.update({"inverted_triangles": inv["count"], "inverted_cell": inv["cell"],
                         "inverted_atoms": " ".join(map(str, inv["atoms"])),
                         "inverted_x_mm": inv["xy_mm"][0], "inverted_y_mm": inv["xy_mm"][1]})
-        row["area_ratio_min"] = float((signed_areas(tri, atoms.positions)[live] / rest[live]).min()) \
-            if live.any() else 1.0
+        row["area_ratio_min"] = float((signed_areas(tri, atoms.positions) / rest).min()) if len(tri) else 1.0
         res = atoms.calc.results
         if "area_guard_active" in res:  # the barrier holds these triangles below half their area
             row["area_guard_triangles"] = int(res["area_guard_active"])

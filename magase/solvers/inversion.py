@@ -24,6 +24,19 @@ def signed_areas(triangles, positions):
     return 0.5 * ((b[:, 0] - a[:, 0]) * (c[:, 1] - a[:, 1]) - (b[:, 1] - a[:, 1]) * (c[:, 0] - a[:, 0]))
 
 
+def elastic_triangles(model):
+    """(triangles (T, 3), signed rest areas (T,)) of the model's triangles that can deform: all but those
+    whose three nodes belong to one rigid body, and those of zero rest area."""
+    tri = np.asarray(getattr(model, "triangles", np.zeros((0, 3))), np.int64).reshape(-1, 3)
+    if not len(tri):
+        return tri, np.zeros(0)
+    body = np.asarray(model.body)[tri]
+    rigid = (body[:, 0] >= 0) & (body[:, 0] == body[:, 1]) & (body[:, 1] == body[:, 2])
+    rest = signed_areas(tri, model.positions)
+    keep = ~rigid & (rest != 0)
+    return tri[keep], rest[keep]
+
+
 def inverted_triangles(model, positions):
     """Indices of the model's triangles whose orientation is opposite to the rest state's."""
     tri = getattr(model, "triangles", None)
