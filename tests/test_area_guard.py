@@ -108,3 +108,14 @@ def test_the_chain_option():
     assert guard_choice("no", "exact", "numba") is False
     with pytest.raises(ParameterError, match="area_guard"):
         guard_choice("yes", "exact", "lammps")
+
+
+def test_the_chain_md_runs_the_guard_fused():
+    """-o area_guard=yes with --solver md: the fused MD loop takes the chain with its guard (before, it
+    refused the term and run_md fell back to the unfused driver); the fused guard's
+    trajectory is ViscousVerlet's (tests/test_fused_md.py)."""
+    from magase.scenes.chain import build
+    from magase.solvers.fused import FusedViscousVerlet
+    ch = build(1.0, "published", 1, 1.0, None, None, "numba", mass_scale=1e4, solid_pins=False, area_guard=True)
+    md = FusedViscousVerlet(ch.atoms, timestep=0.05, friction=0.01)
+    assert isinstance(md._plan[-1], AreaGuard)

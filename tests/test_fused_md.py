@@ -119,6 +119,32 @@ def test_fused_contact_equals_viscous_verlet():
         assert e1 == pytest.approx(e0, rel=1e-10, abs=1e-14)
 
 
+def test_fused_area_guard_equals_viscous_verlet():
+    """The cellular solid squeezed to 45 % of its width, so every elastic triangle is below half its
+    rest area: the fused loop's area guard gives ViscousVerlet's trajectory (the guard acting, not
+    only the springs)."""
+    from magase.calculators.area_guard import AreaGuard
+    from magase.structures import cellular_solid
+    model = cellular_solid(lc=1.0)
+
+    def make():
+        a = model.to_atoms()
+        a.calc = MagnetoMechanical(model, terms=["springs"], extra_terms=[AreaGuard(2.0)])
+        pos = a.positions.copy()
+        pos[:, 0] *= 0.45
+        a.set_positions(pos, apply_constraint=False)
+        return a
+    ref, _ = trace(ViscousVerlet, make(), steps=600, every=200)
+    got, _ = trace(FusedViscousVerlet, make(), steps=600, every=200)
+    start = make()
+    start.get_potential_energy()
+    assert start.calc.results["area_guard_active"] > 0
+    assert start.calc.results["term_energies"]["area guard"] > 0
+    for (_, p0, e0), (_, p1, e1) in zip(ref, got):
+        assert np.abs(p1 - p0).max() <= 1e-12 * max(1.0, np.abs(p0).max())
+        assert e1 == pytest.approx(e0, rel=1e-10, abs=1e-14)
+
+
 def _gripped(model, kind):
     """The lattice with its bottom row in a grip of ``kind`` and a magnet body held by another,
     both moving: each grip form the fused loop has (held, per-atom line, shared line)."""

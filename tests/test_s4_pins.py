@@ -126,6 +126,17 @@ def test_loading_stops_where_the_chain_passes_through_itself():
     assert "cell 4" in why and "0.2000" in why
 
 
+def test_a_diverged_increment_ends_the_leg():
+    """A diverged increment (magnets collapsed onto each other) leaves no equilibrium to go on from: every
+    leg, unloading too, stops there; the load legs' other reasons still stop them; a clean row stops none."""
+    from magase.scenes.chain import load_stop, ran_away
+    row = {"status": "diverged", "strain_deck": -0.0201, "increment": 3}
+    assert "increment 3 diverged at strain -0.0201" in ran_away(row) and load_stop(row) == ran_away(row)
+    assert ran_away({"status": "minimum", "strain_deck": 0.1, "increment": 2}) is None
+    assert ran_away({"status": "inverted", "strain_deck": 0.321, "increment": 9}) is None  # the load rule's
+    assert "triangles inside out" in load_stop({"status": "inverted", "strain_deck": 0.321, "increment": 9})
+
+
 def test_a_stopped_leg_is_unloaded_from_its_last_stable_state():
     """The stopped row's state is the artefact the stop is for: the atoms and the grip go back to
     the last row the rule let pass (here the stop comes at the third of four pulls: back to the

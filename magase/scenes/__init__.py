@@ -201,8 +201,9 @@ SCENES: dict[str, Scene] = {s.name: s for s in (
                      choices=("auto", "yes", "no")),
               Option("area_guard", "str", "auto", "", "a barrier on elastic triangles squeezed below half "
                      "their rest area (the elastomer's resistance to collapse, which springs lack; zero "
-                     "above it): 'yes'; 'no' as the decks; 'auto': yes quasi-static on numba, no with "
-                     "--solver md or --backend lammps", choices=("auto", "yes", "no"))),
+                     "above it): 'yes' (quasi-static or --solver md); 'no' as the decks; 'auto': yes "
+                     "quasi-static on numba, no with --solver md (the decks' model in their dynamics) or "
+                     "--backend lammps", choices=("auto", "yes", "no"))),
           checks=((lambda v: all(q in chain.QS for q in v["Q"]),
                    "option Q: expected values among 1, 0.5, 0, -0.5, -1 (the published arrangements)"),
                   (lambda v: v["taper_mm"] == 0 or 0 < v["taper_mm"] < v["cutoff_mm"],

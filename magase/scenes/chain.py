@@ -191,6 +191,22 @@ def passes_through_itself(row):
     return None
 
 
+def ran_away(row):
+    """Every leg's stop rule: an increment that diverged (magnets collapsing onto each other, an atom
+    gone far, a non-finite energy) leaves a state that is no equilibrium of the chain; every
+    increment after it started from there (at lc 0.2 with point dipoles, unloading from strain 0.013:
+    14 more rows "diverged" after one step each, with releases of 1e3-1e5 mJ)."""
+    if row.get("status") == "diverged":
+        return (f"increment {row['increment']} diverged at strain {row['strain_deck']:.4f} (its failure record "
+                "has the solver's message): the state after it is no equilibrium; leg stopped")
+    return None
+
+
+def load_stop(row):
+    """A load leg's stop rule: :func:`passes_through_itself` or :func:`ran_away`."""
+    return passes_through_itself(row) or ran_away(row)
+
+
 class LastGood:
     """A load leg's stop rule (``rule``: row -> reason or None, e.g. :func:`passes_through_itself`)
     that remembers the last converged row it let pass, so a stopped leg can be unloaded from there:
@@ -266,8 +282,8 @@ def run_one(out, Q, arrangement, cells, lc, coarse_lc, step_mm, strain_max, cuto
         nonlocal wall
         offset = float(grip.displacement[1])  # a leg's displacements are relative to where the grip is
         proto = DisplacementLoading(chain.atoms, grip, np.asarray(values) - offset, name=f"chain-{name}", **kw)
-        if kind == "load" and solver != "md":  # MD increments need not be equilibria
-            proto.stop_when = LastGood(proto, passes_through_itself)
+        if solver != "md":  # MD increments need not be equilibria
+            proto.stop_when = LastGood(proto, load_stop if kind == "load" else ran_away)
         res = proto.run(out / name, progress=bars(), plot=plots)
         for r in res.rows:
             r["displacement_mm"] += offset
@@ -281,7 +297,10 @@ def run_one(out, Q, arrangement, cells, lc, coarse_lc, step_mm, strain_max, cuto
         wall += res.wall_s
         legs.append({"leg": name, "increments": len(values), "wall_time_s": res.wall_s, "complete": res.complete,
                      **({"stopped": proto.stopped} if proto.stopped else {})})
-        if proto.stopped:
+        if proto.stopped and kind == "unload":  # left where it stopped: nothing is loaded after it
+            note(f"{_qname(Q)}: {name} stopped after increment {proto.stopped['after_increment']}: "
+                 f"{proto.stopped['reason']}")
+        elif proto.stopped:
             back = proto.stop_when.restore() + offset
             proto.stopped.update({"unloaded_from_mm": back, "unloaded_from_strain": chain.end_distance() / L0 - 1.0})
             note(f"{_qname(Q)}: {name} stopped after increment {proto.stopped['after_increment']}: "
@@ -423,8 +442,8 @@ def tensile(out, quick, solver, backend, Q, arrangement, cells, lc_mm, coarse_lc
 
 def guard_choice(option, solver, backend):
     """The area_guard option ("auto", "yes", "no") as a bool: "auto" is yes for the quasi-static pull
-    on the numba backend, no for --solver md (the fused MD has no kernel for it, and the MD keeps the
-    decks' model) and for --backend lammps (LAMMPS has no such potential)."""
+    on the numba backend; no for --solver md (the MD keeps the decks' model; "yes" runs the guard in
+    the fused MD too) and for --backend lammps (LAMMPS has no such potential)."""
     if option == "yes" and backend == "lammps":
         raise ParameterError("option area_guard=yes: LAMMPS has no area barrier; use --backend numba or "
                              "-o area_guard=no")

@@ -14,7 +14,8 @@ unfused driver would (equal to round-off: tested over 1000 steps).
 Fused terms: :class:`~magase.calculators.Springs`, :class:`~magase.calculators.Dipoles`
 (all pairs or a hard cutoff), :class:`~magase.calculators.ExternalField` of a
 :class:`~magase.calculators.UniformField`, conservative
-:class:`~magase.calculators.Contact` (Hooke, its Verlet list rebuilt by the same rule), flat walls
+:class:`~magase.calculators.Contact` (Hooke, its Verlet list rebuilt by the same rule), the
+:class:`~magase.calculators.area_guard.AreaGuard` barrier on collapsing triangles, flat walls
 (:class:`~magase.calculators.HarmonicWall`, :class:`~magase.calculators.SoftWall`, where they stand
 at each observer call: a wall the protocol moves between runs acts as in ViscousVerlet). Constraints: FixPlanar, one FixRigid,
 and :class:`~magase.grips.Grip` s ahead of it (held, on a line, or sliding together; a grip's
@@ -33,6 +34,7 @@ import numba
 import numpy as np
 from ase.md.md import MolecularDynamics
 
+from ..calculators.area_guard import AreaGuard, guard_energy_forces
 from ..calculators.contact import Contact, hooke_contact
 from ..calculators.dipoles import Dipoles, dipole_energy_forces
 from ..calculators.fields import ExternalField, UniformField
@@ -51,7 +53,8 @@ def _fused_steps(nsteps, dt, damp, pos, mom, masses, f,
                  bi, bj, k, r0, mu, synced, magnets, use_dip, rc2, B, use_field, max_move,
                  use_contact, c_idx, c_rad, c_setid, c_allow, c_body, c_excl, c_kmat, skin, pairs, cref,
                  g_starts, g_idx, g_target, g_kind, g_dir, g_vel,
-                 w_starts, w_idx, w_point, w_normal, w_strength, w_cut, w_kind):
+                 w_starts, w_idx, w_point, w_normal, w_strength, w_cut, w_kind,
+                 use_guard, a_tri, a_a0, a_kappa, a_c, a_floor):
     """``nsteps`` damped Verlet steps in place on pos (N, 2), mom (N, 2), f (N, 2) raw forces,
     mu (N, 3) moments and synced (N,) their angles. Returns (energy of the last step (mJ), steps
     done): it stops before a step that would move an atom by more than ``max_move`` (mm) or
@@ -112,6 +115,8 @@ def _fused_steps(nsteps, dt, damp, pos, mom, masses, f,
                     cref[a, 1] = pos[c_idx[a], 1]
                 tab_atoms, tab_reach, tab_stiff = _contact_table(pairs, c_idx, c_rad, c_setid, c_kmat)
             e += hooke_contact(pos, tab_atoms, tab_reach, tab_stiff, f)[0]
+        if use_guard:
+            e += guard_energy_forces(pos, a_tri, a_a0, a_kappa, a_c, a_floor, f)[0]
         for q in range(w_kind.shape[0]):  # flat walls, where the protocol put them for this run
             sel = w_idx[w_starts[q]:w_starts[q + 1]]
             if w_kind[q] == 0:
@@ -217,7 +222,7 @@ def _plan(atoms):
         raise ParameterError("FusedViscousVerlet needs a MagnetoMechanical calculator on the atoms")
     if getattr(calc, "backend", "numba") != "numba":
         raise ParameterError(f"FusedViscousVerlet runs numba kernels; the calculator's backend is {calc.backend!r}")
-    springs = dip = field = contact = None
+    springs = dip = field = contact = guard = None
     walls = []
     for t in calc.term_list():
         if isinstance(t, Springs) and springs is None:
@@ -230,6 +235,8 @@ def _plan(atoms):
             contact = t
         elif type(t) in (HarmonicWall, SoftWall):
             walls.append(t)
+        elif type(t) is AreaGuard and guard is None:
+            guard = t
         else:
             raise ParameterError(f"FusedViscousVerlet: term {t.name!r} ({t!r}) has no fused kernel; "
                                  "use ViscousVerlet for this calculator")
@@ -250,7 +257,15 @@ def _plan(atoms):
         raise ParameterError("FusedViscousVerlet is planar: the atoms need FixPlanar (Model.to_atoms adds it)")
     if fix is not None and fix.bodies.n_atoms != len(atoms):
         raise ParameterError(f"FixRigid covers {fix.bodies.n_atoms} atoms but atoms has {len(atoms)}")
-    return springs, dip, field, contact, fix, grips, walls
+    return springs, dip, field, contact, fix, grips, walls, guard
+
+
+def _guard_arrays(guard):
+    """(on, triangles, signed rest areas, kappa, threshold, floor) of the area guard, or an empty set."""
+    if guard is None:
+        return False, np.zeros((0, 3), np.int64), np.zeros(0), 0.0, 0.5, 0.02
+    return (True, np.ascontiguousarray(guard.tri, np.int64), np.ascontiguousarray(guard.a0, float), guard.kappa,
+            guard.threshold, guard.floor)
 
 
 def _wall_arrays(walls):
@@ -320,7 +335,7 @@ class FusedViscousVerlet(MolecularDynamics):
 
     def _advance(self, nsteps):
         atoms = self.atoms
-        springs, dip, field, contact, fix, grips, walls = self._plan
+        springs, dip, field, contact, fix, grips, walls, guard = self._plan
         n = len(atoms)
         pos = np.ascontiguousarray(atoms.positions[:, :2], dtype=float)
         mom = np.ascontiguousarray(atoms.get_momenta()[:, :2], dtype=float)
@@ -359,7 +374,7 @@ class FusedViscousVerlet(MolecularDynamics):
                                       order, starts, ref, w, body_of, tmask, tdir, rmask,
                                       bi, bj, k, r0, mu, synced, np.ascontiguousarray(magnets, np.int64),
                                       dip is not None, rc2, B, field is not None, self.max_move, *cargs,
-                                      *_grip_arrays(atoms, grips), *_wall_arrays(walls))
+                                      *_grip_arrays(atoms, grips), *_wall_arrays(walls), *_guard_arrays(guard))
         if contact is not None:  # the list as the term would have it now
             nl.pairs, nl._ref = pairs, cargs[-1]
             contact._table_pairs = None
