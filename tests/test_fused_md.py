@@ -101,22 +101,28 @@ def test_fused_contact_equals_viscous_verlet():
     from magase.structures import cellular_solid
     model = cellular_solid(lc=1.0)
 
+    start = _squeezed_alike(model, Contact(5.0), 0.97, field=UniformField((0.0, 0.0, 50.0)))
+    assert start.calc.results["contact_count"] > 0  # the contact acts, not only the springs
+
+
+def _squeezed_alike(model, term, factor, field=None):
+    """``model`` with its springs and ``term``, squeezed along x by ``factor``: ViscousVerlet's and the
+    fused loop's trajectories from there agree (600 steps, seen every 200); returns the squeezed start."""
     def make():
         a = model.to_atoms()
-        a.calc = MagnetoMechanical(model, terms=["springs"], extra_terms=[Contact(5.0)],
-                                   field=UniformField((0.0, 0.0, 50.0)))
+        a.calc = MagnetoMechanical(model, terms=["springs"], extra_terms=[term], field=field)
         pos = a.positions.copy()
-        pos[:, 0] *= 0.97  # squeeze: the holes' boundary nodes come within reach
+        pos[:, 0] *= factor
         a.set_positions(pos, apply_constraint=False)
         return a
-    ref, a0 = trace(ViscousVerlet, make(), steps=600, every=200)
-    got, a1 = trace(FusedViscousVerlet, make(), steps=600, every=200)
-    start = make()
-    start.get_potential_energy()
-    assert start.calc.results["contact_count"] > 0  # the contact acts, not only the springs
+    ref, _ = trace(ViscousVerlet, make(), steps=600, every=200)
+    got, _ = trace(FusedViscousVerlet, make(), steps=600, every=200)
     for (_, p0, e0), (_, p1, e1) in zip(ref, got):
         assert np.abs(p1 - p0).max() <= 1e-12 * max(1.0, np.abs(p0).max())
         assert e1 == pytest.approx(e0, rel=1e-10, abs=1e-14)
+    start = make()
+    start.get_potential_energy()
+    return start
 
 
 def test_fused_area_guard_equals_viscous_verlet():
@@ -127,17 +133,7 @@ def test_fused_area_guard_equals_viscous_verlet():
     from magase.structures import cellular_solid
     model = cellular_solid(lc=1.0)
 
-    def make():
-        a = model.to_atoms()
-        a.calc = MagnetoMechanical(model, terms=["springs"], extra_terms=[AreaGuard(2.0)])
-        pos = a.positions.copy()
-        pos[:, 0] *= 0.45
-        a.set_positions(pos, apply_constraint=False)
-        return a
-    ref, _ = trace(ViscousVerlet, make(), steps=600, every=200)
-    got, _ = trace(FusedViscousVerlet, make(), steps=600, every=200)
-    start = make()
-    start.get_potential_energy()
+    start = _squeezed_alike(model, AreaGuard(2.0), 0.45)
     assert start.calc.results["area_guard_active"] > 0
     assert start.calc.results["term_energies"]["area guard"] > 0
     for (_, p0, e0), (_, p1, e1) in zip(ref, got):
