@@ -163,3 +163,29 @@ def test_a_stopped_leg_is_unloaded_from_its_last_stable_state():
     p, atoms, right = pulled([0.5, 1.0], lambda r: "at once")  # stopped at the first row: back to the start
     assert p.stop_when.restore() == 0.0 and np.allclose(right.displacement, [0.0, 0.0])
     assert np.abs(atoms.positions - pulled([])[1].positions).max() == 0.0
+
+
+def test_magnets_brought_to_touch_end_the_relaxation_as_diverged():
+    """Two finite magnets 4e-6 mm short of touching: the energy is defined, but the Hessian's finite
+    differences (1e-5 mm) push them into each other, where the tabulated model is undefined. The
+    relaxation ends "diverged" naming the pair (before, the error escaped the solver and ended the
+    whole chain-tensile run with nothing written: lc 0.2, unloading from strain 0.013)."""
+    from magase.scenes.chain import build
+    from magase.solvers.exact import ExactNewton
+    ch = build(1.0, "published", 1, 1.0, None, None, "numba", magnets="tabulated", solid_pins=False)
+    a, b = ch.atoms, ch.fix.bodies
+    pos = a.positions[:, :2]
+    c, th = b.poses(pos)
+    sites = np.flatnonzero(np.abs(a.arrays["dipole"]).sum(1) > 0)
+    s0, s3 = (int(next(s for s in sites if b.body[s] == k)) for k in (0, 3))
+    target = c.copy()  # magnet 4's body moved so its centre is 3.1 mm + 4e-6 below magnet 1's
+    target[3] = c[3] + (pos[s0] + [0.0, -(3.1 + 4e-6)] - pos[s3])
+    new = pos.copy()
+    b.place(new, target, th)
+    p3 = a.positions.copy()
+    p3[:, :2] = new
+    a.set_positions(p3, apply_constraint=False)
+    assert np.isfinite(a.get_potential_energy())
+    nw = ExactNewton(a, fmax=1e-5)
+    assert not nw.run(5)
+    assert nw.status == "diverged" and "Magnet 1#1" in nw.message and "Magnet 4#1" in nw.message

@@ -137,7 +137,10 @@ class ExactNewton:
                                   f"{self.diverge_mm:.3g} mm) while the energy fell to {e0:.6g} mJ")
             if self.nsteps >= steps:
                 return self._stop("budget", f"fmax {self.fmax_now:.3g} N after {self.nsteps} steps")
-            H = self.hess.reduced(pos)
+            try:
+                H = self.hess.reduced(pos)
+            except (NonFiniteError, CoincidentMagnetsError) as err:  # finite differences past a contact
+                return self._stop("diverged", f"the Hessian cannot be formed here: {err}")
             scale = float(np.abs(H.diagonal()).mean()) or 1.0
             if not scale < 1e100:  # a bond of zero length: its stiffness has no direction (1 / r)
                 return self._stop("diverged", _coincident(self.atoms) or

@@ -47,8 +47,11 @@ def linear_step(atoms, energy_mJ=None, max_step=0.5):
     model = model_of(atoms)
     inverted = inverted_triangles(model, pos).size if model is not None else 0
     e0 = float(atoms.get_potential_energy()) if energy_mJ is None else float(energy_mJ)
-    g = -co.forces()
-    H = HessianAssembler(co, atoms.calc).reduced(pos)
+    try:
+        g = -co.forces()
+        H = HessianAssembler(co, atoms.calc).reduced(pos)
+    except (NonFiniteError, CoincidentMagnetsError):  # magnets touching: no Hessian, no prediction
+        return None
     lu, neg = ExactNewton.factor(H, 1e-12 * (float(np.abs(H.diagonal()).mean()) or 1.0))
     if lu is None or neg:
         return None
