@@ -283,7 +283,8 @@ def run_one(out, Q, arrangement, cells, lc, coarse_lc, step_mm, strain_max, cuto
         offset = float(grip.displacement[1])  # a leg's displacements are relative to where the grip is
         proto = DisplacementLoading(chain.atoms, grip, np.asarray(values) - offset, name=f"chain-{name}", **kw)
         if solver != "md":  # MD increments need not be equilibria
-            proto.stop_when = LastGood(proto, load_stop if kind == "load" else ran_away)
+            # a stopped load leg is unloaded from its last good row; a stopped unload stays where it stopped
+            proto.stop_when = LastGood(proto, load_stop) if kind == "load" else ran_away
         res = proto.run(out / name, progress=bars(), plot=plots)
         for r in res.rows:
             r["displacement_mm"] += offset
@@ -297,7 +298,7 @@ def run_one(out, Q, arrangement, cells, lc, coarse_lc, step_mm, strain_max, cuto
         wall += res.wall_s
         legs.append({"leg": name, "increments": len(values), "wall_time_s": res.wall_s, "complete": res.complete,
                      **({"stopped": proto.stopped} if proto.stopped else {})})
-        if proto.stopped and kind == "unload":  # left where it stopped: nothing is loaded after it
+        if proto.stopped and kind == "unload":
             note(f"{_qname(Q)}: {name} stopped after increment {proto.stopped['after_increment']}: "
                  f"{proto.stopped['reason']}")
         elif proto.stopped:
