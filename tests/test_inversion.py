@@ -80,3 +80,66 @@ def test_a_grip_moved_onto_its_neighbour_is_named_at_once():
     r = relax(atoms, "exact", fmax=1e-8, steps=500)
     assert r.status == "diverged" and r.steps == 0
     assert "coincide" in r.message and "bonded atoms" in r.message
+
+
+def two_strips(gap=1.5, nx=13, ny=3):
+    """Two separate strips, one above the other ``gap`` mm apart, both clamped at the left; the upper
+    one's right end gripped. No contact term: nothing keeps them apart."""
+    from magase import Elastic, Grip, Mesh, Model
+    from magase.calculators import MagnetoMechanical
+    one = strip_model_arrays(nx, ny)
+    h = one[0][:, 1].max() + gap
+    pts = np.r_[one[0], one[0] + [0.0, h]]
+    tri = np.r_[one[1], one[1] + len(one[0])]
+    model = Model.from_mesh(Mesh.from_arrays(pts, tri, groups={"ela": 1}), {"ela": Elastic(E=10.0, thickness=1.0)})
+    atoms = model.to_atoms()
+    x, y = model.positions[:, 0], model.positions[:, 1]
+    Grip(np.flatnonzero(x < x.min() + 0.6), name="left").attach(atoms)
+    right = Grip(np.flatnonzero((x > x.max() - 0.6) & (y > h - 0.1)), name="right").attach(atoms)
+    atoms.calc = MagnetoMechanical(model, terms=("springs",))
+    return model, atoms, right
+
+
+def strip_model_arrays(nx, ny, dx=1.0):
+    x, y = np.meshgrid(np.arange(nx) * dx, np.arange(ny) * dx * np.sqrt(3) / 2)
+    x = x + (np.arange(ny)[:, None] % 2) * dx / 2
+    tri = []
+    for j in range(ny - 1):
+        for i in range(nx - 1):
+            a, b, c, d = j * nx + i, j * nx + i + 1, (j + 1) * nx + i, (j + 1) * nx + i + 1
+            tri += [[a, b, c], [b, d, c]] if j % 2 == 0 else [[a, b, d], [a, d, c]]
+    return np.c_[x.ravel(), y.ravel()], np.array(tri)
+
+
+def test_a_boundary_pushed_through_another_is_crossed_not_converged():
+    """The upper strip's end bent down through the lower strip (no contact, no triangle inside out):
+    every relaxation before its boundary meets the other's converges; the first one that puts boundary
+    edges through each other ends "crossed", naming two atoms of each edge. (Before, it was a minimum:
+    measured on the S4 chain at lc 0.2, where contact's disks let a slot's corner slip through.)"""
+    from magase.solvers.inversion import boundary_crossings
+    model, atoms, right = two_strips()
+    assert boundary_crossings(model, atoms.positions).size == 0
+    statuses = []
+    for u in np.linspace(0.5, 6.0, 12):
+        right.displacement = np.array([0.0, -u])
+        r = relax(atoms, "exact", fmax=1e-6)
+        statuses.append(r.status)
+        if r.status != "minimum":
+            break
+    assert statuses[0] == "minimum" and statuses[-1] == "crossed", statuses
+    assert not r.converged and r.crossed_edges > 0 and r.inverted_triangles == 0
+    assert "boundary edges cross" in r.message and "atoms" in r.message
+    pairs = boundary_crossings(model, atoms.positions)
+    upper = len(model.positions) // 2
+    e = model.boundary_edges[pairs]  # each crossing pairs an edge of one strip with one of the other
+    assert ((e[:, 0] >= upper).all(1) != (e[:, 1] >= upper).all(1)).all()
+
+
+def test_parts_drawn_through_each_other_are_not_flagged():
+    """Crossings already in the rest state (a mesh drawn that way) are not the relaxation's doing."""
+    from magase.solvers.inversion import boundary_crossings
+    model, atoms, right = two_strips(gap=-1.0)  # the upper strip drawn 1 mm into the lower one
+    assert boundary_crossings(model, atoms.positions).size == 0
+    right.displacement = np.array([0.0, 0.3])
+    r = relax(atoms, "exact", fmax=1e-6)
+    assert r.converged and r.crossed_edges == 0

@@ -189,3 +189,40 @@ def test_magnets_brought_to_touch_end_the_relaxation_as_diverged():
     nw = ExactNewton(a, fmax=1e-5)
     assert not nw.run(5)
     assert nw.status == "diverged" and "Magnet 1#1" in nw.message and "Magnet 4#1" in nw.message
+
+
+def test_a_boundary_through_itself_is_recorded_with_the_cell_and_stops_every_leg():
+    """Measured at the published mesh (Q = 0.5, default run): a slot's corner node slipped between two
+    contact disks of the opposite face and nine rows were "minimum" with the slot's faces through each
+    other, no triangle inside out. Here a boundary node of cell 2 is put across a face of another part
+    of the boundary: the row records the crossing with its cell, and both the load and the unload
+    rule stop there."""
+    from magase.scenes.chain import load_stop, observer, unload_stop
+    from magase.solvers.inversion import boundary_crossings
+    ch = _chain(2, 1.0, False)
+    m, a = ch.model, ch.atoms
+    obs = observer(ch, 38.16, 60.0)
+    clean = obs(a)
+    assert "crossing_cell" not in clean and load_stop(dict(clean, status="minimum", increment=1)) is None
+    assert unload_stop(dict(clean, status="minimum", increment=1)) is None
+    c, _ = ch.magnet_centres()
+    y2 = c[1, :, 1].mean()
+    # a boundary node of cell 2 and the nearest boundary node not within two edges of it
+    be = m.boundary_edges
+    nodes = np.unique(be)
+    i = nodes[np.argmin(np.abs(m.positions[nodes, 1] - y2) + np.abs(m.positions[nodes, 0] - 2.0))]
+    near = {int(i)}
+    for _ in range(3):
+        near |= set(be[np.isin(be, list(near)).any(1)].ravel().tolist())
+    far = np.array([n for n in nodes if n not in near])
+    j = far[np.argmin(np.linalg.norm(m.positions[far, :2] - m.positions[i, :2], axis=1))]
+    p = a.get_positions()
+    p[i, :2] = p[i, :2] + 1.5 * (p[j, :2] - p[i, :2])  # half as far again past the other boundary
+    a.set_positions(p, apply_constraint=False)
+    assert len(boundary_crossings(m, a.positions)) > 0
+    row = dict(obs(a), status="minimum", increment=4, leg="unload")
+    assert row["crossing_cell"] == 2 and row["crossing_pairs"] > 0
+    for why in (load_stop(row), unload_stop(row)):
+        assert "passes through itself" in why and "cell 2" in why and f"{row['strain_deck']:.4f}" in why
+    fails = where_failed([row], 2)  # (the node moved alone also turns its own triangles over)
+    assert fails[0]["kind"] == "crossing" and fails[0]["cell"] == 2 and "cell 2" in fails[0]["message"]

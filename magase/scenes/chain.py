@@ -41,11 +41,11 @@ from ..parallel import map_tasks, star
 from ..protocols import DisplacementLoading
 from ..protocols.branches import _restore, _snapshot
 from ..solvers.hessian import calculator_terms
-from ..solvers.inversion import elastic_triangles, signed_areas
+from ..solvers.inversion import boundary_crossings, elastic_triangles, signed_areas
 from . import chain_md
 from . import chain_phases as phases
 from .chain_setup import (DECK_L0_MM, chain_atoms, chain_model, chain_terms, contact_stiffness,
-                          deepest_overlap, grip_upper, inverted, prestress, settle)
+                          deepest_overlap, grip_upper, inverted, locate, prestress, settle)
 from .chain_pins import pin_cores
 from .common import describe_terms, frame, side_by_side, write_json
 
@@ -102,6 +102,13 @@ def observer(chain, area, L0):
             deep = deepest_overlap(chain)
             if deep is not None and deep[0] > through:
                 row["interpenetration_cell"], row["interpenetration_mm"] = deep[2], deep[0]
+        crossed = boundary_crossings(chain.model, atoms.positions)
+        if len(crossed):  # the boundary through itself, with or without triangles inside out
+            e = chain.model.boundary_edges[crossed[0]]
+            xy = atoms.positions[e.ravel(), :2].mean(0)
+            row.update({"crossing_pairs": int(len(crossed)), "crossing_cell": locate(chain, float(xy[1])),
+                        "crossing_atoms": f"{e[0, 0]}-{e[0, 1]} {e[1, 0]}-{e[1, 1]}",
+                        "crossing_x_mm": float(xy[0]), "crossing_y_mm": float(xy[1])})
         inv = inverted(chain)
         if inv is not None:  # triangles inside out: where, recorded with the row's strain
             row.update({"inverted_triangles": inv["count"], "inverted_cell": inv["cell"],
@@ -142,11 +149,17 @@ def pin_intrusion(positions, core):
 
 
 def where_failed(rows, cells):
-    """Failure records for the rows where the chain passed through itself: interpenetration (boundary
+    """Failure records for the rows where the chain passed through itself: boundary edges crossing
+    (:func:`~magase.solvers.inversion.boundary_crossings`), interpenetration (boundary
     nodes deeper than a contact radius) and inverted triangles, each with its cell (0 / cells + 1:
     the lower / upper end block) and strain; one record per run of consecutive inverted rows."""
     out, prev = [], None
     for k, r in enumerate(rows):
+        if "crossing_cell" in r:
+            out.append({"kind": "crossing", "cell": r["crossing_cell"], "strain_deck": r["strain_deck"],
+                        "pairs": r["crossing_pairs"], "atoms": r["crossing_atoms"],
+                        "xy_mm": [r["crossing_x_mm"], r["crossing_y_mm"]], "leg": r["leg"],
+                        "message": crossing_stop(r)})
         if "interpenetration_cell" in r:
             out.append({"kind": "interpenetration", "cell": r["interpenetration_cell"],
                         "strain_deck": r["strain_deck"], "overlap_mm": r["interpenetration_mm"],
@@ -185,10 +198,27 @@ def passes_through_itself(row):
         return (f"{row.get('inverted_triangles', 'some')} triangles inside out at strain {row['strain_deck']:.4f} "
                 f"even in the smallest sub-steps (cell {row.get('inverted_cell', '?')}): the chain passes through "
                 "itself; loading stopped, unloaded")
+    if "crossing_cell" in row:
+        return crossing_stop(row) + "; loading stopped, unloaded"
     if "interpenetration_cell" in row:
         return (f"cells interpenetrate at strain {row['strain_deck']:.4f} (cell {row['interpenetration_cell']}, "
                 f"{row['interpenetration_mm']:.3g} mm): loading stopped, unloaded")
     return None
+
+
+def crossing_stop(row):
+    """Why a leg stops at a row whose boundary passes through itself (``crossing_*`` keys), one line."""
+    return (f"the elastomer passes through itself at strain {row['strain_deck']:.4f} (cell {row['crossing_cell']}: "
+            f"{row['crossing_pairs']} pair(s) of boundary edges cross, first atoms {row['crossing_atoms']} near "
+            f"({row['crossing_x_mm']:.2f}, {row['crossing_y_mm']:.2f}) mm)")
+
+
+def unload_stop(row):
+    """The unload leg's stop rule: :func:`ran_away`, or the boundary through itself (every row after
+    would start from a state no elastomer reaches)."""
+    if "crossing_cell" in row:
+        return crossing_stop(row) + "; unloading stopped"
+    return ran_away(row)
 
 
 def ran_away(row):
@@ -284,7 +314,7 @@ def run_one(out, Q, arrangement, cells, lc, coarse_lc, step_mm, strain_max, cuto
         proto = DisplacementLoading(chain.atoms, grip, np.asarray(values) - offset, name=f"chain-{name}", **kw)
         if solver != "md":  # MD increments need not be equilibria
             # a stopped load leg is unloaded from its last good row; a stopped unload stays where it stopped
-            proto.stop_when = LastGood(proto, load_stop) if kind == "load" else ran_away
+            proto.stop_when = LastGood(proto, load_stop) if kind == "load" else unload_stop
         res = proto.run(out / name, progress=bars(), plot=plots)
         for r in res.rows:
             r["displacement_mm"] += offset

@@ -8,7 +8,16 @@ zero). Measured: a 40 x 1.7 mm strip whose end is moved 8 mm across in one
 increment relaxes to 3.30 mJ with 3 inverted triangles (exact Newton,
 PreconLBFGS, PreconFIRE) or 2.60 mJ with 4 (L-BFGS), where 16 increments
 reach the true 0.21 mJ with none. :func:`relax` reports such an end as
-status "inverted", never as converged. A model can add the elastomer's missing
+status "inverted", never as converged.
+
+A second spurious state needs no triangle inside out: the elastomer's boundary
+passing through itself (:func:`boundary_crossings`, status "crossed"). Contact
+between boundary nodes treats each node as a disk sized by its rest edges; an
+edge stretched beyond its two disks leaves a gap another node slips through.
+Measured at the published S4 mesh (lc 0.2, Q = 0.5): a slot's corner node
+squeezed between two disks of the opposite face (edge stretched 0.20 -> 0.32 mm,
+disks 0.099 mm) over a barrier of ~0.14 mJ, and nine rows in a row were reported
+as minima with the slot's faces through each other. A model can add the elastomer's missing
 resistance where an element collapses (:class:`~magase.calculators.area_guard.AreaGuard`,
 zero above half the rest area): the same one jump then reaches the 0.21 mJ bend.
 """
@@ -50,3 +59,58 @@ def inverted_triangles(model, positions):
 def model_of(atoms):
     """The Model behind the atoms' calculator, or None."""
     return getattr(atoms.calc, "model", None)
+
+
+def _rest_crossings(model):
+    """The boundary-edge pairs that already cross in the rest state (a mesh drawn that way), cached."""
+    got = getattr(model, "_crossing_rest", None)
+    if got is None:
+        got = {tuple(x) for x in _crossing_pairs(model.boundary_edges, model.positions)}
+        model._crossing_rest = got
+    return got
+
+
+def _crossing_pairs(edges, positions):
+    """(K, 2) indices into ``edges`` (E, 2) of the pairs of segments that cross properly at
+    ``positions`` (each passes strictly through the other's line); edges sharing a node left out."""
+    from scipy.spatial import cKDTree
+    edges = np.asarray(edges, np.int64).reshape(-1, 2)
+    if len(edges) < 2:
+        return np.zeros((0, 2), np.int64)
+    p = np.asarray(positions)[:, :2]
+    a, b = p[edges[:, 0]], p[edges[:, 1]]
+    # two crossing segments have midpoints closer than the longer one's length
+    reach = float(np.linalg.norm(b - a, axis=1).max())
+    pairs = cKDTree(0.5 * (a + b)).query_pairs(reach, output_type="ndarray")
+    if not len(pairs):
+        return np.zeros((0, 2), np.int64)
+    e1, e2 = edges[pairs[:, 0]], edges[pairs[:, 1]]
+    pairs = pairs[~(e1[:, :, None] == e2[:, None, :]).any((1, 2))]
+    P, Q, R, S = a[pairs[:, 0]], b[pairs[:, 0]], a[pairs[:, 1]], b[pairs[:, 1]]
+
+    def side(u, v, w):  # sign of w relative to the line u -> v
+        return (v[:, 0] - u[:, 0]) * (w[:, 1] - u[:, 1]) - (v[:, 1] - u[:, 1]) * (w[:, 0] - u[:, 0])
+
+    x = (side(P, Q, R) * side(P, Q, S) < 0) & (side(R, S, P) * side(R, S, Q) < 0)
+    return np.sort(pairs[x], axis=1)
+
+
+def boundary_crossings(model, positions):
+    """(K, 2) indices into ``model.boundary_edges`` of the pairs of boundary edges that cross at
+    ``positions`` but not in the rest state: the elastomer passing through itself (or into a rigid
+    part), whether or not a triangle turned inside out."""
+    if model is None or len(getattr(model, "boundary_edges", ())) < 2 or len(positions) != len(model.positions):
+        return np.zeros((0, 2), np.int64)
+    pairs = _crossing_pairs(model.boundary_edges, positions)
+    rest = _rest_crossings(model)
+    if rest and len(pairs):
+        pairs = pairs[[tuple(x) not in rest for x in pairs]].reshape(-1, 2)
+    return pairs
+
+
+def crossing_message(model, positions, pairs):
+    """One line naming the first crossing pair of boundary edges (atoms, where) and how many there are."""
+    e = model.boundary_edges[pairs[0]]
+    at = np.asarray(positions)[e.ravel(), :2].mean(0)
+    return (f"{len(pairs)} pair(s) of boundary edges cross (first: atoms {e[0, 0]}-{e[0, 1]} and "
+            f"{e[1, 0]}-{e[1, 1]} near ({at[0]:.3f}, {at[1]:.3f}) mm): the elastomer passes through itself")

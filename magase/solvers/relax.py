@@ -45,7 +45,7 @@ from .coordinates import Coordinates
 from .exact import ExactNewton
 from .filter import RigidBodyFilter
 from .hessian import max_stiffness, missing_hessians, preconditioner
-from .inversion import inverted_triangles, model_of
+from .inversion import boundary_crossings, crossing_message, inverted_triangles, model_of
 from .iterative import IterativeNewton, have_pyamg
 from .md import run_md
 from .ase_precon import SpringPrecon
@@ -87,8 +87,10 @@ class Relaxation:
 
     converged : at a checked minimum below fmax. status : minimum | saddle | stall | diverged |
     budget | stopped | inverted (triangles turned inside out: :mod:`~magase.solvers.inversion`) |
+    crossed (boundary edges through each other, no triangle inside out: the same module) |
     uncertified (iterative linear algebra: fmax met, the eigensolver did not converge).
-    inverted_triangles : how many the relaxation turned inside out. fmax_N : largest generalized force reached (N). fallback : which solver
+    inverted_triangles : how many the relaxation turned inside out. crossed_edges : pairs of boundary
+    edges it put through each other. fmax_N : largest generalized force reached (N). fallback : which solver
     stood in for which and why, or "". stability : :class:`~magase.solvers.stability.Stability`.
     linear : the exact Newton's linear algebra, "direct" or "iterative" ("" for other solvers);
     linear_iterations : CG iterations in all (iterative only).
@@ -105,6 +107,7 @@ class Relaxation:
     fallback: str = ""
     stability: Stability | None = None
     inverted_triangles: int = 0
+    crossed_edges: int = 0
     linear: str = ""
     linear_iterations: int = 0
 
@@ -135,6 +138,9 @@ ADVICE = {
     "stopped": "stopped by the caller",
     "uncertified": "the iterative eigensolver did not converge at the end: use linear='direct' (the "
                    "factorization's inertia certifies) if memory allows, or a tighter fmax",
+    "crossed": "the state is no elastomer's: without Contact between the parts that met, nothing keeps "
+               "them apart; with it, a node slipped between the disks of a stretched boundary edge (disks "
+               "are sized by the rest edges)",
     "inverted": "elastic triangles turned inside out: a spring network's spurious minimum, not an "
                 "elastomer's state; load in smaller increments (or use a smaller maxstep)",
 }
@@ -330,11 +336,13 @@ def relax(atoms, solver="auto", fmax=1e-5, steps=2000, maxstep=None, md=None, lo
     linear : the exact Newton's linear algebra: "auto" (by size), "direct" or "iterative" (module docstring).
     Returns a :class:`Relaxation`; never raises on non-convergence (check ``.converged`` and
     ``.status``); raises ParameterError on bad input, BlowUpError on MD blow-up. A relaxation
-    that turns elastic triangles inside out ends with status "inverted", not converged. A load step
+    that turns elastic triangles inside out ends with status "inverted", one that puts boundary
+    edges through each other (and no triangle inside out) with status "crossed"; neither converged. A load step
     (escape on) whose big move crossed an instability warns BranchJumpWarning (:mod:`magase.jumps`).
     """
     model = model_of(atoms)
     before = inverted_triangles(model, atoms.positions).size if model is not None else 0
+    crossed_before = {tuple(x) for x in boundary_crossings(model, atoms.positions)}
     warn_slender(model, solver)
     start = jump_start(atoms, fmax) if escape and model is not None and jump_checking() else None
     r = _relax(atoms, solver, fmax, steps, maxstep, md, logfile, observer, callback, modes, progress, escape,
@@ -349,6 +357,13 @@ def relax(atoms, solver="auto", fmax=1e-5, steps=2000, maxstep=None, md=None, lo
         r.converged, r.status = False, "inverted"
         r.message = (f"{r.solver}: inverted; {r.inverted_triangles} elastic triangle(s) turned inside out "
                      f"(first: atoms {t[0]}, {t[1]}, {t[2]}); {ADVICE['inverted']}")
+    crossed = boundary_crossings(model, atoms.positions)
+    if len(crossed) and crossed_before:
+        crossed = crossed[[tuple(x) not in crossed_before for x in crossed]].reshape(-1, 2)
+    r.crossed_edges = int(len(crossed))
+    if len(crossed) and r.status in ("minimum", "saddle", "budget", "stall"):
+        r.converged, r.status = False, "crossed"
+        r.message = f"{r.solver}: crossed; {crossing_message(model, atoms.positions, crossed)}; {ADVICE['crossed']}"
     if start is not None and r.status == "minimum":
         check_jump(atoms, start, fmax, r.solver)
     return r
