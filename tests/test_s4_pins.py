@@ -226,3 +226,23 @@ def test_a_boundary_through_itself_is_recorded_with_the_cell_and_stops_every_leg
         assert "passes through itself" in why and "cell 2" in why and f"{row['strain_deck']:.4f}" in why
     fails = where_failed([row], 2)  # (the node moved alone also turns its own triangles over)
     assert fails[0]["kind"] == "crossing" and fails[0]["cell"] == 2 and "cell 2" in fails[0]["message"]
+
+
+def test_a_predictor_never_carries_the_boundary_through_itself(tmp_path, monkeypatch):
+    """The quick chain (3 cells, lc 0.5, Q = 1, the scene's defaults): unloading, the secant predictor
+    carried a slot's two faces 0.6 mm through each other at strain -0.017 (an X of two edges, no node
+    near the other's line) and the relaxation started there; the leg stopped at the crossing. Now a
+    start that crosses where the last state did not is dropped for the plain move, and the whole pull
+    and unload run clean. (Fails with the check switched off: the unload stops at that row.)"""
+    import json
+    from magase.protocols import branches
+    from magase.scenes import SCENES
+    calls = []
+    real = branches._tunnelled
+    monkeypatch.setattr(branches, "_tunnelled", lambda a, b: calls.append(1) or real(a, b))
+    SCENES["chain-tensile"].run(tmp_path, quick=True, Q=[1.0])
+    got = json.loads((tmp_path / "Q1" / "chain.json").read_text())
+    assert calls and not [r for r in got["rows"] if "crossing_cell" in r]
+    assert not [f for f in got["loading"]["failures"] if f["kind"] == "crossing"]
+    unload = [r for r in got["rows"] if r["leg"] == "unload"]
+    assert unload and unload[-1]["strain_deck"] < -0.05  # back to the settled length (-0.08), not stopped

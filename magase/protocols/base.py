@@ -279,6 +279,8 @@ class Protocol:
             row.update(rel.refinement)
         if getattr(rel, "release_mJ", None) is not None:  # energy released at fixed load (PathFollower)
             row["release_mJ"] = rel.release_mJ
+        if getattr(rel, "start_crossed", False):  # the predictor's start crossed: started from the plain move
+            row["start_crossed"] = 1
         row.update(self.observe())
         for fn in self.extra_observables:
             row.update(fn(a))

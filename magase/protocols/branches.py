@@ -42,6 +42,12 @@ each increment so that both are found, not stumbled on:
    ends early at a trial that lands with a release fallen at least in proportion
    to its step: a jump does not shrink with the step, a bend's predictor miss does.
 
+A predicted start (secant, tangent, linear) whose boundary crosses itself where the state it
+came from did not is dropped for the plain move (``starts_dropped`` counts them): penalty contact
+is a thin layer, and an extrapolation that moves faces by millimetres carries one through the
+other to a lower energy, where the relaxation then converges (measured on the S4 chain at lc 0.2:
+a slot's faces through each other, 6-14 rows a leg reported as minima).
+
 An increment whose relaxation turns elastic triangles inside out (status "inverted": a
 spring network's spurious minimum, reached by too large a step) is retried from the last good
 state in halved sub-increments, each through the tests above (:mod:`.refine`).
@@ -59,6 +65,19 @@ from ..solvers.linear_predictor import linear_step, tangent_step
 
 def _snapshot(atoms):
     return {k: atoms.arrays[k].copy() for k in ("positions", "dipole", "dipole_angle") if k in atoms.arrays}
+
+
+def _tunnelled(atoms, before):
+    """Does the atoms' boundary cross itself where it did not at ``before`` (a snapshot)? A predictor's
+    extrapolation (a secant, a tangent) moves faces by millimetres at once, through the thin layer of
+    penalty contact between them."""
+    from ..solvers.inversion import boundary_crossings, model_of
+    model = model_of(atoms)
+    now = boundary_crossings(model, atoms.positions)
+    if not len(now):
+        return False
+    was = {tuple(x) for x in boundary_crossings(model, before["positions"])}
+    return any(tuple(x) not in was for x in now)
 
 
 def _restore(atoms, snap):
@@ -109,6 +128,8 @@ class PathFollower:
         self.prev2 = None  # the one before, for the secant predictor (None after an event)
         self.prev_eigs = None
         self.tangents = 0  # starts carried by the tangent predictor
+        self.start_crossed = False  # the last start's predictor crossed the boundary (dropped: _start)
+        self.starts_dropped = 0  # predicted starts dropped for it, trials and follow-backs included
 
     # ------------------------------------------------------------ pieces
     def _relax(self, escape, watch=None):
@@ -154,11 +175,20 @@ class PathFollower:
         (protocols with ``tangent_predictor``), else the linear predictor; returns (energy of the
         start, scale): scale ("secant", (v - v1)(v - v0)), ("linear", (v - v1)^2) or ("plain", v - v1).
         (The tangent and the linear predictor both miss by O(dv^2) and share a baseline.)"""
+        moved = _snapshot(self.p.atoms)
+        self.start_crossed = False
+        dv = 0.0 if self.prev is None else float(value - self.prev[0])
         if self._predict(value):
             v1, v0 = self.prev[0], self.prev2[0]
-            return float(self.p.atoms.get_potential_energy()), ("secant", (value - v1) * (value - v0))
-        dv = 0.0 if self.prev is None else float(value - self.prev[0])
-        return self._first_order(value, e_moved, base, dv)
+            got = float(self.p.atoms.get_potential_energy()), ("secant", (value - v1) * (value - v0))
+        else:
+            got = self._first_order(value, e_moved, base, dv)
+        if got[1][0] != "plain" and _tunnelled(self.p.atoms, moved):
+            _restore(self.p.atoms, moved)  # the predictor put the boundary through itself: start as moved
+            self.start_crossed = True
+            self.starts_dropped += 1
+            return float(self.p.atoms.get_potential_energy()), ("plain", dv)
+        return got
 
     def _first_order(self, value, e_moved, base, dv):
         """The tangent from ``base`` (protocols with ``tangent_predictor``), else the linear predictor,
@@ -182,7 +212,14 @@ class PathFollower:
         state), carried there as :meth:`_start` carries the last stable state (:meth:`_first_order`).
         (Following a branch back from a plain move of a grip cost 70-130 Newton steps on the S4 chain
         at lc 0.2: the pin, moved 0.5-1 mm past the elastomer, crushes it, 324 N at the start.)"""
-        return self._first_order(value, self._release(value, snap), (v_snap, snap), value - v_snap)[0]
+        e_moved = self._release(value, snap)
+        moved = _snapshot(self.p.atoms)
+        e, scale = self._first_order(value, e_moved, (v_snap, snap), value - v_snap)
+        if scale[0] != "plain" and _tunnelled(self.p.atoms, moved):  # as in _start
+            _restore(self.p.atoms, moved)
+            self.starts_dropped += 1
+            return e_moved
+        return e
 
     def _baseline(self, kind):
         return {"secant": self.smooth_secant, "linear": self.smooth_linear}.get(kind, self.smooth)
@@ -290,6 +327,7 @@ class PathFollower:
         base = self._standing(i)
         e_start, scale = self._start(value, self._release(value, increment=i), base=base)
         rel = mark_inverted(self._relax(escape=False, watch=before), p.atoms, before)
+        rel.start_crossed = self.start_crossed
         self._count(rel)
         release = e_start - rel.energy_mJ
         rel.release_mJ = float(release)  # recorded in the protocol's row (release_mJ)

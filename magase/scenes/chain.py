@@ -326,7 +326,9 @@ def run_one(out, Q, arrangement, cells, lc, coarse_lc, step_mm, strain_max, cuto
         failures.extend({**f, "leg": name, "displacement_mm": f.get("displacement_mm", 0.0) + offset}
                         for f in res.failures)
         wall += res.wall_s
+        dropped = getattr(proto.follower, "starts_dropped", 0) if proto.follower else 0
         legs.append({"leg": name, "increments": len(values), "wall_time_s": res.wall_s, "complete": res.complete,
+                     "predicted_starts_dropped": dropped,  # their boundary crossed itself (PathFollower._start)
                      **({"stopped": proto.stopped} if proto.stopped else {})})
         if proto.stopped and kind == "unload":
             note(f"{_qname(Q)}: {name} stopped after increment {proto.stopped['after_increment']}: "

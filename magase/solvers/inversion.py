@@ -12,14 +12,11 @@ status "inverted", never as converged.
 
 A second spurious state needs no triangle inside out: the elastomer's boundary
 passing through itself (:func:`boundary_crossings`, status "crossed"). Contact
-between boundary nodes treats each node as a disk sized by its rest edges; an
-edge stretched beyond its two disks leaves a gap another node slips through.
-Measured at the published S4 mesh (lc 0.2, Q = 0.5): a slot's corner node
-squeezed between two disks of the opposite face (edge stretched 0.20 -> 0.32 mm,
-disks 0.099 mm) over a barrier of ~0.14 mJ, and nine rows in a row were reported
-as minima with the slot's faces through each other. A model can add the elastomer's missing
-resistance where an element collapses (:class:`~magase.calculators.area_guard.AreaGuard`,
-zero above half the rest area): the same one jump then reaches the 0.21 mJ bend.
+between boundary nodes is a thin penalty layer (disks of 0.1 mm at the published
+S4 mesh); a move of a few radii at once carries one face through another to a
+lower energy. Measured on the S4 chain: a path-follower's predicted start did it (a
+slot's two faces carried through each other), and 6-14 rows a leg were reported
+as minima before this check (:mod:`magase.protocols.branches` now drops such a start).
 """
 from __future__ import annotations
 

@@ -138,9 +138,9 @@ ADVICE = {
     "stopped": "stopped by the caller",
     "uncertified": "the iterative eigensolver did not converge at the end: use linear='direct' (the "
                    "factorization's inertia certifies) if memory allows, or a tighter fmax",
-    "crossed": "the state is no elastomer's: without Contact between the parts that met, nothing keeps "
-               "them apart; with it, a node slipped between the disks of a stretched boundary edge (disks "
-               "are sized by the rest edges)",
+    "crossed": "the state is no elastomer's: without Contact between the parts that met nothing keeps "
+               "them apart; with it, a start or a step moved one face through the other's thin contact "
+               "layer at once (load in smaller increments, or use a smaller maxstep)",
     "inverted": "elastic triangles turned inside out: a spring network's spurious minimum, not an "
                 "elastomer's state; load in smaller increments (or use a smaller maxstep)",
 }
