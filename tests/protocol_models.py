@@ -52,17 +52,22 @@ def pinwheel_angle(B_mT, field_deg=90.0, start_deg=0.0):
     return float(np.degrees(res.x[0]))
 
 
-def strip_model(nx=13, ny=3, dx=1.0, E=10.0, h=1.0):
-    """Regular triangulated strip (nx x ny nodes, spacing dx mm), elastic only, along x."""
+def strip_arrays(nx=13, ny=3, dx=1.0):
+    """(points (nx ny, 2), triangles) of a regular triangulated strip along x, spacing dx mm."""
     x, y = np.meshgrid(np.arange(nx) * dx, np.arange(ny) * dx * np.sqrt(3) / 2)
     x = x + (np.arange(ny)[:, None] % 2) * dx / 2
-    pts = np.c_[x.ravel(), y.ravel()]
     tri = []
     for j in range(ny - 1):
         for i in range(nx - 1):
             a, b, c, d = j * nx + i, j * nx + i + 1, (j + 1) * nx + i, (j + 1) * nx + i + 1
             tri += [[a, b, c], [b, d, c]] if j % 2 == 0 else [[a, b, d], [a, d, c]]
-    mesh = Mesh.from_arrays(pts, np.array(tri), groups={"ela": 1})
+    return np.c_[x.ravel(), y.ravel()], np.array(tri)
+
+
+def strip_model(nx=13, ny=3, dx=1.0, E=10.0, h=1.0):
+    """Regular triangulated strip (nx x ny nodes, spacing dx mm), elastic only, along x."""
+    pts, tri = strip_arrays(nx, ny, dx)
+    mesh = Mesh.from_arrays(pts, tri, groups={"ela": 1})
     return Model.from_mesh(mesh, {"ela": Elastic(E=E, thickness=h)})
 
 

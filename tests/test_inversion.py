@@ -6,7 +6,7 @@ import pytest
 
 from magase.solvers import relax
 from magase.solvers.inversion import inverted_triangles, signed_areas
-from protocol_models import clamped_strip
+from protocol_models import clamped_strip, strip_arrays
 
 
 def strip(uy):
@@ -87,7 +87,7 @@ def two_strips(gap=1.5, nx=13, ny=3):
     one's right end gripped. No contact term: nothing keeps them apart."""
     from magase import Elastic, Grip, Mesh, Model
     from magase.calculators import MagnetoMechanical
-    one = strip_model_arrays(nx, ny)
+    one = strip_arrays(nx, ny)
     h = one[0][:, 1].max() + gap
     pts = np.r_[one[0], one[0] + [0.0, h]]
     tri = np.r_[one[1], one[1] + len(one[0])]
@@ -98,17 +98,6 @@ def two_strips(gap=1.5, nx=13, ny=3):
     right = Grip(np.flatnonzero((x > x.max() - 0.6) & (y > h - 0.1)), name="right").attach(atoms)
     atoms.calc = MagnetoMechanical(model, terms=("springs",))
     return model, atoms, right
-
-
-def strip_model_arrays(nx, ny, dx=1.0):
-    x, y = np.meshgrid(np.arange(nx) * dx, np.arange(ny) * dx * np.sqrt(3) / 2)
-    x = x + (np.arange(ny)[:, None] % 2) * dx / 2
-    tri = []
-    for j in range(ny - 1):
-        for i in range(nx - 1):
-            a, b, c, d = j * nx + i, j * nx + i + 1, (j + 1) * nx + i, (j + 1) * nx + i + 1
-            tri += [[a, b, c], [b, d, c]] if j % 2 == 0 else [[a, b, d], [a, d, c]]
-    return np.c_[x.ravel(), y.ravel()], np.array(tri)
 
 
 def test_a_boundary_pushed_through_another_is_crossed_not_converged():

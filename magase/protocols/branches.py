@@ -72,12 +72,7 @@ def _tunnelled(atoms, before):
     extrapolation (a secant, a tangent) moves faces by millimetres at once, through the thin layer of
     penalty contact between them."""
     from ..solvers.inversion import boundary_crossings, model_of
-    model = model_of(atoms)
-    now = boundary_crossings(model, atoms.positions)
-    if not len(now):
-        return False
-    was = {tuple(x) for x in boundary_crossings(model, before["positions"])}
-    return any(tuple(x) not in was for x in now)
+    return bool(len(boundary_crossings(model_of(atoms), atoms.positions, since=before["positions"])))
 
 
 def _restore(atoms, snap):

@@ -92,17 +92,19 @@ def _crossing_pairs(edges, positions):
     return np.sort(pairs[x], axis=1)
 
 
-def boundary_crossings(model, positions):
+def boundary_crossings(model, positions, since=None):
     """(K, 2) indices into ``model.boundary_edges`` of the pairs of boundary edges that cross at
-    ``positions`` but not in the rest state: the elastomer passing through itself (or into a rigid
-    part), whether or not a triangle turned inside out."""
+    ``positions`` but not in the rest state (nor at ``since``, other positions, where given): the
+    elastomer passing through itself (or into a rigid part), whether or not a triangle turned inside out."""
     if model is None or len(getattr(model, "boundary_edges", ())) < 2 or len(positions) != len(model.positions):
         return np.zeros((0, 2), np.int64)
     pairs = _crossing_pairs(model.boundary_edges, positions)
-    rest = _rest_crossings(model)
-    if rest and len(pairs):
-        pairs = pairs[[tuple(x) not in rest for x in pairs]].reshape(-1, 2)
-    return pairs
+    if not len(pairs):
+        return pairs
+    old = _rest_crossings(model)
+    if since is not None:  # only now that something crosses: the reference's own crossings
+        old = old | {tuple(x) for x in _crossing_pairs(model.boundary_edges, since)}
+    return pairs[[tuple(x) not in old for x in pairs]].reshape(-1, 2) if old else pairs
 
 
 def crossing_message(model, positions, pairs):

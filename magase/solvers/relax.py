@@ -342,7 +342,7 @@ def relax(atoms, solver="auto", fmax=1e-5, steps=2000, maxstep=None, md=None, lo
     """
     model = model_of(atoms)
     before = inverted_triangles(model, atoms.positions).size if model is not None else 0
-    crossed_before = {tuple(x) for x in boundary_crossings(model, atoms.positions)}
+    start_positions = atoms.positions.copy()  # crossings there are not the relaxation's
     warn_slender(model, solver)
     start = jump_start(atoms, fmax) if escape and model is not None and jump_checking() else None
     r = _relax(atoms, solver, fmax, steps, maxstep, md, logfile, observer, callback, modes, progress, escape,
@@ -357,9 +357,7 @@ def relax(atoms, solver="auto", fmax=1e-5, steps=2000, maxstep=None, md=None, lo
         r.converged, r.status = False, "inverted"
         r.message = (f"{r.solver}: inverted; {r.inverted_triangles} elastic triangle(s) turned inside out "
                      f"(first: atoms {t[0]}, {t[1]}, {t[2]}); {ADVICE['inverted']}")
-    crossed = boundary_crossings(model, atoms.positions)
-    if len(crossed) and crossed_before:
-        crossed = crossed[[tuple(x) not in crossed_before for x in crossed]].reshape(-1, 2)
+    crossed = boundary_crossings(model, atoms.positions, since=start_positions)
     r.crossed_edges = int(len(crossed))
     if len(crossed) and r.status in ("minimum", "saddle", "budget", "stall"):
         r.converged, r.status = False, "crossed"
