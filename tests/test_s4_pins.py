@@ -165,13 +165,18 @@ def test_a_stopped_leg_is_unloaded_from_its_last_stable_state():
     assert np.abs(atoms.positions - pulled([])[1].positions).max() == 0.0
 
 
-def test_magnets_brought_to_touch_end_the_relaxation_as_diverged():
-    """Two finite magnets 4e-6 mm short of touching: the energy is defined, but the Hessian's finite
-    differences (1e-5 mm) push them into each other, where the tabulated model is undefined. The
-    relaxation ends "diverged" naming the pair (before, the error escaped the solver and ended the
-    whole chain-tensile run with nothing written: lc 0.2, unloading from strain 0.013)."""
+def test_magnets_brought_to_touch_end_the_relaxation_as_diverged(monkeypatch):
+    """Two finite magnets 4e-6 mm short of touching: the energy is defined, but a Hessian from finite
+    differences of all pairs (1e-5 mm; the finite models without a pairwise form) pushes them into
+    each other, where the model is undefined. The relaxation ends "diverged" naming the pair (before,
+    the error escaped the solver and ended the whole chain-tensile run with nothing written: lc 0.2,
+    unloading from strain 0.013). The tabulated model's pairwise form needs no such move: there the
+    Hessian is formed."""
+    from magase.magnets import FiniteMagnets
     from magase.scenes.chain import build
+    from magase.solvers.coordinates import Coordinates
     from magase.solvers.exact import ExactNewton
+    from magase.solvers.hessian import HessianAssembler
     ch = build(1.0, "published", 1, 1.0, None, None, "numba", magnets="tabulated", solid_pins=False)
     a, b = ch.atoms, ch.fix.bodies
     pos = a.positions[:, :2]
@@ -186,6 +191,9 @@ def test_magnets_brought_to_touch_end_the_relaxation_as_diverged():
     p3[:, :2] = new
     a.set_positions(p3, apply_constraint=False)
     assert np.isfinite(a.get_potential_energy())
+    co = Coordinates(a)
+    assert np.isfinite(HessianAssembler(co, a.calc).reduced(co.positions()).data).all()
+    monkeypatch.setattr(FiniteMagnets, "body_hessian_form", None)  # as the models differenced over all pairs
     nw = ExactNewton(a, fmax=1e-5)
     assert not nw.run(5)
     assert nw.status == "diverged" and "Magnet 1#1" in nw.message and "Magnet 4#1" in nw.message
@@ -232,7 +240,8 @@ def test_a_predictor_never_carries_the_boundary_through_itself(tmp_path, monkeyp
     """The quick chain (3 cells, lc 0.5, Q = 1, the scene's defaults): unloading, the secant predictor
     carried a slot's two faces 0.6 mm through each other at strain -0.017 (an X of two edges, no node
     near the other's line) and the relaxation started there; the leg stopped at the crossing. Now a
-    start that crosses where the last state did not is dropped for the plain move, and the whole pull
+    start that crosses where the last state did not is dropped (for the first-order predictors, else
+    the plain move), and the whole pull
     and unload run clean. (Fails with the check switched off: the unload stops at that row.)"""
     import json
     from magase.protocols import branches

@@ -151,3 +151,37 @@ def test_a_branch_followed_back_starts_from_its_tangent():
     e_min = relax(atoms, "exact", fmax=1e-10, escape=False).energy_mJ
     assert e_plain - e_min > 1.0  # the link alone stores K_STIFF dv^2 = 5 mJ
     assert 0.0 <= e_carried - e_min < 1e-3 * (e_plain - e_min)
+
+
+def test_a_secant_start_that_crosses_falls_back_to_the_tangent(monkeypatch):
+    """A secant start whose boundary crosses itself is dropped for the tangent predictor, not for the
+    plain move (a grip moved alone crushes what it holds: on the S4 chain's unload at lc 0.2 such a
+    start cost 87 Newton steps from 15,400 mJ). Here every secant start is made to "cross"."""
+    from magase.protocols import branches
+    model, atoms, left, right = clamped_strip(nx=25, ny=4)
+    us = np.linspace(0.0, 1.5, 7)[1:]
+    p = DisplacementLoading(atoms, right, us, direction=(1.0, 0.0), solver="exact", fmax=1e-9)
+    secant = {"on": False}
+    real_predict = branches.PathFollower._predict
+
+    def predict(self, value, last=None):
+        secant["on"] = real_predict(self, value, last)
+        return secant["on"]
+    kinds = []
+    real_start = branches.PathFollower._start
+
+    def start(self, value, e_moved, base=None):
+        got = real_start(self, value, e_moved, base)
+        kinds.append(got[1][0])
+        return got
+    monkeypatch.setattr(branches.PathFollower, "_predict", predict)
+    monkeypatch.setattr(branches.PathFollower, "_start", start)
+
+    def tunnelled(atoms, before):  # "crossed" exactly when the secant made the start
+        crossed, secant["on"] = secant["on"], False
+        return crossed
+    monkeypatch.setattr(branches, "_tunnelled", tunnelled)
+    res = p.run()
+    assert all(r["converged"] for r in res.rows)
+    assert p.follower.starts_dropped >= 3  # increments 3 on: the secant would have carried them
+    assert "secant" not in kinds and "plain" not in kinds and kinds.count("linear") == len(us), kinds

@@ -75,6 +75,13 @@ class FiniteMagnets(Term):
 
     hessian_kind = "magnets"
 
+    @property
+    def body_hessian_form(self):
+        """The form the bodies' Hessian is computed in (:mod:`magase.solvers.magnet_hessian`):
+        "tabulated" where every pair is tabulated (pair by pair in closed form), else None (finite
+        differences of all pairs, 6 per body)."""
+        return "tabulated" if self.model == "tabulated" and not self.pair_models else None
+
     def __init__(self, model="exact", shapes=None, pair_models=None, mesh="polar", mesh_size=None, layers=1,
                  mesh_algorithm=6, exact_nodes=None, charge_nodes=None, cutoff=None, table=None, name="magnets"):
         if model not in MODELS:

@@ -178,6 +178,14 @@ class PathFollower:
             got = float(self.p.atoms.get_potential_energy()), ("secant", (value - v1) * (value - v0))
         else:
             got = self._first_order(value, e_moved, base, dv)
+        if got[1][0] == "secant" and _tunnelled(self.p.atoms, moved):
+            # the secant put the boundary through itself: the first-order predictors next, which step
+            # from the moved state by its own Hessian (the plain move of a grip crushes the elastomer
+            # against the pin: 15,400 mJ and 87 Newton steps at lc 0.2 on the S4 chain's unload)
+            _restore(self.p.atoms, moved)
+            self.start_crossed = True
+            self.starts_dropped += 1
+            got = self._first_order(value, e_moved, base, dv)
         if got[1][0] != "plain" and _tunnelled(self.p.atoms, moved):
             _restore(self.p.atoms, moved)  # the predictor put the boundary through itself: start as moved
             self.start_crossed = True

@@ -1,4 +1,4 @@
-"""The point-dipole Hessian in the bodies' (cx, cy, L theta), in closed form.
+"""The magnets' Hessian in the bodies' (cx, cy, L theta), pair by pair: point dipoles and tabulated cylinders.
 
 :meth:`HessianAssembler.magnet_hessian` finite-differences the magnet terms'
 generalized force: 6 evaluations of all pairs per body, a quarter of the S4
@@ -18,17 +18,62 @@ gradient times those second derivatives on the two theta diagonals. Pairs within
 one body are rigid (constant energy) and skipped; pairs beyond a hard cutoff
 are skipped, as the energy skips them.
 
-A term offers this by its ``body_hessian_form`` (``"point-dipole"``, with its
-hard ``cutoff`` in mm or None); any other magnet term (tapered cutoff, fields,
-finite magnets) leaves :func:`closed_form_magnet_hessian` returning None, and
-the caller finite-differences as before.
+The tabulated cylinders (:class:`~magase.magnets.FiniteMagnets`, model
+"tabulated": U = c / r^3 [-2 gx(r) a_u b_u + gy(r) a_p b_p + gz(r) a_z b_z],
+u along d, p across it) map the same way. Their gradient in s is closed form
+and U is bilinear in (a, b), so that block is exact; the rows and columns of d
+are central differences of the gradient per pair (4 gradient evaluations a
+pair, against 6 evaluations of all pairs per body: 0.7 against 48 ms for the
+S4 chain's 40 magnets).
+
+A term offers this by its ``body_hessian_form`` (``"point-dipole"`` or
+``"tabulated"``, with its hard ``cutoff`` in mm or None); any other magnet term
+(tapered cutoff, fields, other finite models) leaves
+:func:`closed_form_magnet_hessian` returning None, and the caller
+finite-differences as before.
 """
 from __future__ import annotations
 
 import numba
 import numpy as np
 
+from ..magnets.kernels import _spline
 from ..units import MU0_4PI
+
+
+FORMS = ("point-dipole", "tabulated")  # the terms' body_hessian_form this module computes
+
+
+@numba.njit(cache=True, inline="always")
+def _add_pair(out, Hs, gd, ga, gb, pos, i, j, A, B, ax, ay, bx, by, centres, L, M):
+    """Add one pair's Hessian H_s (6, 6) in s = (d, a, b), with its gradient (gd, ga, gb), to ``out``
+    in the bodies' (cx, cy, L theta): K = M^T H_s M plus the gradient times s's second derivatives."""
+    rix, riy = pos[i, 0] - centres[A, 0], pos[i, 1] - centres[A, 1]
+    rjx, rjy = pos[j, 0] - centres[B, 0], pos[j, 1] - centres[B, 1]
+    M[:, :] = 0.0  # M = ds/dq, q = (cA_x, cA_y, thA, cB_x, cB_y, thB)
+    M[0, 0] = 1.0
+    M[1, 1] = 1.0
+    M[0, 2] = -riy
+    M[1, 2] = rix
+    M[0, 3] = -1.0
+    M[1, 4] = -1.0
+    M[0, 5] = rjy
+    M[1, 5] = -rjx
+    M[2, 2] = -ay
+    M[3, 2] = ax
+    M[4, 5] = -by
+    M[5, 5] = bx
+    K = M.T @ Hs @ M
+    K[2, 2] += -(gd[0] * rix + gd[1] * riy) - (ga[0] * ax + ga[1] * ay)
+    K[5, 5] += (gd[0] * rjx + gd[1] * rjy) - (gb[0] * bx + gb[1] * by)
+    for u in range(6):
+        bu = A if u < 3 else B
+        su = 1.0 / L[bu] if u % 3 == 2 else 1.0
+        ru = 3 * bu + u % 3
+        for v in range(6):
+            bv = A if v < 3 else B
+            sv = 1.0 / L[bv] if v % 3 == 2 else 1.0
+            out[ru, 3 * bv + v % 3] += K[u, v] * su * sv
 
 
 @numba.njit(cache=True)
@@ -95,40 +140,96 @@ def dipole_body_hessian(pos, mu, sites, site_body, centres, L, rc2, out):
                     Hs[2 + m, k] = Hs[k, 2 + m]
                     Hs[4 + m, k] = Hs[k, 4 + m]
                     Hs[4 + m, 2 + k] = Hs[2 + k, 4 + m]
-            # M = ds/dq, q = (cA_x, cA_y, thA, cB_x, cB_y, thB)
-            rix, riy = pos[i, 0] - centres[A, 0], pos[i, 1] - centres[A, 1]
-            rjx, rjy = pos[j, 0] - centres[B, 0], pos[j, 1] - centres[B, 1]
-            M[:, :] = 0.0
-            M[0, 0] = 1.0
-            M[1, 1] = 1.0
-            M[0, 2] = -riy
-            M[1, 2] = rix
-            M[0, 3] = -1.0
-            M[1, 4] = -1.0
-            M[0, 5] = rjy
-            M[1, 5] = -rjx
-            M[2, 2] = -ay
-            M[3, 2] = ax
-            M[4, 5] = -by
-            M[5, 5] = bx
-            K = M.T @ Hs @ M
-            K[2, 2] += -(gd[0] * rix + gd[1] * riy) - (ga[0] * ax + ga[1] * ay)
-            K[5, 5] += (gd[0] * rjx + gd[1] * rjy) - (gb[0] * bx + gb[1] * by)
-            for u in range(6):
-                bu = A if u < 3 else B
-                su = 1.0 / L[bu] if u % 3 == 2 else 1.0
-                ru = 3 * bu + u % 3
-                for v in range(6):
-                    bv = A if v < 3 else B
-                    sv = 1.0 / L[bv] if v % 3 == 2 else 1.0
-                    out[ru, 3 * bv + v % 3] += K[u, v] * su * sv
+            _add_pair(out, Hs, gd, ga, gb, pos, i, j, A, B, ax, ay, bx, by, centres, L, M)
+
+
+@numba.njit(cache=True, inline="always")
+def _tabulated_gradient(dx, dy, ax, ay, bx, by, zz, dref, coef, s_max, power, gd, ga, gb):
+    """Gradient of the tabulated pair energy (:func:`magase.magnets.kernels.tabulated_pairs`) in
+    s = (d, a, b): d = x_i - x_j, a and b the in-plane moments of i and j; zz = their z parts' product."""
+    r2 = dx * dx + dy * dy
+    r = np.sqrt(r2)
+    ux, uy = dx / r, dy / r
+    sv = dref * dref / r2 if power == 2 else dref / r
+    gx, dgx = _spline(coef, 0, s_max, sv)
+    gy, dgy = _spline(coef, 1, s_max, sv)
+    gz, dgz = 1.0, 0.0
+    if zz != 0.0:
+        gz, dgz = _spline(coef, 2, s_max, sv)
+        gz += 1.0
+    gx += 1.0
+    gy += 1.0
+    ai, aj = ax * ux + ay * uy, bx * ux + by * uy  # along the bearing
+    bi, bj = -ax * uy + ay * ux, -bx * uy + by * ux  # across it
+    c3 = MU0_4PI / (r2 * r)
+    kx, ky = -2.0 * gx, gy
+    u = c3 * (kx * ai * aj + ky * bi * bj + gz * zz)
+    dudr = -3.0 * u / r - power * sv / r * c3 * (-2.0 * dgx * ai * aj + dgy * bi * bj + dgz * zz)
+    dudphi = c3 * (kx - ky) * (bi * aj + ai * bj)
+    gd[0] = dudr * ux - dudphi * uy / r
+    gd[1] = dudr * uy + dudphi * ux / r
+    # d(ai)/da = u, d(bi)/da = u_perp = (-uy, ux); the same for b
+    ga[0] = c3 * (kx * aj * ux - ky * bj * uy)
+    ga[1] = c3 * (kx * aj * uy + ky * bj * ux)
+    gb[0] = c3 * (kx * ai * ux - ky * bi * uy)
+    gb[1] = c3 * (kx * ai * uy + ky * bi * ux)
+    return c3, kx, ky, ux, uy
+
+
+@numba.njit(cache=True)
+def tabulated_body_hessian(pos, mu, sites, site_body, centres, L, rc2, dref, coef, s_max, power, out):
+    """Add the tabulated magnets' Hessian (N/mm) in (cx, cy, L theta) per body to ``out`` (3K, 3K); the
+    arguments as :func:`dipole_body_hessian`, the table's as :func:`~magase.magnets.kernels.tabulated_pairs`.
+
+    The energy is bilinear in the moments, so its (a, b) block is exact; the rows and columns of d are
+    central differences of the closed-form gradient over 1e-5 of the distance (the spline's second
+    derivative jumps at its knots: a difference across one averages the two sides)."""
+    n = sites.shape[0]
+    Hs = np.zeros((6, 6))
+    M = np.zeros((6, 6))
+    gd, ga, gb = np.empty(2), np.empty(2), np.empty(2)
+    pd, pa, pb = np.empty(2), np.empty(2), np.empty(2)
+    md, ma, mb = np.empty(2), np.empty(2), np.empty(2)
+    for p in range(n):
+        i = sites[p]
+        A = site_body[p]
+        for q in range(p + 1, n):
+            j = sites[q]
+            B = site_body[q]
+            if A == B:
+                continue
+            dx = pos[i, 0] - pos[j, 0]
+            dy = pos[i, 1] - pos[j, 1]
+            r2 = dx * dx + dy * dy
+            if r2 == 0.0 or r2 > rc2:
+                continue
+            ax, ay, bx, by = mu[i, 0], mu[i, 1], mu[j, 0], mu[j, 1]
+            zz = mu[i, 2] * mu[j, 2]
+            c3, kx, ky, ux, uy = _tabulated_gradient(dx, dy, ax, ay, bx, by, zz, dref, coef, s_max, power,
+                                                     gd, ga, gb)
+            Hs[:, :] = 0.0
+            h = 1e-5 * np.sqrt(r2)
+            for k in range(2):
+                ex, ey = (h, 0.0) if k == 0 else (0.0, h)
+                _tabulated_gradient(dx + ex, dy + ey, ax, ay, bx, by, zz, dref, coef, s_max, power, pd, pa, pb)
+                _tabulated_gradient(dx - ex, dy - ey, ax, ay, bx, by, zz, dref, coef, s_max, power, md, ma, mb)
+                for m in range(2):
+                    Hs[m, k] = (pd[m] - md[m]) / (2.0 * h)
+                    Hs[2 + m, k] = Hs[k, 2 + m] = (pa[m] - ma[m]) / (2.0 * h)
+                    Hs[4 + m, k] = Hs[k, 4 + m] = (pb[m] - mb[m]) / (2.0 * h)
+            Hs[0, 1] = Hs[1, 0] = 0.5 * (Hs[0, 1] + Hs[1, 0])
+            # d2U / da db = c3 (kx u u^T + ky u_perp u_perp^T), exactly
+            Hs[2, 4] = Hs[4, 2] = c3 * (kx * ux * ux + ky * uy * uy)
+            Hs[3, 5] = Hs[5, 3] = c3 * (kx * uy * uy + ky * ux * ux)
+            Hs[2, 5] = Hs[5, 2] = Hs[3, 4] = Hs[4, 3] = c3 * (kx - ky) * ux * uy
+            _add_pair(out, Hs, gd, ga, gb, pos, i, j, A, B, ax, ay, bx, by, centres, L, M)
 
 
 def closed_form_magnet_hessian(assembler, pos):
     """(3K, 3K) magnet Hessian of ``assembler`` (a :class:`~magase.solvers.hessian.HessianAssembler`)
-    at ``pos`` (N, 2) mm in closed form, or None when a magnet term offers none (module docstring)."""
+    at ``pos`` (N, 2) mm pair by pair, or None when a magnet term offers no such form (module docstring)."""
     terms = assembler.mterms
-    if not terms or any(getattr(t, "body_hessian_form", None) != "point-dipole" for t in terms):
+    if not terms or any(getattr(t, "body_hessian_form", None) not in FORMS for t in terms):
         return None
     co = assembler.coords
     Hb = np.zeros((3 * co.K, 3 * co.K))
@@ -136,12 +237,17 @@ def closed_form_magnet_hessian(assembler, pos):
         return Hb
     b = co.fix.bodies
     c, _ = b.poses(pos)
-    mu = assembler._moments(pos)
-    sites = np.ascontiguousarray(co.magnets, np.int64)
-    site_body = np.ascontiguousarray(b.body[sites], np.int64)
+    mu = np.ascontiguousarray(assembler._moments(pos), float)
     p2 = np.ascontiguousarray(pos[:, :2], float)
+    c, L = np.ascontiguousarray(c), np.ascontiguousarray(co.L, float)
     for t in terms:
         rc2 = np.inf if t.cutoff is None else float(t.cutoff) ** 2
-        dipole_body_hessian(p2, np.ascontiguousarray(mu, float), sites, site_body, np.ascontiguousarray(c),
-                            np.ascontiguousarray(co.L, float), rc2, Hb)
+        if t.body_hessian_form == "point-dipole":
+            sites = np.ascontiguousarray(co.magnets, np.int64)
+            dipole_body_hessian(p2, mu, sites, np.ascontiguousarray(b.body[sites], np.int64), c, L, rc2, Hb)
+        else:
+            sites = np.ascontiguousarray(t.sites, np.int64)
+            T = t.table
+            tabulated_body_hessian(p2, mu, sites, np.ascontiguousarray(b.body[sites], np.int64), c, L, rc2,
+                                   float(T.dref), T.coef, float(T.s_max), int(T.power), Hb)
     return 0.5 * (Hb + Hb.T)
