@@ -112,6 +112,7 @@ class PathFollower:
         self.smooth = []  # release / (load step)^2 of smooth increments started from the previous state
         self.smooth_secant = []  # release / [(v - v1)(v - v0)]^2 of smooth increments started by the secant
         self.smooth_linear = []  # release / (v - v1)^4 of those started by the linear predictor
+        self.smooth_stretch = []  # release / (v - v1)^2 of those started by the protocol's stretch
         self.predictor = bool(predictor)
         self.refine_depth = int(refine_depth)
         self.level = 0  # sub-steps of 1/2**level the next increment starts with (protocols.refine)
@@ -167,48 +168,68 @@ class PathFollower:
     def _start(self, value, e_moved, base=None):
         """Carry the state (the load already at ``value``, energy ``e_moved``) by the secant predictor,
         else the tangent from ``base`` = (load, snapshot) where the atoms stood before the load moved
-        (protocols with ``tangent_predictor``), else the linear predictor; returns (energy of the
-        start, scale): scale ("secant", (v - v1)(v - v0)), ("linear", (v - v1)^2) or ("plain", v - v1).
-        (The tangent and the linear predictor both miss by O(dv^2) and share a baseline.)"""
+        (protocols with ``tangent_predictor``), else the linear predictor, else the protocol's stretch;
+        returns (energy of the start, scale): scale ("secant", (v - v1)(v - v0)), ("linear", (v - v1)^2),
+        ("stretch", v - v1) or ("plain", v - v1). (The tangent and the linear predictor both miss by
+        O(dv^2) and share a baseline.) A start whose boundary crosses itself where the moved state's did
+        not is dropped for the next (:meth:`_kept`)."""
         moved = _snapshot(self.p.atoms)
         self.start_crossed = False
         dv = 0.0 if self.prev is None else float(value - self.prev[0])
         if self._predict(value):
-            v1, v0 = self.prev[0], self.prev2[0]
-            got = float(self.p.atoms.get_potential_energy()), ("secant", (value - v1) * (value - v0))
-        else:
-            got = self._first_order(value, e_moved, base, dv)
-        if got[1][0] == "secant" and _tunnelled(self.p.atoms, moved):
-            # the secant put the boundary through itself: the first-order predictors next, which step
-            # from the moved state by its own Hessian (the plain move of a grip crushes the elastomer
-            # against the pin: 15,400 mJ and 87 Newton steps at lc 0.2 on the S4 chain's unload)
-            _restore(self.p.atoms, moved)
-            self.start_crossed = True
-            self.starts_dropped += 1
-            got = self._first_order(value, e_moved, base, dv)
-        if got[1][0] != "plain" and _tunnelled(self.p.atoms, moved):
-            _restore(self.p.atoms, moved)  # the predictor put the boundary through itself: start as moved
-            self.start_crossed = True
-            self.starts_dropped += 1
-            return float(self.p.atoms.get_potential_energy()), ("plain", dv)
-        return got
+            if self._kept(moved, moved):
+                v1, v0 = self.prev[0], self.prev2[0]
+                return float(self.p.atoms.get_potential_energy()), ("secant", (value - v1) * (value - v0))
+        return self._first_order(value, e_moved, base, dv, moved)
 
-    def _first_order(self, value, e_moved, base, dv):
+    def _kept(self, moved, back):
+        """Is the start the atoms stand at free of new crossings of the boundary (against ``moved``, the
+        state the load's own move made)? If not, the atoms go back to the snapshot ``back`` and the start
+        is counted as dropped. (A predictor's extrapolation moves faces by millimetres at once, through
+        the thin layer of penalty contact between them: a secant carried a slot's faces 0.6 mm through
+        each other on the quick chain.)"""
+        if not _tunnelled(self.p.atoms, moved):
+            return True
+        _restore(self.p.atoms, back)
+        self.start_crossed = True
+        self.starts_dropped += 1
+        return False
+
+    def _first_order(self, value, e_moved, base, dv, moved):
         """The tangent from ``base`` (protocols with ``tangent_predictor``), else the linear predictor,
-        else the moved state as it is (atoms there, load at ``value``, energy ``e_moved``); returns
-        (energy of the start, scale) as :meth:`_start`, both predictors missing by O(dv^2)."""
+        else the protocol's stretch (``stretch(dv)``: a grip's move spread between it and an anchor) and
+        the linear predictor from there, else the moved state as it is (atoms there, load at ``value``,
+        energy ``e_moved``, snapshot ``moved``); returns (energy of the start, scale) as :meth:`_start`.
+        Each start is kept only without new crossings (:meth:`_kept`). (The plain move of a grip crushes
+        what it holds: on the S4 chain's unload at lc 0.2, 15,400 mJ above the relaxed state and 87-117
+        Newton steps.)"""
+        a = self.p.atoms
+        plain = (e_moved, ("plain", dv))
         if not self.predictor or self.p.solver not in ("exact", "auto"):
-            return e_moved, ("plain", dv)
+            return plain
         if base is not None and getattr(self.p, "tangent_predictor", False):
-            _restore(self.p.atoms, base[1])
-            e_tan = tangent_step(self.p.atoms, self.p.set_value, base[0], value, self.p.maxstep or 0.5)
-            if e_tan is not None:
+            _restore(a, base[1])
+            e_tan = tangent_step(a, self.p.set_value, base[0], value, self.p.maxstep or 0.5)
+            if e_tan is not None and self._kept(moved, moved):
                 self.tangents += 1
                 return e_tan, ("linear", dv * dv)
-        e_lin = linear_step(self.p.atoms, e_moved, self.p.maxstep or 0.5)
-        if e_lin is not None:  # misses the relaxed state by O(dv^2), as the secant
+            if e_tan is None:  # (tangent_step leaves the atoms at the moved state)
+                _restore(a, moved)
+        e_lin = linear_step(a, e_moved, self.p.maxstep or 0.5)
+        if e_lin is not None and self._kept(moved, moved):  # misses the relaxed state by O(dv^2), as the secant
             return e_lin, ("linear", dv * dv)
-        return e_moved, ("plain", dv)
+        stretch = getattr(self.p, "stretch", None)
+        du = dv if base is None else float(value - base[0])  # the load's move from where the atoms stood
+        if stretch is not None and stretch(du):
+            e_st = float(a.get_potential_energy())
+            if e_st < e_moved and self._kept(moved, moved):
+                stretched = _snapshot(a)
+                e_lin = linear_step(a, e_st, self.p.maxstep or 0.5)
+                if e_lin is not None and self._kept(moved, stretched):
+                    return e_lin, ("linear", dv * dv)
+                return float(a.get_potential_energy()), ("stretch", dv)
+            _restore(a, moved)
+        return float(a.get_potential_energy()), plain[1]
 
     def _carried(self, value, snap, v_snap):
         """Energy (mJ) at load ``value`` of ``snap``, a minimum at load ``v_snap`` (another branch's
@@ -216,16 +237,11 @@ class PathFollower:
         (Following a branch back from a plain move of a grip cost 70-130 Newton steps on the S4 chain
         at lc 0.2: the pin, moved 0.5-1 mm past the elastomer, crushes it, 324 N at the start.)"""
         e_moved = self._release(value, snap)
-        moved = _snapshot(self.p.atoms)
-        e, scale = self._first_order(value, e_moved, (v_snap, snap), value - v_snap)
-        if scale[0] != "plain" and _tunnelled(self.p.atoms, moved):  # as in _start
-            _restore(self.p.atoms, moved)
-            self.starts_dropped += 1
-            return e_moved
-        return e
+        return self._first_order(value, e_moved, (v_snap, snap), value - v_snap, _snapshot(self.p.atoms))[0]
 
     def _baseline(self, kind):
-        return {"secant": self.smooth_secant, "linear": self.smooth_linear}.get(kind, self.smooth)
+        return {"secant": self.smooth_secant, "linear": self.smooth_linear, "stretch": self.smooth_stretch}.get(
+            kind, self.smooth)
 
     def _snapped(self, release, scale):
         kind, s = scale
@@ -360,7 +376,8 @@ class PathFollower:
         """The follower's memory as arrays for a checkpoint (states, smooth releases, events)."""
         import json
         out = {"path_smooth": np.array(self.smooth, float), "path_smooth_secant": np.array(self.smooth_secant, float),
-               "path_smooth_linear": np.array(self.smooth_linear, float), "path_level": np.array([self.level, self.hold, self.clean, self.coarsened_from,
+               "path_smooth_linear": np.array(self.smooth_linear, float),
+               "path_smooth_stretch": np.array(self.smooth_stretch, float), "path_level": np.array([self.level, self.hold, self.clean, self.coarsened_from,
                                                  int(self.inside_out)]),
                "path_events": np.array(json.dumps([{k: v for k, v in e.items() if k != "mode"}
                                                    for e in self.events], default=float))}
@@ -381,6 +398,7 @@ class PathFollower:
         self.smooth = list(d["path_smooth"])
         self.smooth_secant = list(d["path_smooth_secant"]) if "path_smooth_secant" in d else []
         self.smooth_linear = list(d["path_smooth_linear"]) if "path_smooth_linear" in d else []
+        self.smooth_stretch = list(d["path_smooth_stretch"]) if "path_smooth_stretch" in d else []
         self.events = json.loads(str(d["path_events"]))
         if "path_level" in d:
             lv = [int(x) for x in d["path_level"]] + [0] * 5

@@ -45,6 +45,9 @@ class DisplacementLoading(Protocol):
         indenter term of the calculator (moved from its initial position).
     direction : (2,), the loading direction; reaction_N is the reaction along it.
     length0 (mm), area (mm^2) : optional, for strain = u / length0 and stress = reaction / area.
+    anchor : optional atom indices that stay put while a Grip target moves (a held end): where no
+        predictor makes an increment's start, the path follower starts from the last state stretched
+        between the anchor and the grip (:meth:`stretch`) instead of the grip moved alone.
     """
 
     name = "displacement"
@@ -55,7 +58,8 @@ class DisplacementLoading(Protocol):
              {"x": "strain", "y": ["stress_MPa"], "file": "stress_strain.png", "ylabel": "nominal stress (MPa)"},
              {"x": "displacement_mm", "y": ["energy_mJ", "E_*_mJ"], "file": "energy.png", "ylabel": "energy (mJ)"}]
 
-    def __init__(self, atoms, target, displacements_mm, direction=(1.0, 0.0), length0=None, area=None, **kw):
+    def __init__(self, atoms, target, displacements_mm, direction=(1.0, 0.0), length0=None, area=None,
+                 anchor=None, **kw):
         self.direction = unit_vector(direction, "direction")
         if isinstance(target, str):
             target = _term(atoms.calc, target)
@@ -69,7 +73,39 @@ class DisplacementLoading(Protocol):
             raise ParameterError(f"target: expected a Grip or a wall/indenter term, got {type(target).__name__}")
         self.target = target
         self.length0, self.area = length0, area
+        self.anchor = None if anchor is None else np.asarray(anchor, np.int64).ravel()
+        if self.anchor is not None:
+            if not isinstance(target, Grip):
+                raise ParameterError("anchor: the stretched start is for a Grip target")
+            bad = self.anchor[(self.anchor < 0) | (self.anchor >= len(atoms))]
+            if self.anchor.size == 0 or bad.size:
+                raise ParameterError(f"anchor: expected atom indices in 0..{len(atoms) - 1}, got "
+                                     f"{bad[0] if bad.size else 'none'}")
         super().__init__(atoms, np.asarray(displacements_mm, float), **kw)
+
+    def stretch(self, du):
+        """Carry the atoms, the grip already moved by ``du`` (mm) along ``direction`` and the rest where
+        they stood, as a stretch between the anchor and the grip: each atom moves by du times its
+        fraction of the way from the anchor to the grip along ``direction`` (0 at the anchor, 1 at the
+        grip, clipped). The map is monotone along the direction and leaves the other unchanged, so it
+        puts no face through another and turns no triangle over (where |du| is below the anchor-grip
+        distance); rigid bodies follow as the constraints place them. False (nothing moved) without an
+        anchor."""
+        if self.anchor is None or not du:
+            return False
+        a = self.atoms
+        pos = a.get_positions()
+        n = self.direction
+        s = pos[:, :2] @ n
+        s_a = float(s[self.anchor].mean())
+        span = float(s[self.target.index].mean()) - float(du) - s_a  # the grip where the rest stood
+        if abs(span) <= abs(du):
+            return False
+        w = np.clip((s - s_a) / span, 0.0, 1.0)
+        w[self.target.index] = 0.0  # moved already
+        pos[:, :2] += float(du) * w[:, None] * n
+        a.set_positions(pos, apply_constraint=True)
+        return True
 
     @property
     def tangent_predictor(self):
@@ -114,6 +150,7 @@ class DisplacementLoading(Protocol):
     def parameters(self):
         return {"displacements_mm": [v if isinstance(v, str) else float(v) for v in self.values], "direction": self.direction.tolist(),
                 "length0_mm": self.length0, "area_mm2": self.area,
+                "anchor_atoms": None if self.anchor is None else int(self.anchor.size),
                 "target": getattr(self.target, "name", type(self.target).__name__)}
 
     def summary(self, rows):
