@@ -113,3 +113,18 @@ def condensed_stiffness(atoms, held, moved, direction, h=1e-6):
     f = -(f_of(h * dd) - f_of(-h * dd)) / (2 * h)
     # reaction the grip applies = force needed on the moved nodes, along direction
     return float((f.reshape(-1, 2)[moved] @ np.asarray(direction, float)).sum())
+
+
+def record_start_kinds(monkeypatch):
+    """Wrap PathFollower._start; the list returned fills with each start's kind (secant, linear,
+    stretch or plain) as the follower makes them."""
+    from magase.protocols import branches
+    kinds = []
+    real = branches.PathFollower._start
+
+    def start(self, value, e_moved, base=None):
+        got = real(self, value, e_moved, base)
+        kinds.append(got[1][0])
+        return got
+    monkeypatch.setattr(branches.PathFollower, "_start", start)
+    return kinds

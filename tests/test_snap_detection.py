@@ -11,7 +11,7 @@ from magase import Grip, Model
 from magase.calculators import MagnetoMechanical
 from magase.calculators.walls import HarmonicWall
 from magase.protocols import DisplacementLoading
-from protocol_models import clamped_strip
+from protocol_models import clamped_strip, record_start_kinds
 
 M = 0.01  # A m^2, both magnets along +x (head to tail: they attract)
 K_SOFT, K_STIFF = 2.0, 2000.0  # N/mm: the spring on the magnet, and the stiff link the grip pulls
@@ -167,15 +167,8 @@ def test_a_secant_start_that_crosses_falls_back_to_the_tangent(monkeypatch):
     def predict(self, value, last=None):
         secant["on"] = real_predict(self, value, last)
         return secant["on"]
-    kinds = []
-    real_start = branches.PathFollower._start
-
-    def start(self, value, e_moved, base=None):
-        got = real_start(self, value, e_moved, base)
-        kinds.append(got[1][0])
-        return got
     monkeypatch.setattr(branches.PathFollower, "_predict", predict)
-    monkeypatch.setattr(branches.PathFollower, "_start", start)
+    kinds = record_start_kinds(monkeypatch)
 
     def tunnelled(atoms, before):  # "crossed" exactly when the secant made the start
         crossed, secant["on"] = secant["on"], False

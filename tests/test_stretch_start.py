@@ -7,7 +7,7 @@ import pytest
 
 from magase.errors import ParameterError
 from magase.protocols import DisplacementLoading
-from protocol_models import clamped_strip
+from protocol_models import clamped_strip, record_start_kinds
 
 
 def _pull(us, anchor=True, **kw):
@@ -48,14 +48,7 @@ def test_starts_no_predictor_makes_are_stretched(monkeypatch):
     monkeypatch.setattr(branches.PathFollower, "_predict", lambda self, value, last=None: False)
     monkeypatch.setattr(branches, "tangent_step", lambda *a, **k: None)
     monkeypatch.setattr(branches, "linear_step", lambda *a, **k: None)
-    kinds = []
-    real = branches.PathFollower._start
-
-    def start(self, value, e_moved, base=None):
-        got = real(self, value, e_moved, base)
-        kinds.append(got[1][0])
-        return got
-    monkeypatch.setattr(branches.PathFollower, "_start", start)
+    kinds = record_start_kinds(monkeypatch)
     got = {}
     for anchor in (True, False):
         kinds.clear()

@@ -138,27 +138,25 @@ def _spline(coef, c, s_max, s):
 
 
 @numba.njit(cache=True, inline="always")
-def _tabulated_pair(pos, mu, i, j, dref, coef, s_max, power, forces, torques):
-    """One pair of :func:`tabulated_pairs` (atoms i, j); returns its energy."""
-    dx = pos[i, 0] - pos[j, 0]
-    dy = pos[i, 1] - pos[j, 1]
+def tabulated_gradient(dx, dy, ax, ay, bx, by, zz, dref, coef, s_max, power):
+    """One pair of :func:`tabulated_pairs`: its energy and its gradient in s = (d, a, b), d = x_i - x_j,
+    a and b the in-plane moments of i and j; zz the z parts' product. Returns (energy, (dU/dd_x,
+    dU/dd_y, dU/da_x, dU/da_y, dU/db_x, dU/db_y), (c3, kx, ky, ux, uy)): U = c3 (kx a_u b_u + ky a_p b_p
+    + gz zz), u = d / r, p across it."""
     r2 = dx * dx + dy * dy
     r = np.sqrt(r2)
     ux, uy = dx / r, dy / r
     s = dref * dref / r2 if power == 2 else dref / r
     gx, dgx = _spline(coef, 0, s_max, s)
     gy, dgy = _spline(coef, 1, s_max, s)
-    mix, miy, miz = mu[i, 0], mu[i, 1], mu[i, 2]
-    mjx, mjy, mjz = mu[j, 0], mu[j, 1], mu[j, 2]
-    zz = miz * mjz
     gz, dgz = 1.0, 0.0
     if zz != 0.0:
         gz, dgz = _spline(coef, 2, s_max, s)
         gz += 1.0
     gx += 1.0
     gy += 1.0
-    ai, aj = mix * ux + miy * uy, mjx * ux + mjy * uy  # along the bearing
-    bi, bj = -mix * uy + miy * ux, -mjx * uy + mjy * ux  # across it
+    ai, aj = ax * ux + ay * uy, bx * ux + by * uy  # along the bearing
+    bi, bj = -ax * uy + ay * ux, -bx * uy + by * ux  # across it
     c3 = MU0_4PI / (r2 * r)
     # U = c3 (Kx ai aj + Ky bi bj + Kz zi zj), Kx = -2 gx, Ky = gy, Kz = gz
     kx, ky = -2.0 * gx, gy
@@ -167,16 +165,27 @@ def _tabulated_pair(pos, mu, i, j, dref, coef, s_max, power, forces, torques):
     dudr = -3.0 * u / r - power * s / r * c3 * (-2.0 * dgx * ai * aj + dgy * bi * bj + dgz * zz)
     # d/dphi of the bearing angle: dai/dphi = bi, dbi/dphi = -ai (same for j)
     dudphi = c3 * (kx - ky) * (bi * aj + ai * bj)
-    # gradient w.r.t. x_i: dU/dr rhat + dU/dphi phihat / r, phihat = (-uy, ux)
-    gxi = dudr * ux - dudphi * uy / r
-    gyi = dudr * uy + dudphi * ux / r
-    forces[i, 0] -= gxi
-    forces[i, 1] -= gyi
-    forces[j, 0] += gxi
-    forces[j, 1] += gyi
-    # turning moment i by dtheta: dai = -bi, dbi = ai; torque = -dU/dtheta
-    torques[i] += c3 * (kx * bi * aj - ky * ai * bj)
-    torques[j] += c3 * (kx * ai * bj - ky * bi * aj)
+    # gradient w.r.t. d: dU/dr rhat + dU/dphi phihat / r, phihat = (-uy, ux); w.r.t. a: d(ai)/da = u,
+    # d(bi)/da = (-uy, ux) (the same for b)
+    g = (dudr * ux - dudphi * uy / r, dudr * uy + dudphi * ux / r,
+         c3 * (kx * aj * ux - ky * bj * uy), c3 * (kx * aj * uy + ky * bj * ux),
+         c3 * (kx * ai * ux - ky * bi * uy), c3 * (kx * ai * uy + ky * bi * ux))
+    return u, g, (c3, kx, ky, ux, uy)
+
+
+@numba.njit(cache=True, inline="always")
+def _tabulated_pair(pos, mu, i, j, dref, coef, s_max, power, forces, torques):
+    """One pair of :func:`tabulated_pairs` (atoms i, j); returns its energy."""
+    ax, ay, bx, by = mu[i, 0], mu[i, 1], mu[j, 0], mu[j, 1]
+    u, g, _ = tabulated_gradient(pos[i, 0] - pos[j, 0], pos[i, 1] - pos[j, 1], ax, ay, bx, by, mu[i, 2] * mu[j, 2],
+                                 dref, coef, s_max, power)
+    forces[i, 0] -= g[0]
+    forces[i, 1] -= g[1]
+    forces[j, 0] += g[0]
+    forces[j, 1] += g[1]
+    # turning a moment by dtheta moves it along (-ay, ax): torque = -dU/dtheta
+    torques[i] -= -g[2] * ay + g[3] * ax
+    torques[j] -= -g[4] * by + g[5] * bx
     return u
 
 

@@ -34,14 +34,16 @@ finite-differences as before.
 """
 from __future__ import annotations
 
+from types import SimpleNamespace
+
 import numba
 import numpy as np
 
-from ..magnets.kernels import _spline
+from ..magnets.kernels import tabulated_gradient
 from ..units import MU0_4PI
 
-
 FORMS = ("point-dipole", "tabulated")  # the terms' body_hessian_form this module computes
+_NO_TABLE = SimpleNamespace(dref=0.0, coef=np.zeros((3, 4, 1)), s_max=1.0, power=2)  # (point dipoles)
 
 
 @numba.njit(cache=True, inline="always")
@@ -76,9 +78,78 @@ def _add_pair(out, Hs, gd, ga, gb, pos, i, j, A, B, ax, ay, bx, by, centres, L, 
             out[ru, 3 * bv + v % 3] += K[u, v] * su * sv
 
 
+@numba.njit(cache=True, inline="always")
+def _dipole_pair(dx, dy, r2, ax, ay, bx, by, zz, Hs, gd, ga, gb):
+    """One point-dipole pair's Hessian (into Hs) and gradient (into gd, ga, gb) in s = (d, a, b)."""
+    r = np.sqrt(r2)
+    c = MU0_4PI
+    r3 = 1.0 / (r2 * r)
+    r5 = r3 / r2
+    r7 = r5 / r2
+    r9 = r7 / r2
+    P = ax * bx + ay * by + zz
+    al = ax * dx + ay * dy
+    be = bx * dx + by * dy
+    d = (dx, dy)
+    a = (ax, ay)
+    b = (bx, by)
+    # gradient in s = (d, a, b)
+    for k in range(2):
+        gd[k] = c * (-3.0 * P * d[k] * r5 - 3.0 * (be * a[k] + al * b[k]) * r5 + 15.0 * al * be * d[k] * r7)
+        ga[k] = c * (b[k] * r3 - 3.0 * be * d[k] * r5)
+        gb[k] = c * (a[k] * r3 - 3.0 * al * d[k] * r5)
+    Hs[:, :] = 0.0
+    for k in range(2):
+        for m in range(2):
+            dk = 1.0 if k == m else 0.0
+            w_k = be * a[k] + al * b[k]
+            w_m = be * a[m] + al * b[m]
+            Hs[k, m] = c * (-3.0 * P * r5 * dk + 15.0 * P * r7 * d[k] * d[m]
+                            - 3.0 * r5 * (a[k] * b[m] + b[k] * a[m])
+                            + 15.0 * r7 * (w_k * d[m] + d[k] * w_m)
+                            + 15.0 * al * be * r7 * dk - 105.0 * al * be * r9 * d[k] * d[m])
+            # rows d, columns a / b
+            Hs[k, 2 + m] = c * (-3.0 * r5 * (d[k] * b[m] + b[k] * d[m] + be * dk) + 15.0 * be * r7 * d[k] * d[m])
+            Hs[k, 4 + m] = c * (-3.0 * r5 * (d[k] * a[m] + a[k] * d[m] + al * dk) + 15.0 * al * r7 * d[k] * d[m])
+            Hs[2 + k, 4 + m] = c * (r3 * dk - 3.0 * r5 * d[k] * d[m])  # U is bilinear in (a, b)
+    for k in range(2):
+        for m in range(2):
+            Hs[2 + m, k] = Hs[k, 2 + m]
+            Hs[4 + m, k] = Hs[k, 4 + m]
+            Hs[4 + m, 2 + k] = Hs[2 + k, 4 + m]
+
+
+@numba.njit(cache=True, inline="always")
+def _tabulated_pair(dx, dy, r2, ax, ay, bx, by, zz, dref, coef, s_max, power, Hs, gd, ga, gb):
+    """One tabulated pair's Hessian and gradient in s (as :func:`_dipole_pair`). U is bilinear in (a, b),
+    so that block is exact; the rows and columns of d are central differences of the closed-form
+    gradient over 1e-5 of the distance (the spline's second derivative jumps at its knots: a difference
+    across one averages the two sides)."""
+    _, g, (c3, kx, ky, ux, uy) = tabulated_gradient(dx, dy, ax, ay, bx, by, zz, dref, coef, s_max, power)
+    for m in range(2):
+        gd[m], ga[m], gb[m] = g[m], g[2 + m], g[4 + m]
+    Hs[:, :] = 0.0
+    h = 1e-5 * np.sqrt(r2)
+    for k in range(2):
+        ex, ey = (h, 0.0) if k == 0 else (0.0, h)
+        gp = tabulated_gradient(dx + ex, dy + ey, ax, ay, bx, by, zz, dref, coef, s_max, power)[1]
+        gm = tabulated_gradient(dx - ex, dy - ey, ax, ay, bx, by, zz, dref, coef, s_max, power)[1]
+        for m in range(2):
+            Hs[m, k] = (gp[m] - gm[m]) / (2.0 * h)
+            Hs[2 + m, k] = Hs[k, 2 + m] = (gp[2 + m] - gm[2 + m]) / (2.0 * h)
+            Hs[4 + m, k] = Hs[k, 4 + m] = (gp[4 + m] - gm[4 + m]) / (2.0 * h)
+    Hs[0, 1] = Hs[1, 0] = 0.5 * (Hs[0, 1] + Hs[1, 0])
+    # d2U / da db = c3 (kx u u^T + ky p p^T), exactly
+    Hs[2, 4] = Hs[4, 2] = c3 * (kx * ux * ux + ky * uy * uy)
+    Hs[3, 5] = Hs[5, 3] = c3 * (kx * uy * uy + ky * ux * ux)
+    Hs[2, 5] = Hs[5, 2] = Hs[3, 4] = Hs[4, 3] = c3 * (kx - ky) * ux * uy
+
+
 @numba.njit(cache=True)
-def dipole_body_hessian(pos, mu, sites, site_body, centres, L, rc2, out):
-    """Add the point-dipole Hessian (N/mm) in (cx, cy, L theta) per body to ``out`` (3K, 3K).
+def body_hessian(pos, mu, sites, site_body, centres, L, rc2, tabulated, dref, coef, s_max, power, out):
+    """Add the magnets' Hessian (N/mm) in (cx, cy, L theta) per body to ``out`` (3K, 3K): point dipoles,
+    or with ``tabulated`` the table (dref mm, coef, s_max, power) of
+    :func:`~magase.magnets.kernels.tabulated_pairs`.
 
     pos (N, 2+) mm, mu (N, 3) A m^2 (current moments), sites (n,) magnet atoms, site_body (n,) their
     bodies, centres (K, 2) mm the bodies' centroids, L (K,) mm radii of gyration, rc2 cutoff^2 (mm^2).
@@ -86,110 +157,7 @@ def dipole_body_hessian(pos, mu, sites, site_body, centres, L, rc2, out):
     n = sites.shape[0]
     Hs = np.zeros((6, 6))
     M = np.zeros((6, 6))
-    for p in range(n):
-        i = sites[p]
-        A = site_body[p]
-        for q in range(p + 1, n):
-            j = sites[q]
-            B = site_body[q]
-            if A == B:
-                continue
-            dx = pos[i, 0] - pos[j, 0]
-            dy = pos[i, 1] - pos[j, 1]
-            r2 = dx * dx + dy * dy
-            if r2 == 0.0 or r2 > rc2:
-                continue
-            r = np.sqrt(r2)
-            c = MU0_4PI
-            r3 = 1.0 / (r2 * r)
-            r5 = r3 / r2
-            r7 = r5 / r2
-            r9 = r7 / r2
-            ax, ay = mu[i, 0], mu[i, 1]
-            bx, by = mu[j, 0], mu[j, 1]
-            P = ax * bx + ay * by + mu[i, 2] * mu[j, 2]
-            al = ax * dx + ay * dy
-            be = bx * dx + by * dy
-            d = (dx, dy)
-            a = (ax, ay)
-            b = (bx, by)
-            # gradient in s = (d, a, b)
-            gd = np.empty(2)
-            ga = np.empty(2)
-            gb = np.empty(2)
-            for k in range(2):
-                gd[k] = c * (-3.0 * P * d[k] * r5 - 3.0 * (be * a[k] + al * b[k]) * r5 + 15.0 * al * be * d[k] * r7)
-                ga[k] = c * (b[k] * r3 - 3.0 * be * d[k] * r5)
-                gb[k] = c * (a[k] * r3 - 3.0 * al * d[k] * r5)
-            Hs[:, :] = 0.0
-            for k in range(2):
-                for m in range(2):
-                    dk = 1.0 if k == m else 0.0
-                    w_k = be * a[k] + al * b[k]
-                    w_m = be * a[m] + al * b[m]
-                    Hs[k, m] = c * (-3.0 * P * r5 * dk + 15.0 * P * r7 * d[k] * d[m]
-                                    - 3.0 * r5 * (a[k] * b[m] + b[k] * a[m])
-                                    + 15.0 * r7 * (w_k * d[m] + d[k] * w_m)
-                                    + 15.0 * al * be * r7 * dk - 105.0 * al * be * r9 * d[k] * d[m])
-                    # rows d, columns a / b
-                    Hs[k, 2 + m] = c * (-3.0 * r5 * (d[k] * b[m] + b[k] * d[m] + be * dk) + 15.0 * be * r7 * d[k] * d[m])
-                    Hs[k, 4 + m] = c * (-3.0 * r5 * (d[k] * a[m] + a[k] * d[m] + al * dk) + 15.0 * al * r7 * d[k] * d[m])
-                    Hs[2 + k, 4 + m] = c * (r3 * dk - 3.0 * r5 * d[k] * d[m])  # U is bilinear in (a, b)
-            for k in range(2):
-                for m in range(2):
-                    Hs[2 + m, k] = Hs[k, 2 + m]
-                    Hs[4 + m, k] = Hs[k, 4 + m]
-                    Hs[4 + m, 2 + k] = Hs[2 + k, 4 + m]
-            _add_pair(out, Hs, gd, ga, gb, pos, i, j, A, B, ax, ay, bx, by, centres, L, M)
-
-
-@numba.njit(cache=True, inline="always")
-def _tabulated_gradient(dx, dy, ax, ay, bx, by, zz, dref, coef, s_max, power, gd, ga, gb):
-    """Gradient of the tabulated pair energy (:func:`magase.magnets.kernels.tabulated_pairs`) in
-    s = (d, a, b): d = x_i - x_j, a and b the in-plane moments of i and j; zz = their z parts' product."""
-    r2 = dx * dx + dy * dy
-    r = np.sqrt(r2)
-    ux, uy = dx / r, dy / r
-    sv = dref * dref / r2 if power == 2 else dref / r
-    gx, dgx = _spline(coef, 0, s_max, sv)
-    gy, dgy = _spline(coef, 1, s_max, sv)
-    gz, dgz = 1.0, 0.0
-    if zz != 0.0:
-        gz, dgz = _spline(coef, 2, s_max, sv)
-        gz += 1.0
-    gx += 1.0
-    gy += 1.0
-    ai, aj = ax * ux + ay * uy, bx * ux + by * uy  # along the bearing
-    bi, bj = -ax * uy + ay * ux, -bx * uy + by * ux  # across it
-    c3 = MU0_4PI / (r2 * r)
-    kx, ky = -2.0 * gx, gy
-    u = c3 * (kx * ai * aj + ky * bi * bj + gz * zz)
-    dudr = -3.0 * u / r - power * sv / r * c3 * (-2.0 * dgx * ai * aj + dgy * bi * bj + dgz * zz)
-    dudphi = c3 * (kx - ky) * (bi * aj + ai * bj)
-    gd[0] = dudr * ux - dudphi * uy / r
-    gd[1] = dudr * uy + dudphi * ux / r
-    # d(ai)/da = u, d(bi)/da = u_perp = (-uy, ux); the same for b
-    ga[0] = c3 * (kx * aj * ux - ky * bj * uy)
-    ga[1] = c3 * (kx * aj * uy + ky * bj * ux)
-    gb[0] = c3 * (kx * ai * ux - ky * bi * uy)
-    gb[1] = c3 * (kx * ai * uy + ky * bi * ux)
-    return c3, kx, ky, ux, uy
-
-
-@numba.njit(cache=True)
-def tabulated_body_hessian(pos, mu, sites, site_body, centres, L, rc2, dref, coef, s_max, power, out):
-    """Add the tabulated magnets' Hessian (N/mm) in (cx, cy, L theta) per body to ``out`` (3K, 3K); the
-    arguments as :func:`dipole_body_hessian`, the table's as :func:`~magase.magnets.kernels.tabulated_pairs`.
-
-    The energy is bilinear in the moments, so its (a, b) block is exact; the rows and columns of d are
-    central differences of the closed-form gradient over 1e-5 of the distance (the spline's second
-    derivative jumps at its knots: a difference across one averages the two sides)."""
-    n = sites.shape[0]
-    Hs = np.zeros((6, 6))
-    M = np.zeros((6, 6))
     gd, ga, gb = np.empty(2), np.empty(2), np.empty(2)
-    pd, pa, pb = np.empty(2), np.empty(2), np.empty(2)
-    md, ma, mb = np.empty(2), np.empty(2), np.empty(2)
     for p in range(n):
         i = sites[p]
         A = site_body[p]
@@ -205,23 +173,10 @@ def tabulated_body_hessian(pos, mu, sites, site_body, centres, L, rc2, dref, coe
                 continue
             ax, ay, bx, by = mu[i, 0], mu[i, 1], mu[j, 0], mu[j, 1]
             zz = mu[i, 2] * mu[j, 2]
-            c3, kx, ky, ux, uy = _tabulated_gradient(dx, dy, ax, ay, bx, by, zz, dref, coef, s_max, power,
-                                                     gd, ga, gb)
-            Hs[:, :] = 0.0
-            h = 1e-5 * np.sqrt(r2)
-            for k in range(2):
-                ex, ey = (h, 0.0) if k == 0 else (0.0, h)
-                _tabulated_gradient(dx + ex, dy + ey, ax, ay, bx, by, zz, dref, coef, s_max, power, pd, pa, pb)
-                _tabulated_gradient(dx - ex, dy - ey, ax, ay, bx, by, zz, dref, coef, s_max, power, md, ma, mb)
-                for m in range(2):
-                    Hs[m, k] = (pd[m] - md[m]) / (2.0 * h)
-                    Hs[2 + m, k] = Hs[k, 2 + m] = (pa[m] - ma[m]) / (2.0 * h)
-                    Hs[4 + m, k] = Hs[k, 4 + m] = (pb[m] - mb[m]) / (2.0 * h)
-            Hs[0, 1] = Hs[1, 0] = 0.5 * (Hs[0, 1] + Hs[1, 0])
-            # d2U / da db = c3 (kx u u^T + ky u_perp u_perp^T), exactly
-            Hs[2, 4] = Hs[4, 2] = c3 * (kx * ux * ux + ky * uy * uy)
-            Hs[3, 5] = Hs[5, 3] = c3 * (kx * uy * uy + ky * ux * ux)
-            Hs[2, 5] = Hs[5, 2] = Hs[3, 4] = Hs[4, 3] = c3 * (kx - ky) * ux * uy
+            if tabulated:
+                _tabulated_pair(dx, dy, r2, ax, ay, bx, by, zz, dref, coef, s_max, power, Hs, gd, ga, gb)
+            else:
+                _dipole_pair(dx, dy, r2, ax, ay, bx, by, zz, Hs, gd, ga, gb)
             _add_pair(out, Hs, gd, ga, gb, pos, i, j, A, B, ax, ay, bx, by, centres, L, M)
 
 
@@ -242,12 +197,9 @@ def closed_form_magnet_hessian(assembler, pos):
     c, L = np.ascontiguousarray(c), np.ascontiguousarray(co.L, float)
     for t in terms:
         rc2 = np.inf if t.cutoff is None else float(t.cutoff) ** 2
-        if t.body_hessian_form == "point-dipole":
-            sites = np.ascontiguousarray(co.magnets, np.int64)
-            dipole_body_hessian(p2, mu, sites, np.ascontiguousarray(b.body[sites], np.int64), c, L, rc2, Hb)
-        else:
-            sites = np.ascontiguousarray(t.sites, np.int64)
-            T = t.table
-            tabulated_body_hessian(p2, mu, sites, np.ascontiguousarray(b.body[sites], np.int64), c, L, rc2,
-                                   float(T.dref), T.coef, float(T.s_max), int(T.power), Hb)
+        tabulated = t.body_hessian_form == "tabulated"
+        sites = np.ascontiguousarray(t.sites if tabulated else co.magnets, np.int64)
+        T = t.table if tabulated else _NO_TABLE
+        body_hessian(p2, mu, sites, np.ascontiguousarray(b.body[sites], np.int64), c, L, rc2, tabulated,
+                     float(T.dref), np.ascontiguousarray(T.coef, float), float(T.s_max), int(T.power), Hb)
     return 0.5 * (Hb + Hb.T)
