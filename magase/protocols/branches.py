@@ -197,7 +197,8 @@ class PathFollower:
 
     def _first_order(self, value, e_moved, base, dv, moved):
         """The tangent from ``base`` (protocols with ``tangent_predictor``), else the linear predictor,
-        else the protocol's stretch (``stretch(dv)``: a grip's move spread between it and an anchor) and
+        else the protocol's stretch (``stretch(du)``, du the load's move from ``base``: a grip's move spread
+        between it and an anchor) and
         the linear predictor from there, else the moved state as it is (atoms there, load at ``value``,
         energy ``e_moved``, snapshot ``moved``); returns (energy of the start, scale) as :meth:`_start`.
         Each start is kept only without new crossings (:meth:`_kept`). (The plain move of a grip crushes
