@@ -31,7 +31,8 @@ def _chain(Q, cutoff, tilt_z=False, seed=0, magnets=None):
     from magase.scenes.chain_setup import chain_atoms, chain_model
     model = chain_model(Q, "published", 1, 1.0)
     rng = np.random.default_rng(seed)
-    if tilt_z and magnets is not None:  # a finite magnet's shape follows only moments turned about z
+    if tilt_z:  # out-of-plane parts, in the model (a finite magnet's shape follows only moments turned
+        # about z, so they are part of its rest moment; turning leaves them alone; they enter m_i . m_j)
         mag = np.flatnonzero(np.abs(model.dipole).sum(1) > 0)
         model.dipole[mag, 2] = 0.4 * np.linalg.norm(model.dipole[mag, :2], axis=1) * rng.choice([-1, 1], mag.size)
     ch = chain_atoms(model, _terms(Dipoles(cutoff) if magnets is None else magnets))
@@ -41,9 +42,6 @@ def _chain(Q, cutoff, tilt_z=False, seed=0, magnets=None):
     c, th = b.poses(pos)
     b.place(pos, c + rng.normal(0.0, 0.3, c.shape), th + rng.normal(0.0, 0.2, th.shape))  # off the mesh's symmetry
     ch.atoms.positions[:, :2] = pos
-    if tilt_z and magnets is None:  # out-of-plane parts (turning leaves them alone; they enter m_i . m_j)
-        mu = ch.atoms.arrays["dipole"]
-        mu[co.magnets, 2] = 0.4 * np.linalg.norm(mu[co.magnets, :2], axis=1) * rng.choice([-1, 1], co.magnets.size)
     return ch, co, pos
 
 

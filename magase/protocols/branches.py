@@ -230,7 +230,7 @@ class PathFollower:
                     return e_lin, ("linear", dv * dv)
                 return float(a.get_potential_energy()), ("stretch", dv)
             _restore(a, moved)
-        return float(a.get_potential_energy()), plain[1]
+        return plain  # (every way here leaves the atoms at the moved state)
 
     def _carried(self, value, snap, v_snap):
         """Energy (mJ) at load ``value`` of ``snap``, a minimum at load ``v_snap`` (another branch's
@@ -378,8 +378,8 @@ class PathFollower:
         import json
         out = {"path_smooth": np.array(self.smooth, float), "path_smooth_secant": np.array(self.smooth_secant, float),
                "path_smooth_linear": np.array(self.smooth_linear, float),
-               "path_smooth_stretch": np.array(self.smooth_stretch, float), "path_level": np.array([self.level, self.hold, self.clean, self.coarsened_from,
-                                                 int(self.inside_out)]),
+               "path_smooth_stretch": np.array(self.smooth_stretch, float),
+               "path_level": np.array([self.level, self.hold, self.clean, self.coarsened_from, int(self.inside_out)]),
                "path_events": np.array(json.dumps([{k: v for k, v in e.items() if k != "mode"}
                                                    for e in self.events], default=float))}
         for tag, st in (("prev", self.prev), ("prev2", self.prev2)):

@@ -297,9 +297,9 @@ def run_one(out, Q, arrangement, cells, lc, coarse_lc, step_mm, strain_max, cuto
         return _run_md(out, chain, Q, arrangement, cells, lc, strain_max, md_pull, start, stages, d0, L0, pre,
                        settled_obs, area, plots)
     grip = grip_upper(chain)
-    b = chain.fix.bodies
-    lower = b.order[b.starts[chain.lower]:b.starts[chain.lower + 1]]  # a start no predictor makes: stretched from here
-    kw = dict(direction=(0.0, 1.0), length0=d0, area=area, solver=solver, fmax=fmax, steps=500, md=md, anchor=lower,
+    # anchor: a start no predictor makes is stretched between the lower pin and the grip
+    kw = dict(direction=(0.0, 1.0), length0=d0, area=area, solver=solver, fmax=fmax, steps=500, md=md,
+              anchor=chain.body_atoms(chain.lower),
               dynamic=solver == "md", observables=[observer(chain, area, L0)], bracket_tol=bracket_tol_mm)
     R0 = float(grip.get_reaction(chain.atoms) @ np.array([0.0, 1.0]))
     rows = [{"increment": -1, "displacement_mm": 0.0, "strain_deck": d0 / L0 - 1.0, "reaction_N": R0,

@@ -81,9 +81,7 @@ def pull(chain, area, L0, strain_max, strain_back, *, rate_mm_s, timestep, frict
     timestep (ms), friction (1/ms). observe(atoms) -> dict of extra row entries. Returns (rows,
     record) with one row every record_mm of pin travel (and at each leg's end)."""
     atoms, fix = chain.atoms, chain.fix
-    b = fix.bodies
-    up = b.order[b.starts[chain.upper]:b.starts[chain.upper + 1]]
-    lo = b.order[b.starts[chain.lower]:b.starts[chain.lower + 1]]
+    up, lo = chain.body_atoms(chain.upper), chain.body_atoms(chain.lower)
     fix.set_dof(chain.upper, "y")
     m_up = atoms.get_masses()[up]
     ref = atoms.positions[up].copy()

@@ -65,6 +65,11 @@ class Chain:
         c, _ = self.fix.poses(self.atoms)
         return float(c[self.upper, 1] - c[self.lower, 1])
 
+    def body_atoms(self, k):
+        """Atom indices of rigid body k (e.g. ``self.lower``, ``self.upper``: the pins)."""
+        b = self.fix.bodies
+        return b.order[b.starts[k]:b.starts[k + 1]]
+
 
 def contact_stiffness(Q):
     """The deck's contact stiffness for Q, in N/mm."""
@@ -130,8 +135,7 @@ def chain_atoms(model, terms, backend="numba"):
 
 def grip_upper(chain):
     """Hold the upper pin where it is (a Grip the loading moves along y); returns the grip."""
-    b = chain.fix.bodies
-    idx = b.order[b.starts[chain.upper]:b.starts[chain.upper + 1]]
+    idx = chain.body_atoms(chain.upper)
     chain.fix.set_dof(chain.upper, "free")  # the grip holds it (a "fixed" body would stay put)
     return Grip(idx, name="upper pin").attach(chain.atoms)
 

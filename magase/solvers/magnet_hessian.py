@@ -79,7 +79,7 @@ def _add_pair(out, Hs, gd, ga, gb, pos, i, j, A, B, ax, ay, bx, by, centres, L, 
 
 
 @numba.njit(cache=True, inline="always")
-def _dipole_pair(dx, dy, r2, ax, ay, bx, by, zz, Hs, gd, ga, gb):
+def _dipole_pair_hessian(dx, dy, r2, ax, ay, bx, by, zz, Hs, gd, ga, gb):
     """One point-dipole pair's Hessian (into Hs) and gradient (into gd, ga, gb) in s = (d, a, b)."""
     r = np.sqrt(r2)
     c = MU0_4PI
@@ -120,8 +120,8 @@ def _dipole_pair(dx, dy, r2, ax, ay, bx, by, zz, Hs, gd, ga, gb):
 
 
 @numba.njit(cache=True, inline="always")
-def _tabulated_pair(dx, dy, r2, ax, ay, bx, by, zz, dref, coef, s_max, power, Hs, gd, ga, gb):
-    """One tabulated pair's Hessian and gradient in s (as :func:`_dipole_pair`). U is bilinear in (a, b),
+def _tabulated_pair_hessian(dx, dy, r2, ax, ay, bx, by, zz, dref, coef, s_max, power, Hs, gd, ga, gb):
+    """One tabulated pair's Hessian and gradient in s (as :func:`_dipole_pair_hessian`). U is bilinear in (a, b),
     so that block is exact; the rows and columns of d are central differences of the closed-form
     gradient over 1e-5 of the distance (the spline's second derivative jumps at its knots: a difference
     across one averages the two sides)."""
@@ -174,9 +174,9 @@ def body_hessian(pos, mu, sites, site_body, centres, L, rc2, tabulated, dref, co
             ax, ay, bx, by = mu[i, 0], mu[i, 1], mu[j, 0], mu[j, 1]
             zz = mu[i, 2] * mu[j, 2]
             if tabulated:
-                _tabulated_pair(dx, dy, r2, ax, ay, bx, by, zz, dref, coef, s_max, power, Hs, gd, ga, gb)
+                _tabulated_pair_hessian(dx, dy, r2, ax, ay, bx, by, zz, dref, coef, s_max, power, Hs, gd, ga, gb)
             else:
-                _dipole_pair(dx, dy, r2, ax, ay, bx, by, zz, Hs, gd, ga, gb)
+                _dipole_pair_hessian(dx, dy, r2, ax, ay, bx, by, zz, Hs, gd, ga, gb)
             _add_pair(out, Hs, gd, ga, gb, pos, i, j, A, B, ax, ay, bx, by, centres, L, M)
 
 
