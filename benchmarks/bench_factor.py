@@ -1,6 +1,6 @@
 """One exact-Newton step's pieces on the S4 chain, side by side (CPU seconds, issue 12): the reduced
 Hessian (springs through their fixed pattern, or the generic sparse products) and the shifted
-factorization (CHOLMOD's LDL^T, or SuperLU), with the inertia each reports.
+factorization (CHOLMOD's LDL^T, QDLDL's, or SuperLU), with the inertia each reports.
 
     python benchmarks/bench_factor.py [--lc 0.2] [--cells 10] [--repeat 5]
 
@@ -51,12 +51,20 @@ def main(argv=None):
     d = abs(Hs[True] - Hs[False]).max() / abs(Hs[False]).max()
     print(f"  {H.nnz} entries; the two differ by {d:.2g} (relative)")
     scale = float(np.abs(H.diagonal()).mean())
-    names = ["superlu"] + (["cholmod"] if factor.have_cholmod() else [])
+    names = ["superlu"] + (["qdldl"] if factor.have_qdldl() else []) + (["cholmod"] if factor.have_cholmod() else [])
     for lam_rel in (1e-3, 1.0):  # the settle's first state is indefinite at small shifts
         for name in names:
             factor.set_backend(name)
             s, (f, neg) = cpu(lambda: factor.factor(H, lam_rel * scale), a.repeat)
             print(f"  factor H + {lam_rel:g} x mean|diag| I, {name:8s} {s:8.4f} s CPU, {neg} negative pivots")
+        if factor.have_qdldl():  # a pattern it has not seen (a contact switched): ordering and symbolic again
+            factor.set_backend("qdldl")
+
+            def fresh():
+                factor.QDLDL.kept = []
+                return factor.factor(H, lam_rel * scale)
+            s, (f, neg) = cpu(fresh, a.repeat)
+            print(f"  factor H + {lam_rel:g} x mean|diag| I, qdldl, a new pattern {s:8.4f} s CPU")
     factor.set_backend("auto")
     if not factor.have_cholmod():
         print("  (cholmod: not installed; pip install 'scikit-sparse<0.5' with apt-get install libsuitesparse-dev)")

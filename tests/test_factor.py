@@ -9,7 +9,7 @@ NEEDS_CHOLMOD = pytest.mark.skipif(
     not fz.have_cholmod(), reason="CHOLMOD (the optional extra 'fast') is absent: scikit-sparse is not installed "
                                   "(apt-get install libsuitesparse-dev, then pip install -e \".[fast]\"); "
                                   "SuperLU, the fallback, is tested here either way")
-BACKENDS = ["superlu", pytest.param("cholmod", marks=NEEDS_CHOLMOD)]
+BACKENDS = ["superlu", "qdldl", pytest.param("cholmod", marks=NEEDS_CHOLMOD)]
 
 
 def _laplacian_like(n, seed, shift):
@@ -63,6 +63,8 @@ def test_singular_is_refused(use, name):
     H = H.tocsc()
     f, neg = fz.factor(H, 0.0)
     assert f is None and neg == -1
+    f, neg = fz.factor(sp.csc_matrix([[-0.5]]), 0.5)  # a shift that cancels the one body's curvature: no entry
+    assert f is None and neg == -1
 
 
 @NEEDS_CHOLMOD
@@ -101,6 +103,52 @@ def test_backends_agree_on_a_newton_step():
             fz.set_backend(old)
     assert out["superlu"][1] == out["cholmod"][1]
     assert np.allclose(out["superlu"][0], out["cholmod"][0], rtol=1e-10, atol=1e-12)
+
+
+def test_qdldl_refactors_in_place_only_a_factor_nobody_holds(use):
+    use("qdldl")
+    H1 = _laplacian_like(200, 4, 0.0)
+    H2 = H1.copy()
+    H2.data *= 1.7  # same pattern, new values
+    b = np.ones(200)
+    fz.QDLDL.kept = []
+    n0 = fz.QDLDL.analyses
+    f1, _ = fz.factor(H1, 1e-2)
+    f2, _ = fz.factor(H2, 1e-2)  # f1 still held: a second solver, f1 untouched
+    assert fz.QDLDL.analyses == n0 + 2
+    for H, f in ((H1, f1), (H2, f2)):
+        assert np.allclose((H + 1e-2 * sp.identity(200)) @ f.solve(b), b, atol=1e-10)
+    del f1
+    f3, _ = fz.factor(H1, 0.5)  # f1's solver is free again: refactored in place, no new analysis
+    assert fz.QDLDL.analyses == n0 + 2
+    for H, lam, f in ((H2, 1e-2, f2), (H1, 0.5, f3)):
+        A = H + lam * sp.identity(200)
+        assert np.allclose(A @ f.solve(b), b, atol=1e-10)
+        B = np.c_[b, np.arange(200.0)]  # several right-hand sides at once, as the contact model solves
+        assert np.allclose(A @ f.solve(B), B, atol=1e-8)
+
+
+def test_backends_agree_on_a_newton_step_without_cholmod():
+    H = _laplacian_like(300, 6, 0.8)
+    g = np.random.default_rng(7).standard_normal(300)
+    out = {}
+    for name in ("superlu", "qdldl"):
+        old = fz.set_backend(name)
+        try:
+            f, neg = fz.factor(H, 0.1)  # indefinite: the shift leaves negative eigenvalues
+            out[name] = (f.solve(g), neg)
+        finally:
+            fz.set_backend(old)
+    assert out["superlu"][1] == out["qdldl"][1] > 0
+    assert np.allclose(out["superlu"][0], out["qdldl"][0], rtol=1e-10, atol=1e-12)
+
+
+def test_auto_takes_qdldl_where_cholmod_is_absent(use, monkeypatch):
+    use("auto")
+    monkeypatch.setattr(fz, "_cholmod_analyze", None)
+    assert fz.backend() == "qdldl"
+    monkeypatch.setattr(fz, "_qdldl", None)
+    assert fz.backend() == "superlu"
 
 
 def test_unknown_backend_is_named():

@@ -12,10 +12,18 @@ without pivoting), which certifies a minimum and drives the Levenberg shift.
   and off make a run alternate between a few). On the S4 chain at the
   published mesh (61,541 coordinates) one factorization takes 0.05 s CPU
   against SuperLU's 0.41 s (benchmarks/bench_factor.py).
+* ``"qdldl"`` (the PyPI wheel ``qdldl``, a core dependency: no system library):
+  QDLDL's LDL^T (OSQP's) with its AMD ordering, the same factorization again; D
+  gives the inertia. A solver is kept per sparsity pattern (the last four) and
+  refactored in place for new values, unless the factor it last handed out is still
+  in use (then another is made): one handed out stays the factor of its matrix. On
+  the S4 chain at the published mesh it takes 0.06 s (0.16 s for a new pattern)
+  against SuperLU's 0.68 s and CHOLMOD's 0.08 s (``benchmarks/bench_factor.py``).
 * ``"superlu"`` (scipy, always there): SuperLU in symmetric mode with diagonal
   pivots only (``diag_pivot_thresh=0``), the same factorization, so the signs of
   U's diagonal are the pivots' and count the negative eigenvalues.
 
+``"auto"``: CHOLMOD where installed, else QDLDL, else SuperLU.
 ``MAGASE_FACTOR`` (environment) or :func:`set_backend` chooses; :func:`backend` says which runs.
 Both refuse an exactly singular matrix (a zero pivot): :func:`factor` returns
 (None, -1) then, as before.
@@ -32,8 +40,12 @@ try:  # optional: a well-kept wrapper of SuiteSparse's CHOLMOD
     from sksparse.cholmod import CholmodError, analyze as _cholmod_analyze
 except ImportError:  # pragma: no cover - depends on the installation
     _cholmod_analyze = None
+try:  # a core dependency; guarded so that an installation without it still runs (SuperLU)
+    import qdldl as _qdldl
+except ImportError:  # pragma: no cover - depends on the installation
+    _qdldl = None
 
-BACKENDS = ("auto", "cholmod", "superlu")
+BACKENDS = ("auto", "cholmod", "qdldl", "superlu")
 # MAGASE_FACTOR=superlu runs as a machine without scikit-sparse would (CI's); "auto" by default
 _backend = os.environ.get("MAGASE_FACTOR", "auto")
 if _backend not in BACKENDS:
@@ -44,22 +56,31 @@ def have_cholmod():
     return _cholmod_analyze is not None
 
 
+def have_qdldl():
+    return _qdldl is not None
+
+
 def set_backend(name):
     """Choose the factorization for every later :func:`factor` call: "auto" (CHOLMOD if installed,
-    else SuperLU), "cholmod" or "superlu"; returns the previous choice (for side-by-side runs)."""
+    else QDLDL, else SuperLU), "cholmod", "qdldl" or "superlu"; returns the previous choice (for
+    side-by-side runs)."""
     global _backend
     if name not in BACKENDS:
         raise ValueError(f"factorization backend: expected one of {BACKENDS}, got {name!r}")
     if name == "cholmod" and not have_cholmod():
         raise ValueError("factorization backend 'cholmod' needs scikit-sparse: pip install 'scikit-sparse<0.5' "
                          "(with SuiteSparse: apt-get install libsuitesparse-dev)")
+    if name == "qdldl" and not have_qdldl():
+        raise ValueError("factorization backend 'qdldl' needs the qdldl package: pip install qdldl")
     old, _backend = _backend, name
     return old
 
 
 def backend():
-    """The backend :func:`factor` uses now: "cholmod" or "superlu"."""
-    return "cholmod" if _backend == "cholmod" or (_backend == "auto" and have_cholmod()) else "superlu"
+    """The backend :func:`factor` uses now: "cholmod", "qdldl" or "superlu"."""
+    if _backend != "auto":
+        return _backend
+    return "cholmod" if have_cholmod() else "qdldl" if have_qdldl() else "superlu"
 
 
 class LDLFactor:
@@ -102,6 +123,68 @@ class _Symbolic:
 SYMBOLIC = _Symbolic()
 
 
+class QDLDLFactor:
+    """A QDLDL LDL^T of a shifted matrix: ``solve(b)`` (b (m,) or (m, r)) and ``negative`` (pivots <= 0)."""
+
+    def __init__(self, solver):
+        self.solver = solver
+        d = solver.factors()[1]
+        self.negative = int((d <= 0).sum())
+        self.singular = bool((d == 0).any() or not np.isfinite(d).all())
+
+    def solve(self, b):
+        b = np.asarray(b, float)
+        if b.ndim == 1:
+            return self.solver.solve(b)
+        return np.column_stack([self.solver.solve(np.ascontiguousarray(c)) for c in b.T]).reshape(b.shape)
+
+
+class _QDLDLSolvers:
+    """QDLDL solvers of the last few sparsity patterns (their orderings and symbolic factors), each
+    refactored in place for new values while no factor it handed out is still referenced."""
+
+    KEEP = 4  # patterns
+    PER_PATTERN = 3  # solvers of one pattern (a Newton run holds its factor while it tries the next)
+
+    def __init__(self):
+        self.kept = []  # (indptr, indices, [[solver, weakref to its last factor], ...]), most recent first
+        self.analyses = 0
+
+    def factor(self, U):
+        """QDLDLFactor of the upper triangle U (CSC, sorted); raises QDLDL's RuntimeError for a zero pivot
+        (ValueError for a matrix without entries)."""
+        import weakref
+        for k, (indptr, indices, slots) in enumerate(self.kept):
+            if indptr.shape == U.indptr.shape and indices.shape == U.indices.shape \
+                    and np.array_equal(indptr, U.indptr) and np.array_equal(indices, U.indices):
+                if k:
+                    self.kept.insert(0, self.kept.pop(k))
+                break
+        else:
+            slots = []
+            self.kept = [(U.indptr.copy(), U.indices.copy(), slots)] + self.kept[:self.KEEP - 1]
+        for slot in slots:
+            if slot[1] is None or slot[1]() is None:  # nobody holds its last factor: refactor in place
+                slot[1] = None
+                try:
+                    slot[0].update(U, upper=True)
+                except (RuntimeError, ValueError):  # its factor is now half made: drop the solver
+                    slots.remove(slot)
+                    raise
+                f = QDLDLFactor(slot[0])
+                slot[1] = weakref.ref(f)
+                return f
+        solver = _qdldl.Solver(U, upper=True)
+        self.analyses += 1
+        f = QDLDLFactor(solver)
+        if len(slots) < self.PER_PATTERN:
+            slots.append([solver, weakref.ref(f)])
+        return f
+
+
+QDLDL = _QDLDLSolvers()
+
+
 def shifted(H, lam):
     """H + lam I as CSC with sorted indices and the whole diagonal in the pattern."""
     A = (H + lam * sp.identity(H.shape[0], format="csc")).tocsc()
@@ -116,6 +199,16 @@ def factor(H, lam):
         try:
             f = LDLFactor(SYMBOLIC.get(A).cholesky(A))  # a new factor: one handed out earlier stays valid
         except CholmodError:  # exactly singular or not finite
+            return None, -1
+        if f.singular:
+            return None, -1
+        return f, f.negative
+    if backend() == "qdldl":
+        U = sp.triu(A, format="csc")
+        U.sort_indices()
+        try:
+            f = QDLDL.factor(U)
+        except (RuntimeError, ValueError):  # a zero pivot (QDLDL stops there), or no entry at all: singular
             return None, -1
         if f.singular:
             return None, -1
