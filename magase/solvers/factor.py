@@ -17,8 +17,10 @@ without pivoting), which certifies a minimum and drives the Levenberg shift.
   gives the inertia. A solver is kept per sparsity pattern (the last four) and
   refactored in place for new values, unless the factor it last handed out is still
   in use (then another is made): one handed out stays the factor of its matrix. On
-  the S4 chain at the published mesh it takes 0.06 s (0.16 s for a new pattern)
-  against SuperLU's 0.68 s and CHOLMOD's 0.08 s (``benchmarks/bench_factor.py``).
+  the S4 chain at the published mesh it takes 0.11 s CPU (0.15-0.17 s for a new
+  pattern) against SuperLU's 0.42 s and CHOLMOD's 0.07 s (``benchmarks/bench_factor.py``);
+  one relaxation of the chain's pull (70 Newton steps, 116 factorizations) took 26.6 s
+  CPU against 65.9 s (SuperLU) and 19.8 s (CHOLMOD).
 * ``"superlu"`` (scipy, always there): SuperLU in symmetric mode with diagonal
   pivots only (``diag_pivot_thresh=0``), the same factorization, so the signs of
   U's diagonal are the pivots' and count the negative eigenvalues.
