@@ -8,7 +8,7 @@ from magase.solvers import factor as fz
 NEEDS_CHOLMOD = pytest.mark.skipif(
     not fz.have_cholmod(), reason="CHOLMOD (the optional extra 'fast') is absent: scikit-sparse is not installed "
                                   "(apt-get install libsuitesparse-dev, then pip install -e \".[fast]\"); "
-                                  "SuperLU, the fallback, is tested here either way")
+                                  "QDLDL and SuperLU, the fallbacks, are tested here either way")
 BACKENDS = ["superlu", "qdldl", pytest.param("cholmod", marks=NEEDS_CHOLMOD)]
 
 

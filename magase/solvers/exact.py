@@ -4,8 +4,8 @@ The scenes' beams are slender (w/L = 0.02, a few nodes across): bending is
 ~1e6 times softer than stretching, and first-order optimizers crawl. Newton
 with the exact Hessian (:mod:`magase.solvers.hessian`) converges in tens of
 steps instead. Each step solves (H + lambda I) p = -g with a sparse symmetric
-factorization without pivoting (:mod:`magase.solvers.factor`: CHOLMOD's LDL^T or
-SuperLU in symmetric mode), whose pivots give the inertia of H + lambda I (Sylvester):
+factorization without pivoting (:mod:`magase.solvers.factor`: CHOLMOD's or QDLDL's LDL^T,
+or SuperLU in symmetric mode), whose pivots give the inertia of H + lambda I (Sylvester):
 lambda grows until it is positive definite (Levenberg-Marquardt), then a
 backtracking line search on the energy.
 
@@ -98,7 +98,7 @@ class ExactNewton:
     @staticmethod
     def factor(H, lam):
         """(factorization of H + lam I with ``.solve``, or None if singular; number of negative pivots):
-        :func:`magase.solvers.factor.factor` (CHOLMOD's LDL^T where installed, else SuperLU)."""
+        :func:`magase.solvers.factor.factor` (CHOLMOD's LDL^T where installed, else QDLDL's, else SuperLU)."""
         return factor_shifted(H, lam)
 
     def _stop(self, status, message=""):
