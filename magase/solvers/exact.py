@@ -225,10 +225,12 @@ class ExactNewton:
         """Factor H + lam I with lam growing from ``lam_rel`` x ``scale`` until positive definite;
         returns the next step's relative shift."""
         lam = (1e-10 if converged else max(lam_rel, 1e-10)) * scale
+        self.lu = None  # let go of the last factors: QDLDL then refactors their solver in place
         while True:
             lu, neg = self.factor(H, lam)
             if lu is not None and neg == 0:
                 break
+            lu = None
             lam = max(lam * 10.0, 1e-8 * scale)
         self.H, self.lu, self.lam = H, lu, lam
         if not converged:  # start the next shift where this one ended (fewer factorizations)

@@ -146,7 +146,7 @@ class _QDLDLSolvers:
     refactored in place for new values while no factor it handed out is still referenced."""
 
     KEEP = 4  # patterns
-    PER_PATTERN = 3  # solvers of one pattern (a Newton run holds its factor while it tries the next)
+    PER_PATTERN = 2  # solvers of one pattern (a caller may hold one factor while it makes another)
 
     def __init__(self):
         self.kept = []  # (indptr, indices, [[solver, weakref to its last factor], ...]), most recent first
