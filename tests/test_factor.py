@@ -89,20 +89,20 @@ def test_cholmod_reuses_the_analysis_only_for_a_pattern_it_has(use):
         assert np.allclose(A @ f.solve(b), b, atol=1e-10)
 
 
-@NEEDS_CHOLMOD
-def test_backends_agree_on_a_newton_step():
+@pytest.mark.parametrize("name", ["qdldl", pytest.param("cholmod", marks=NEEDS_CHOLMOD)])
+def test_backends_agree_on_a_newton_step(name):
     H = _laplacian_like(300, 6, 0.8)
     g = np.random.default_rng(7).standard_normal(300)
     out = {}
-    for name in ("superlu", "cholmod"):
-        old = fz.set_backend(name)
+    for b in ("superlu", name):
+        old = fz.set_backend(b)
         try:
-            f, neg = fz.factor(H, 2.0)
-            out[name] = (f.solve(g), neg)
+            f, neg = fz.factor(H, 0.1)  # indefinite: the shift leaves negative eigenvalues
+            out[b] = (f.solve(g), neg)
         finally:
             fz.set_backend(old)
-    assert out["superlu"][1] == out["cholmod"][1]
-    assert np.allclose(out["superlu"][0], out["cholmod"][0], rtol=1e-10, atol=1e-12)
+    assert out["superlu"][1] == out[name][1] > 0
+    assert np.allclose(out["superlu"][0], out[name][0], rtol=1e-10, atol=1e-12)
 
 
 def test_qdldl_refactors_in_place_only_a_factor_nobody_holds(use):
@@ -126,21 +126,6 @@ def test_qdldl_refactors_in_place_only_a_factor_nobody_holds(use):
         assert np.allclose(A @ f.solve(b), b, atol=1e-10)
         B = np.c_[b, np.arange(200.0)]  # several right-hand sides at once, as the contact model solves
         assert np.allclose(A @ f.solve(B), B, atol=1e-8)
-
-
-def test_backends_agree_on_a_newton_step_without_cholmod():
-    H = _laplacian_like(300, 6, 0.8)
-    g = np.random.default_rng(7).standard_normal(300)
-    out = {}
-    for name in ("superlu", "qdldl"):
-        old = fz.set_backend(name)
-        try:
-            f, neg = fz.factor(H, 0.1)  # indefinite: the shift leaves negative eigenvalues
-            out[name] = (f.solve(g), neg)
-        finally:
-            fz.set_backend(old)
-    assert out["superlu"][1] == out["qdldl"][1] > 0
-    assert np.allclose(out["superlu"][0], out["qdldl"][0], rtol=1e-10, atol=1e-12)
 
 
 def test_auto_takes_qdldl_where_cholmod_is_absent(use, monkeypatch):
