@@ -27,7 +27,7 @@ without pivoting), which certifies a minimum and drives the Levenberg shift.
 
 ``"auto"``: CHOLMOD where installed, else QDLDL, else SuperLU.
 ``MAGASE_FACTOR`` (environment) or :func:`set_backend` chooses; :func:`backend` says which runs.
-Both refuse an exactly singular matrix (a zero pivot): :func:`factor` returns
+All three refuse an exactly singular matrix (a zero pivot): :func:`factor` returns
 (None, -1) then, as before.
 """
 from __future__ import annotations
@@ -48,7 +48,8 @@ except ImportError:  # pragma: no cover - depends on the installation
     _qdldl = None
 
 BACKENDS = ("auto", "cholmod", "qdldl", "superlu")
-# MAGASE_FACTOR=superlu runs as a machine without scikit-sparse would (CI's); "auto" by default
+# MAGASE_FACTOR=qdldl runs as a machine without scikit-sparse would (CI's, the README install's), superlu as one
+# without qdldl either; "auto" by default
 _backend = os.environ.get("MAGASE_FACTOR", "auto")
 if _backend not in BACKENDS:
     raise ValueError(f"MAGASE_FACTOR: expected one of {BACKENDS}, got {_backend!r}")
