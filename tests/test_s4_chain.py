@@ -10,7 +10,7 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
-from magase.calculators import Dipoles, MagnetoMechanical
+from magase.calculators import Dipoles
 from magase.errors import MagaseError, ParameterError
 from magase.structures import phase_chain
 from magase.structures.chain import PUBLISHED_ARRANGEMENTS, arrangement_Q, prestretch
@@ -26,7 +26,7 @@ def test_published_block_order_is_ul_ll_lr_ur():
     element-block order, the upper-left, lower-left, lower-right, upper-right magnet."""
     msh = _reference() / "meshes" / "meta-chain-w13-r17-lc02.msh"
     if not msh.is_file():
-        pytest.skip(f"the authors' chain mesh is not at {msh} (set MAGASE_REFERENCE)")
+        pytest.skip(reason=f"the authors' chain mesh is not at {msh} (set MAGASE_REFERENCE)")
     import meshio
     m = meshio.read(msh)
     cents = [m.points[np.unique(b.data)][:, :2].mean(0) for b in m.cells if b.type == "triangle"]

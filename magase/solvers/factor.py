@@ -33,6 +33,7 @@ All three refuse an exactly singular matrix (a zero pivot): :func:`factor` retur
 from __future__ import annotations
 
 import os
+import weakref
 
 import numpy as np
 import scipy.sparse as sp
@@ -99,28 +100,38 @@ class LDLFactor:
         return self.F(np.asarray(b, float))
 
 
-class _Symbolic:
-    """The last few symbolic analyses and the patterns they were made for (reused while one
-    matches: contacts switching on and off make a Newton run alternate between a few patterns)."""
+class _ByPattern:
+    """Something kept for each of the last few sparsity patterns (``KEEP``), most recent first: contacts
+    switching on and off make a Newton run alternate between a few patterns."""
 
     KEEP = 4
 
     def __init__(self):
-        self.kept = []  # (indptr, indices, analysis), most recent first
+        self.kept = []  # (indptr, indices, what is kept for that pattern), most recent first
         self.analyses = 0
 
-    def get(self, A):
-        for k, (indptr, indices, F) in enumerate(self.kept):
+    def lookup(self, A, make):
+        """What is kept for A's pattern (moved to the front), or ``make()`` kept for it."""
+        for k, (indptr, indices, v) in enumerate(self.kept):
             if indptr.shape == A.indptr.shape and indices.shape == A.indices.shape \
                     and np.array_equal(indptr, A.indptr) and np.array_equal(indices, A.indices):
                 if k:
                     self.kept.insert(0, self.kept.pop(k))
-                return F
-        # simplicial: an LDL^T (CHOLMOD's supernodal factor is LL^T only and gives no inertia)
-        F = _cholmod_analyze(A, mode="simplicial", ordering_method="amd")
-        self.kept = [(A.indptr.copy(), A.indices.copy(), F)] + self.kept[:self.KEEP - 1]
-        self.analyses += 1
-        return F
+                return v
+        v = make()
+        self.kept = [(A.indptr.copy(), A.indices.copy(), v)] + self.kept[:self.KEEP - 1]
+        return v
+
+
+class _Symbolic(_ByPattern):
+    """CHOLMOD's symbolic analyses of the last few patterns, reused while one matches."""
+
+    def get(self, A):
+        def analyse():
+            self.analyses += 1
+            # simplicial: an LDL^T (CHOLMOD's supernodal factor is LL^T only and gives no inertia)
+            return _cholmod_analyze(A, mode="simplicial", ordering_method="amd")
+        return self.lookup(A, analyse)
 
 
 SYMBOLIC = _Symbolic()
@@ -142,33 +153,18 @@ class QDLDLFactor:
         return np.column_stack([self.solver.solve(np.ascontiguousarray(c)) for c in b.T]).reshape(b.shape)
 
 
-class _QDLDLSolvers:
+class _QDLDLSolvers(_ByPattern):
     """QDLDL solvers of the last few sparsity patterns (their orderings and symbolic factors), each
     refactored in place for new values while no factor it handed out is still referenced."""
 
-    KEEP = 4  # patterns
     PER_PATTERN = 2  # solvers of one pattern (a caller may hold one factor while it makes another)
-
-    def __init__(self):
-        self.kept = []  # (indptr, indices, [[solver, weakref to its last factor], ...]), most recent first
-        self.analyses = 0
 
     def factor(self, U):
         """QDLDLFactor of the upper triangle U (CSC, sorted); raises QDLDL's RuntimeError for a zero pivot
         (ValueError for a matrix without entries)."""
-        import weakref
-        for k, (indptr, indices, slots) in enumerate(self.kept):
-            if indptr.shape == U.indptr.shape and indices.shape == U.indices.shape \
-                    and np.array_equal(indptr, U.indptr) and np.array_equal(indices, U.indices):
-                if k:
-                    self.kept.insert(0, self.kept.pop(k))
-                break
-        else:
-            slots = []
-            self.kept = [(U.indptr.copy(), U.indices.copy(), slots)] + self.kept[:self.KEEP - 1]
+        slots = self.lookup(U, list)  # [[solver, weakref to its last factor], ...]
         for slot in slots:
             if slot[1] is None or slot[1]() is None:  # nobody holds its last factor: refactor in place
-                slot[1] = None
                 try:
                     slot[0].update(U, upper=True)
                 except (RuntimeError, ValueError):  # its factor is now half made: drop the solver
