@@ -163,13 +163,15 @@ def test_scene_rejects_unknown_Q(tmp_path):
         SCENES["chain-tensile"].values(quick=True, Q=[0.3])
 
 
-def test_quick_pull_transforms(tmp_path):
+@pytest.mark.parametrize("contact", ["disks", "segments"])
+def test_quick_pull_transforms(tmp_path, contact):
     """One cell, coarse mesh: closed at rest (the magnets close the pores), open when stretched,
-    stress rising at the end; every increment a checked minimum."""
+    stress rising at the end; every increment a checked minimum; with either contact."""
     from magase.scenes.chain import run_one
     # 0.5 mm steps: one 1.3 mm step turned two hinge triangles inside out (status "inverted")
     res = run_one(tmp_path, 1.0, "published", 1, 0.6, 0.0, 0.5, 0.15, None, None, 0.2, "exact", "numba", None,
-                  fmax=1e-5, plots=False)
+                  fmax=1e-5, plots=False, contact=contact)
+    assert ("node on segment" in res["terms"]) == (contact == "segments")
     assert res["settle"]["strain_deck"] < -0.03  # the magnets' attraction shortens the free chain
     assert res["settle"]["phases"] == "c"
     assert res["phases_at_max"] == "o"

@@ -203,7 +203,11 @@ SCENES: dict[str, Scene] = {s.name: s for s in (
                      "their rest area (the elastomer's resistance to collapse, which springs lack; zero "
                      "above it): 'yes' (quasi-static or --solver md); 'no' as the decks; 'auto': yes "
                      "quasi-static on numba, no with --solver md (the decks' model in their dynamics) or "
-                     "--backend lammps", choices=("auto", "yes", "no"))),
+                     "--backend lammps", choices=("auto", "yes", "no")),
+              Option("contact", "str", "disks", "", "contact between the elastomer's boundaries: 'disks' as the "
+                     "decks (each boundary node a disk its edge wide); 'segments': each boundary node against "
+                     "the other surface's edges (the same stand-off without the disks' washboard; quasi-static "
+                     "on numba only)", choices=("disks", "segments"))),
           checks=((lambda v: all(q in chain.QS for q in v["Q"]),
                    "option Q: expected values among 1, 0.5, 0, -0.5, -1 (the published arrangements)"),
                   (lambda v: v["taper_mm"] == 0 or 0 < v["taper_mm"] < v["cutoff_mm"],

@@ -62,15 +62,16 @@ def _qname(Q):
 
 
 def build(Q, arrangement, cells, lc, cutoff, taper, backend, prestretched=True, mass_scale=1.0, magnets="point",
-          driven_pin=False, solid_pins=True, area_guard=False):
+          driven_pin=False, solid_pins=True, area_guard=False, contact="disks"):
     """driven_pin: the upper pin made heavy (:func:`.chain_md.heavy_pin`), for MD at a set velocity;
-    area_guard: the barrier on collapsing triangles (:func:`.chain_setup.area_guard_term`)."""
+    area_guard: the barrier on collapsing triangles (:func:`.chain_setup.area_guard_term`);
+    contact: "disks" (the decks') or "segments" (:func:`.chain_setup.chain_terms`)."""
     model = chain_model(Q, arrangement, cells, lc, prestretched)
     if mass_scale != 1.0:  # the decks' scaled density (rho_factor 1e4) for damped MD
         model.masses = model.masses * float(mass_scale)
     if driven_pin:
         chain_md.heavy_pin(model, model.info["pins"][1])
-    terms = chain_terms(model, contact_stiffness(Q), cutoff, taper, magnets, solid_pins, area_guard)
+    terms = chain_terms(model, contact_stiffness(Q), cutoff, taper, magnets, solid_pins, area_guard, contact)
     return chain_atoms(model, terms, backend)
 
 
@@ -265,20 +266,20 @@ class LastGood:
 
 def run_one(out, Q, arrangement, cells, lc, coarse_lc, step_mm, strain_max, cutoff, taper, bracket_tol_mm,
             solver, backend, md, fmax, plots=True, mass_scale=1.0, magnets="point", md_pull=None, solid_pins=True,
-            area_guard=False):
+            area_guard=False, contact="disks"):
     """Settle and pull one chain; returns its results dict (also written to out/results.json).
 
     solver "md": md_pull = dict(rate_mm_s, timestep (ms), friction (1/ms), hold_ms[, record_mm]) for
     :func:`.chain_md.pull` (the deck's dynamics); md is then unused."""
     out.mkdir(parents=True, exist_ok=True)
     chain = build(Q, arrangement, cells, lc, cutoff, taper, backend, mass_scale=mass_scale, magnets=magnets,
-                  driven_pin=solver == "md", solid_pins=solid_pins, area_guard=area_guard)
+                  driven_pin=solver == "md", solid_pins=solid_pins, area_guard=area_guard, contact=contact)
     note(f"{_qname(Q)}: {len(chain.atoms)} atoms, {len(chain.model.bonds)} bonds, "
          f"{arrangement} arrangement, Q = {chain.model.info['Q']:.3g}")
     coarse = None
     if coarse_lc and coarse_lc > lc:
         coarse = lambda: build(Q, arrangement, cells, coarse_lc, cutoff, taper, "numba", magnets=magnets,  # noqa: E731
-                               solid_pins=solid_pins, area_guard=area_guard)
+                               solid_pins=solid_pins, area_guard=area_guard, contact=contact)
     start = frame(chain.atoms)
     rel, stages = settle(chain, coarse, fmax=fmax)
     if not rel.converged:
@@ -434,9 +435,12 @@ def _run_md(out, chain, Q, arrangement, cells, lc, strain_max, md_pull, start, s
 def tensile(out, quick, solver, backend, Q, arrangement, cells, lc_mm, coarse_lc_mm, step_mm, strain_max,
             cutoff_mm, taper_mm, bracket_tol_mm, md_timestep=0.0, md_damping=chain_md.DECK_DAMPING_MS,
             md_rate_mm_s=0.0, md_hold_ms=chain_md.DECK_HOLD_MS, md_compare=True, md_density_scale=1e4,
-            magnets="point", solid_pins="auto", area_guard="auto"):
+            magnets="point", solid_pins="auto", area_guard="auto", contact="disks"):
     """solver "md": the deck's damped pull per Q (md_timestep, md_rate_mm_s 0: the deck's for that Q);
     md_compare: also the quasi-static run of the same chain, and the two compared away from snaps."""
+    if contact == "segments" and (solver == "md" or backend == "lammps"):
+        raise ParameterError("option contact=segments: node-on-segment contact is a numba term of the quasi-static "
+                             "pull (the fused MD and LAMMPS have the decks' disks only); use -o contact=disks")
     cutoff = None if cutoff_mm == 0 else cutoff_mm
     taper = None if taper_mm == 0 else taper_mm
     solid_pins = {"yes": True, "no": False}.get(solid_pins, solver != "md")  # "auto": see the option
@@ -451,7 +455,7 @@ def tensile(out, quick, solver, backend, Q, arrangement, cells, lc_mm, coarse_lc
     scale = md_density_scale if solver == "md" else 1.0
     args = [(out / _qname(q), q, arrangement, cells, lc_mm, coarse_lc_mm, step_mm, strain_max, cutoff, taper,
              bracket_tol_mm, solver, backend, None, 1e-5, True, scale, magnets, md_of.get(_qname(q)), solid_pins,
-             area_guard) for q in Q]  # one chain per Q, independent: tasks
+             area_guard, contact) for q in Q]  # one chain per Q, independent: tasks
     for q, res in zip(Q, map_tasks(partial(star, run_one), args, labels=map(_qname, Q), what="chain")):
         runs[_qname(q)] = res
         note(f"{_qname(q)}: transitions {res['transitions_summary']}; {len(res['snaps'])} snaps; "
@@ -468,7 +472,7 @@ def tensile(out, quick, solver, backend, Q, arrangement, cells, lc_mm, coarse_lc
                  f"{comparisons[name]['max_abs_difference_kPa']} kPa")
     phases.plot_all(out, runs)
     return {"paper": PAPER, "arrangement": arrangement, "dipole_cutoff_mm": cutoff, "taper_mm": taper,
-            "solid_pins": solid_pins, "area_guard": area_guard,
+            "solid_pins": solid_pins, "area_guard": area_guard, "contact": contact,
             "magnets": magnets,
             "runs": {k: {kk: vv for kk, vv in v.items() if kk != "rows"} for k, v in runs.items()},
             "plots": ["stress_strain.png", "phase_map.png"] + [f"{k}/md_vs_qs.png" for k in comparisons],

@@ -25,6 +25,7 @@ import numpy as np
 
 from .. import units
 from ..calculators import Contact, Dipoles, Springs
+from ..calculators.segment_contact import SegmentContact
 from ..errors import ParameterError
 from ..grips import Grip
 from ..jumps import expected as expected_jump
@@ -81,12 +82,19 @@ def chain_model(Q, arrangement="published", cells=10, lc=0.2, prestretched=True)
     return prestretch(model) if prestretched else model
 
 
+CONTACTS = ("disks", "segments")
+
+
 def chain_terms(model, contact_N_per_mm, cutoff=None, taper=None, magnets="point", solid_pins=True,
-                area_guard=False):
+                area_guard=False, contact="disks"):
     """Springs, the magnets' term and contact. magnets: "point" (Dipoles, optional taper) or a finite
     model of :mod:`magase.magnets` (the 3.10 x 3.18 mm cylinders; no taper). solid_pins: the elastomer
     kept out of the pins (:mod:`.chain_pins`); False as the decks (nothing inside a pin's skin).
-    area_guard: the barrier on collapsing elastic triangles (:func:`area_guard_term`); False as the decks."""
+    area_guard: the barrier on collapsing elastic triangles (:func:`area_guard_term`); False as the decks.
+    contact: "disks" (the decks' boundary nodes as disks) or "segments" (boundary nodes on boundary
+    edges, :mod:`magase.calculators.segment_contact`: the same stand-off without the disks' washboard)."""
+    if contact not in CONTACTS:
+        raise ParameterError(f"chain contact: expected one of {CONTACTS}, got {contact!r}")
     if magnets != "point":
         if taper is not None:
             raise ParameterError(f"magnets={magnets!r}: the smooth cutoff (taper_mm) is for point dipoles only")
@@ -94,7 +102,8 @@ def chain_terms(model, contact_N_per_mm, cutoff=None, taper=None, magnets="point
         dip = disk_magnets_term(model, magnets, cutoff=cutoff)
     else:
         dip = Dipoles(cutoff) if taper is None else Dipoles(cutoff, taper=taper)
-    terms = [Springs(), dip, Contact(float(contact_N_per_mm))]
+    touch = Contact(float(contact_N_per_mm)) if contact == "disks" else SegmentContact(float(contact_N_per_mm))
+    terms = [Springs(), dip, touch]
     if solid_pins:
         from .chain_pins import pin_cores
         terms += pin_cores(model)
