@@ -14,7 +14,7 @@ from magase.protocols import (DisplacementLoading, FieldRamp, GapScan, Indentati
 from protocol_models import (MOMENT, clamped_strip, condensed_stiffness, pinwheel_angle, pinwheel_atoms,
                              pinwheel_energy)
 
-TIMING = ("relax_s", "wall_time_s", "trial_s")
+TIMING = ("relax_s", "relax_all_s", "wall_time_s", "trial_s")
 
 
 def _strip_rows(rows):

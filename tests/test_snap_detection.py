@@ -61,7 +61,7 @@ def test_small_snap_under_grip_loading_is_found():
     us = np.linspace(0.0, u_lim - 0.3, 13)[1:]
     du = float(us[1] - us[0])
     p = DisplacementLoading(atoms, grip, us, direction=(1.0, 0.0), solver="exact", fmax=1e-10, bracket_tol=1e-3)
-    p.run()
+    res = p.run()
     snaps = [e for e in p.follower.events if e["kind"] == "snap"]
     assert len(snaps) == 1, p.follower.events
     ev = snaps[0]
@@ -74,6 +74,11 @@ def test_small_snap_under_grip_loading_is_found():
     # the grip's move alone stores K_STIFF du^2 in the link every increment: the snap releases less
     # than that (a release measured from the grip-moved state, against 20 x a smooth one, missed it)
     assert release < 0.2 * K_STIFF * du * du
+    # each row counts every relaxation of its increment: the snapping one its bisection's too
+    for row in res.rows:
+        assert row["steps_all"] >= row["steps"] and row["relax_all_s"] >= row["relax_s"] - 1e-4
+    at = next(r for r in res.rows if r["increment"] == ev["increment"])
+    assert at["steps_all"] > at["steps"]
 
 
 def test_no_snap_before_the_limit_point():

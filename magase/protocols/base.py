@@ -273,6 +273,8 @@ class Protocol:
         if getattr(rel, "stability", None) is not None and rel.stability.eigenvalues:
             row["lambda_min_N_per_mm"] = float(rel.stability.eigenvalues[0])
             row["stability"] = rel.stability.verdict
+        if getattr(rel, "spent", None) is not None:  # every relaxation of the increment, checks included
+            row["steps_all"], row["relax_all_s"] = int(rel.spent[0]), round(float(rel.spent[1]), 4)
         if getattr(rel, "fallback", ""):
             row["fallback"] = rel.fallback
         if getattr(rel, "refinement", None):  # the increment was retried in sub-increments (protocols.refine)

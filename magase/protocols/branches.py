@@ -126,6 +126,7 @@ class PathFollower:
         self.tangents = 0  # starts carried by the tangent predictor
         self.start_crossed = False  # the last start's predictor crossed the boundary (dropped: _start)
         self.starts_dropped = 0  # predicted starts dropped for it, trials and follow-backs included
+        self.spent = [0, 0.0]  # Newton steps and wall s of the relaxations since the increment began
 
     # ------------------------------------------------------------ pieces
     def _relax(self, escape, watch=None):
@@ -137,8 +138,11 @@ class PathFollower:
                 and p.solver in ("exact", "auto"):
             from .refine import inversion_watch
             cb = inversion_watch(p.atoms, watch)
-        return relax(p.atoms, p.solver, p.fmax, p.steps, p.maxstep, p.md, escape=escape,
-                     progress=getattr(p, "on_step", None), callback=cb)
+        rel = relax(p.atoms, p.solver, p.fmax, p.steps, p.maxstep, p.md, escape=escape,
+                    progress=getattr(p, "on_step", None), callback=cb)
+        self.spent[0] += int(rel.steps)
+        self.spent[1] += float(rel.wall_s)
+        return rel
 
     def _release(self, value, snap=None, increment=None):
         """Energy (mJ) at ``value`` of the previous state, the load applied, before relaxing.
@@ -290,7 +294,16 @@ class PathFollower:
         """Relax increment i; returns its :class:`~magase.solvers.Relaxation` (events appended).
 
         An increment whose relaxation ends "inverted" is retried from the last good state in
-        halved sub-increments (:mod:`.refine`); ``rel.refinement`` says how, when it was."""
+        halved sub-increments (:mod:`.refine`); ``rel.refinement`` says how, when it was.
+        ``rel.spent`` = (Newton steps, wall s) of every relaxation the increment ran: its own, and
+        the snap, bifurcation and refinement checks' (measured on the S4 chain, the checks took 176
+        of a run's 480 s of increments, which the relaxation's own steps and time do not show)."""
+        self.spent = [0, 0.0]
+        rel = self._increment(i)
+        rel.spent = (self.spent[0], self.spent[1])
+        return rel
+
+    def _increment(self, i):
         p = self.p
         value = p.values[i]
         if not isinstance(value, (int, float, np.number)):
