@@ -328,7 +328,7 @@ class SegmentContact(Term):
         # a node within h of an edge is within r_q + r_j + 2 rmax of one of its ends j (L / 2 <= rmax)
         self.nlist = VerletList(self.idx, self.rad + rmax, self.setid, allow, nodes.nlist.body,
                                 skin=nodes.nlist.skin)
-        self.nlist.excl = nodes.nlist.excl
+        self.nlist.excl = nodes.nlist.excl  # Contact's exclusion keys (bonded, one triangle): one rule
         self.n_atoms = len(model.positions)
         self._table_pairs = None
 
@@ -346,8 +346,7 @@ class SegmentContact(Term):
             h = self.rad[q] + self.edge_radius
             k = 0.5 * self.kmat[self.setid[q], self.setid[a]]  # (a and b are in one set)
             # the ends of q's edges: an end two of them share is a vertex, subtracted once
-            vk_ = np.r_[q * m + a, q * m + b]
-            uk, inv, cnt = np.unique(vk_, return_inverse=True, return_counts=True)
+            uk, cnt = np.unique(np.r_[q * m + a, q * m + b], return_counts=True)
             two = cnt == 2
             vq, vv = uk[two] // m, uk[two] % m
             c = np.ascontiguousarray
