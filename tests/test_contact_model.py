@@ -9,6 +9,7 @@ from scipy.sparse.linalg import spsolve
 from magase.jumps import expected
 from magase.scenes.chain import build
 from magase.solvers.contact_model import ClosingContacts, predicted_step
+from magase.solvers import exact
 from magase.solvers.exact import ExactNewton
 
 
@@ -24,9 +25,12 @@ def _relax(predict):
     return nw, ch
 
 
-def test_prediction_reaches_the_same_minimum_in_fewer_steps():
+def test_prediction_reaches_the_same_minimum_in_fewer_steps(monkeypatch):
     """Two cells pulled shut by their magnets: 18 contact pairs close. Without the prediction a
-    Newton step sees about one new pair at a time (57 steps); with it, 25."""
+    Newton step sees about one new pair at a time (57 steps); with it, 25. (Measured with the
+    shift alone on indefinite steps: the contact's Gauss-Newton steps do most of it on their own,
+    test_gauss_newton_steps_reach_the_same_minimum_in_fewer_steps.)"""
+    monkeypatch.setattr(exact, "CONTACT_GAUSS_NEWTON", False)
     a, ca = _relax(True)
     b, cb = _relax(False)
     assert a.status == b.status == "minimum"
@@ -35,6 +39,22 @@ def test_prediction_reaches_the_same_minimum_in_fewer_steps():
     assert a.energy_now == pytest.approx(b.energy_now, abs=1e-6)
     assert ca.atoms.calc.results["contact_count"] == cb.atoms.calc.results["contact_count"] > 0
     assert np.abs(ca.atoms.positions - cb.atoms.positions).max() < 1e-4
+
+
+def test_gauss_newton_steps_reach_the_same_minimum_in_fewer_steps(monkeypatch):
+    """The same closing cells without the prediction: a step that overshoots into contact leaves
+    H indefinite (a pressed pair's negative stiffness across its normal). The shift that fixes it
+    on every coordinate took 57 steps; the contact's Gauss-Newton form on those steps, 21, to the
+    same minimum, which the exact Hessian certifies."""
+    b, cb = _relax(False)
+    monkeypatch.setattr(exact, "CONTACT_GAUSS_NEWTON", False)
+    a, ca = _relax(False)
+    assert a.status == b.status == "minimum"
+    assert b.gauss_newton_steps > 0 and a.gauss_newton_steps == 0
+    assert b.nsteps < 0.6 * a.nsteps
+    assert a.energy_now == pytest.approx(b.energy_now, abs=1e-6)
+    assert np.abs(ca.atoms.positions - cb.atoms.positions).max() < 1e-4
+    assert b.lam <= 1e-9 * float(np.abs(b.H.diagonal()).mean())  # certified on the exact H, unshifted
 
 
 def test_woodbury_step_solves_the_augmented_model():
@@ -59,6 +79,7 @@ def test_woodbury_step_solves_the_augmented_model():
     new = contacts.closing(pos, co.move(pos, p0 * min(1.0, nw.max_step / co.fmax(p0)))[:, :2], set())
     assert len(new) == added
     U, k, d0 = contacts.model(co.tangent(pos), len(pos), new)
-    A = (H + nw.lam * sp.identity(H.shape[0]) + U @ sp.diags(k) @ U.T).tocsc()
+    # nw.H: the matrix the step was solved with (the Gauss-Newton form where H was indefinite)
+    A = (nw.H + nw.lam * sp.identity(H.shape[0]) + U @ sp.diags(k) @ U.T).tocsc()
     x = spsolve(A, g - U @ (k * d0))
     assert np.allclose(p, -x, rtol=1e-7, atol=1e-10 * np.abs(x).max())

@@ -170,3 +170,34 @@ def test_step_prediction_sees_node_edge_contacts_about_to_close():
         q = key[0]
         assert rows[:2] == [2 * q, 2 * q + 1] and abs(abs(rate[1]) - 1.0) < 1e-12  # the faces' normal
     assert not ClosingContacts(SimpleNamespace(terms=[c])).closing(now, trial, {g[0] for g in got})
+
+
+def dense_gn(term, pos):
+    from magase.calculators.base import State
+    st = State(positions=np.ascontiguousarray(pos), dipoles=np.zeros((len(pos), 3)), velocities=None,
+               forces=np.zeros((len(pos), 2)), torques=np.zeros(len(pos)), magnets=np.zeros(0, int))
+    r, c, v = term.hessian(st, gauss_newton=True)
+    H = np.zeros((2 * len(pos), 2 * len(pos)))
+    np.add.at(H, (r, c), v)
+    return H
+
+
+@pytest.mark.parametrize("term", [Contact, SegmentContact])
+def test_gauss_newton_part_is_positive_semidefinite(term):
+    """Pressed faces (uneven: nodes over edges and over vertices): the Gauss-Newton Hessian the
+    Newton step falls back on where H is indefinite (solvers/exact.py) is positive semidefinite,
+    and differs from H here. For the disks what it drops is negative semidefinite (a pressed pair's
+    stiffness across its normal); for the segments it is indefinite (an edge's distance curves with
+    the edge's ends, a vertex's subtracted term curves the other way)."""
+    m, pos = faces(gap=0.17, offset=0.037)
+    pos[:, 1] += 0.004 * np.sin(7.0 * pos[:, 0])
+    c = term(50.0)
+    c.bind(m)
+    evaluate([c], pos)
+    H, G = dense(c, pos), dense_gn(c, pos)
+    scale = np.abs(H).max()
+    assert np.linalg.eigvalsh(G).min() > -1e-9 * scale
+    dropped = np.linalg.eigvalsh(H - G)
+    assert dropped.min() < -1e-3 * scale
+    if term is Contact:
+        assert dropped.max() < 1e-9 * scale

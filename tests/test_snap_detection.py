@@ -64,6 +64,7 @@ def test_small_snap_under_grip_loading_is_found():
     res = p.run()
     snaps = [e for e in p.follower.events if e["kind"] == "snap"]
     assert len(snaps) == 1, p.follower.events
+    assert p.follower.suspects >= 1  # counted (the chain's legs report it)
     ev = snaps[0]
     assert min(ev["bracket"]) - 2e-3 <= u_lim <= max(ev["bracket"]) + 2e-3
     lo, hi = ev["bracket"]
@@ -103,6 +104,7 @@ def test_no_snap_where_the_path_only_bends():
     x = [r["reaction_N"] for r in res.rows]
     assert max(np.abs(np.diff(x, 2))) > 10 * abs(np.diff(x, 2)[0])  # the path does bend sharply
     assert [e for e in p.follower.events if e["kind"] == "snap"] == [], p.follower.events
+    assert p.follower.suspects >= 1  # the bend's large releases were suspected, and thrown out
 
 
 def test_no_snap_on_a_smooth_pull():

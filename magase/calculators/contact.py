@@ -327,7 +327,13 @@ class Contact(Term):
         # damping and friction depend on the path, not only on positions: no energy to differentiate
         return None if self.dissipative else "atoms"
 
+    # the Newton step may drop the overlaps' curvature where the exact Hessian is indefinite
+    # (solvers/exact.py): a step that overshoots into contact makes it, and the next undoes it
+    step_gauss_newton = True
+
     def hessian(self, state, gauss_newton=False):
+        """Pair blocks k [u u^T - (delta / r)(I - u u^T)]; ``gauss_newton``: k u u^T (the pressed
+        pair's negative stiffness across the normal dropped)."""
         if self.dissipative:
             return super().hessian(state)
         self.nlist.update(state.positions)
@@ -341,7 +347,8 @@ class Contact(Term):
         if not on.any():
             return EMPTY
         delta = reach[on] - r[on]  # U = k delta^2 / 2
-        return pair_triplets(ij[on, 0], ij[on, 1], radial_blocks(d[on], r[on], -k[on] * delta, k[on]))
+        dU = np.zeros_like(delta) if gauss_newton else -k[on] * delta
+        return pair_triplets(ij[on, 0], ij[on, 1], radial_blocks(d[on], r[on], dU, k[on]))
 
     def stiffness(self, state):
         # a boundary node touches at most a few others at once; 4 is generous in 2D

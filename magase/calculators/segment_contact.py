@@ -188,10 +188,14 @@ def segment_energy(pos, cq, ca, cb, ch, ck, vq, vv, vh, vk, forces):
 
 
 @numba.njit(cache=True)
-def segment_hessian(pos, cq, ca, cb, ch, ck, vq, vv, vh, vk):
+def segment_hessian(pos, cq, ca, cb, ch, ck, vq, vv, vh, vk, gauss_newton=False):
     """COO triplets (rows, cols, vals) in the 2N coordinates of the energy's Hessian:
     k' (grad d grad d^T - delta Hess d) over (q, a, b) for each touching edge, minus the same over
-    (q, v) for each touching vertex."""
+    (q, v) for each touching vertex. ``gauss_newton``: the curvature terms (delta Hess d) dropped,
+    k' (sum over edges - sum over vertices) of grad d grad d^T; a vertex's term cancels that of the
+    edge whose nearest point it is, so each node's part is positive semidefinite where the energy's
+    counting is exact (a flat or convex face)."""
+    gn = 0.0 if gauss_newton else 1.0
     n = 0
     for c in range(cq.size):
         d, t = _branch(pos, cq[c], ca[c], cb[c])
@@ -218,7 +222,7 @@ def segment_hessian(pos, cq, ca, cb, ch, ck, vq, vv, vh, vk):
             for j in range(6):
                 rows[p] = dof[i]
                 cols[p] = dof[j]
-                vals[p] = k * (gr[i] * gr[j] - delta * H[i, j])
+                vals[p] = k * (gr[i] * gr[j] - gn * delta * H[i, j])
                 p += 1
     for c in range(vq.size):
         q, v = vq[c], vv[c]
@@ -236,7 +240,7 @@ def segment_hessian(pos, cq, ca, cb, ch, ck, vq, vv, vh, vk):
                 hr = sgn * ((1.0 if i % 2 == j % 2 else 0.0) - u[i % 2] * u[j % 2]) / r
                 rows[p] = dof[i]
                 cols[p] = dof[j]
-                vals[p] = -k * (gr[i] * gr[j] - delta * hr)
+                vals[p] = -k * (gr[i] * gr[j] - gn * delta * hr)
                 p += 1
     return rows, cols, vals
 
@@ -368,8 +372,10 @@ class SegmentContact(Term):
     def results(self):
         return dict(self._results)
 
+    step_gauss_newton = True  # the Newton step may drop the overlaps' curvature (solvers/exact.py)
+
     def hessian(self, state, gauss_newton=False):
-        return segment_hessian(state.positions, *self._table(state.positions))
+        return segment_hessian(state.positions, *self._table(state.positions), bool(gauss_newton))
 
     def stiffness(self, state):
         out = np.zeros(len(state.positions))

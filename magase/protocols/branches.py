@@ -127,6 +127,7 @@ class PathFollower:
         self.start_crossed = False  # the last start's predictor crossed the boundary (dropped: _start)
         self.starts_dropped = 0  # predicted starts dropped for it, trials and follow-backs included
         self.spent = [0, 0.0]  # Newton steps and wall s of the relaxations since the increment began
+        self.suspects = 0  # increments suspected of a snap (each bracketed by bisection: _snap)
 
     # ------------------------------------------------------------ pieces
     def _relax(self, escape, watch=None):
@@ -393,6 +394,7 @@ class PathFollower:
                "path_smooth_linear": np.array(self.smooth_linear, float),
                "path_smooth_stretch": np.array(self.smooth_stretch, float),
                "path_level": np.array([self.level, self.hold, self.clean, self.coarsened_from, int(self.inside_out)]),
+               "path_suspects": np.array([self.suspects]),
                "path_events": np.array(json.dumps([{k: v for k, v in e.items() if k != "mode"}
                                                    for e in self.events], default=float))}
         for tag, st in (("prev", self.prev), ("prev2", self.prev2)):
@@ -418,6 +420,8 @@ class PathFollower:
             lv = [int(x) for x in d["path_level"]] + [0] * 5
             self.level, self.hold, self.clean, self.coarsened_from, inside = lv[:5]
             self.inside_out = bool(inside)
+        if "path_suspects" in d:
+            self.suspects = int(d["path_suspects"][0])
         for tag in ("prev", "prev2"):
             if f"path_{tag}_value" in d:
                 v, e = d[f"path_{tag}_value"]
@@ -528,6 +532,7 @@ class PathFollower:
         a = self.p.atoms
         after = _snapshot(a)
         v0 = self.prev[0]
+        self.suspects += 1
         try:
             lo, hi, rel_hi, _ = self._bisect(v0, float(value),
                                              lambda r, rl, sc, m: self._landing(after, r, rl, m, (v0, value, release)))

@@ -332,6 +332,8 @@ def run_one(out, Q, arrangement, cells, lc, coarse_lc, step_mm, strain_max, cuto
         dropped = getattr(proto.follower, "starts_dropped", 0) if proto.follower else 0
         legs.append({"leg": name, "increments": len(values), "wall_time_s": res.wall_s, "complete": res.complete,
                      "predicted_starts_dropped": dropped,  # their boundary crossed itself (PathFollower._start)
+                     # increments suspected of a snap, each bracketed by bisection (PathFollower._snap)
+                     "snap_suspects": getattr(proto.follower, "suspects", 0) if proto.follower else 0,
                      **({"stopped": proto.stopped} if proto.stopped else {})})
         if proto.stopped and kind == "unload":
             note(f"{_qname(Q)}: {name} stopped after increment {proto.stopped['after_increment']}: "

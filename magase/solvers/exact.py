@@ -9,6 +9,16 @@ or SuperLU in symmetric mode), whose pivots give the inertia of H + lambda I (Sy
 lambda grows until it is positive definite (Levenberg-Marquardt), then a
 backtracking line search on the energy.
 
+Where H + lambda I is indefinite at the shift a step starts with, and a term
+declares ``step_gauss_newton`` (penalty contact), that step is solved with the
+contact's Gauss-Newton Hessian instead (the curvature of its overlaps dropped:
+a pressed pair's negative stiffness across its normal, k delta / r), and the
+exact H is tried again at ten times the shift the next step. A step that
+overshoots into contact makes that curvature, large against the structure's
+soft modes: the shift it forced on every coordinate (100 N/mm on the S4 chain,
+where the softest mode is 1e-6) then decayed tenfold a step, a dozen crawling
+steps each time. Minima and saddles are still judged on the exact H.
+
 It ends with one of these statuses, and only the first is a success:
 
 * ``"minimum"``: generalized fmax below tolerance and H positive definite
@@ -51,6 +61,9 @@ def _coincident(atoms):
             "a load moved one onto the other; apply it in smaller increments")
 
 
+CONTACT_GAUSS_NEWTON = True  # (False: the shift alone on an indefinite H, for side-by-side runs)
+
+
 class ExactNewton:
     """Minimize ``atoms`` (calculator and constraints) by exact sparse Newton steps.
 
@@ -60,13 +73,16 @@ class ExactNewton:
     diverge_mm : displacement from the start that counts as divergence (default: 10 x the
         structure's size).
     predict_contacts : put the contacts a step would close into its model
-        (:mod:`~magase.solvers.contact_model`; the direct linear algebra only).
+        (:mod:`~magase.solvers.contact_model`; the direct linear algebra only). Default (None):
+        only where the contact's Gauss-Newton steps are off (``CONTACT_GAUSS_NEWTON``). With them,
+        the S4 chain's pull at lc 0.2 took as many Newton steps either way (681 with, 670 without)
+        and the prediction cost 0.04 s a step.
     """
 
     linear = "direct"  # the linear algebra, recorded in Relaxation.linear
 
     def __init__(self, atoms, fmax=1e-6, max_step=0.5, escape=True, escapes=6, stall_limit=4,
-                 diverge_mm=None, coords=None, predict_contacts=True):
+                 diverge_mm=None, coords=None, predict_contacts=None):
         self.atoms = atoms
         self.coords = Coordinates(atoms) if coords is None else coords
         self.hess = HessianAssembler(self.coords, atoms.calc)
@@ -80,8 +96,13 @@ class ExactNewton:
         self.H = self.lu = None
         self.lam = 0.0
         self.energy_now = self.fmax_now = np.nan
+        if predict_contacts is None:
+            predict_contacts = not CONTACT_GAUSS_NEWTON
         self.contacts = ClosingContacts(atoms.calc) if predict_contacts and self.linear == "direct" else None
         self.predicted = 0  # contact pairs put into step models
+        self.gauss_newton_steps = 0  # steps solved with the contact's Gauss-Newton Hessian (_prepare)
+        self.lam_memory = 0.0  # the exact H's shift the next step's starts from (_prepare)
+        self.lam_gn = 0.0  # the Gauss-Newton form's last shift, relative to the mean diagonal
 
     # ------------------------------------------------------------ pieces
     def gradient(self, pos):
@@ -147,7 +168,7 @@ class ExactNewton:
                                   f"the Hessian is not finite (mean diagonal {scale:.3g} N/mm)")
             converged = self.fmax_now < self.fmax
             lam_rel = self._prepare(H, scale, converged, lam_rel)
-            lam = self.lam
+            lam = self.lam_memory
             if converged:
                 definite = self._definite(H, scale)
                 if definite is None:
@@ -226,6 +247,29 @@ class ExactNewton:
         returns the next step's relative shift."""
         lam = (1e-10 if converged else max(lam_rel, 1e-10)) * scale
         self.lu = None  # let go of the last factors: QDLDL then refactors their solver in place
+        if not converged and CONTACT_GAUSS_NEWTON and self.linear == "direct":
+            lu, neg = self.factor(H, lam)
+            if lu is not None and neg == 0:
+                self.H, self.lu, self.lam = H, lu, lam
+                self.lam_memory = lam
+                return lam_rel
+            D = self.hess.gauss_newton_part()
+            if D is not None:  # the contact's Gauss-Newton form, from a tenth of its last shift
+                self.gauss_newton_steps += 1
+                self._factor_ladder(H + D, max(self.lam_gn / 10, 1e-10) * scale, scale)
+                self.lam_gn = self.lam / scale
+                # the exact H next at ten times this shift: the memory of an accepted step at 100 x
+                self.lam_memory = 100.0 * max(lam, 1e-8 * scale)
+                return lam_rel
+            lam = max(lam * 10.0, 1e-8 * scale)
+        self._factor_ladder(H, lam, scale)
+        self.lam_memory = self.lam
+        if not converged:  # start the next shift where this one ended (fewer factorizations)
+            lam_rel = max(lam_rel, self.lam / scale / 10)
+        return lam_rel
+
+    def _factor_ladder(self, H, lam, scale):
+        """Factor H + lam I, lam growing tenfold (from at least 1e-8 x scale) until positive definite."""
         while True:
             lu, neg = self.factor(H, lam)
             if lu is not None and neg == 0:
@@ -233,9 +277,6 @@ class ExactNewton:
             lu = None
             lam = max(lam * 10.0, 1e-8 * scale)
         self.H, self.lu, self.lam = H, lu, lam
-        if not converged:  # start the next shift where this one ended (fewer factorizations)
-            lam_rel = max(lam_rel, lam / scale / 10)
-        return lam_rel
 
     def _definite(self, H, scale):
         """At fmax below tolerance: is H positive definite (None: could not tell)?"""

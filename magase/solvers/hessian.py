@@ -173,6 +173,7 @@ class HessianAssembler:
         co = self.coords
         pos = co.positions() if pos is None else pos
         T = co.tangent(pos)
+        self._last = (pos, T)  # for gauss_newton_part
         fast = [t for t in self.aterms if is_springs(t)] if FAST_SPRINGS else []
         Hx, f = self.atom_part(pos, [t for t in self.aterms if t not in fast])
         H = (T.T @ Hx @ T).tocsc() + rotation_curvature(co, pos, f)
@@ -184,6 +185,25 @@ class HessianAssembler:
         for t in fast:  # exactly symmetric already
             H = H + reduced_springs(t, pos, T)
         return H.tocsc()
+
+
+    def gauss_newton_part(self):
+        """(m, m) CSC to add to the last :meth:`reduced` Hessian for its step form: the terms that
+        declare ``step_gauss_newton`` (penalty contact) with their Gauss-Newton Hessians in place of
+        their exact ones (the curvature of their overlaps dropped). None where no term declares it
+        or nothing is dropped (no overlap)."""
+        terms = [t for t in self.aterms if getattr(t, "step_gauss_newton", False)]
+        last = getattr(self, "_last", None)
+        if not terms or last is None:
+            return None
+        pos, T = last
+        st = _state(pos, np.zeros((len(pos), 3)), self.coords.magnets)
+        D = atom_hessian(terms, st, gauss_newton=True) - atom_hessian(terms, st)
+        D.eliminate_zeros()
+        if not D.nnz:
+            return None
+        D = (T.T @ D @ T).tocsc()
+        return 0.5 * (D + D.T)
 
 
 def preconditioner(coords, calc, forces=None):

@@ -164,7 +164,9 @@ class IterativeNewton(ExactNewton):
 
     def _prepare(self, H, scale, converged, lam_rel):
         with one_blas_thread():
-            return self._prepare_amg(H, scale, converged, lam_rel)
+            out = self._prepare_amg(H, scale, converged, lam_rel)
+        self.lam_memory = self.lam  # (no Gauss-Newton form here: the shift is the one taken)
+        return out
 
     def _definite(self, H, scale):
         with one_blas_thread():
