@@ -75,7 +75,7 @@ class ExactNewton:
     predict_contacts : put the contacts a step would close into its model
         (:mod:`~magase.solvers.contact_model`; the direct linear algebra only). Default (None):
         only where the contact's Gauss-Newton steps are off (``CONTACT_GAUSS_NEWTON``). With them,
-        the S4 chain's pull at lc 0.2 took as many Newton steps either way (681 with, 670 without)
+        the S4 chain's pull at lc 0.2 took as many Newton steps either way (697 with, 686 without)
         and the prediction cost 0.04 s a step.
     """
 
