@@ -16,7 +16,7 @@ a pressed pair's negative stiffness across its normal, k delta / r), and the
 exact H is tried again at ten times the shift the next step. A step that
 overshoots into contact makes that curvature, large against the structure's
 soft modes: the shift it forced on every coordinate (100 N/mm on the S4 chain,
-where the softest mode is 1e-6) then decayed tenfold a step, a dozen crawling
+where the softest mode is 2e-6) then decayed tenfold a step, a dozen crawling
 steps each time. Minima and saddles are still judged on the exact H.
 
 It ends with one of these statuses, and only the first is a success:

@@ -186,12 +186,11 @@ class HessianAssembler:
             H = H + reduced_springs(t, pos, T)
         return H.tocsc()
 
-
     def gauss_newton_part(self):
-        """(m, m) CSC to add to the last :meth:`reduced` Hessian for its step form: the terms that
-        declare ``step_gauss_newton`` (penalty contact) with their Gauss-Newton Hessians in place of
-        their exact ones (the curvature of their overlaps dropped). None where no term declares it
-        or nothing is dropped (no overlap)."""
+        """(m, m) CSC to add to the last :meth:`reduced` Hessian (at its positions) for its step form:
+        the terms that declare ``step_gauss_newton`` (penalty contact) with their Gauss-Newton Hessians
+        in place of their exact ones (the curvature of their overlaps dropped). None where no term
+        declares it or nothing is dropped (no overlap)."""
         terms = [t for t in self.aterms if getattr(t, "step_gauss_newton", False)]
         last = getattr(self, "_last", None)
         if not terms or last is None:
