@@ -290,6 +290,7 @@ class SegmentContact(Term):
     hessian_kind = "atoms"
     dissipative = False
     needs_velocities = False
+    step_gauss_newton = True  # the Newton step may drop the overlaps' curvature (solvers/exact.py)
 
     def __init__(self, stiffness, groups=None, radius=None, skin=None, name="contact"):
         self.name = name
@@ -372,15 +373,11 @@ class SegmentContact(Term):
     def results(self):
         return dict(self._results)
 
-    step_gauss_newton = True  # the Newton step may drop the overlaps' curvature (solvers/exact.py)
-
     def hessian(self, state, gauss_newton=False):
         return segment_hessian(state.positions, *self._table(state.positions), bool(gauss_newton))
 
     def stiffness(self, state):
-        out = np.zeros(len(state.positions))
-        out[self.idx] = 4.0 * float(self.kmat.max()) if self.kmat.size else 0.0
-        return out
+        return self._nodes.stiffness(state)  # the same nodes and stiffnesses as the disks'
 
     def parameters(self):
         return {"kmat": getattr(self, "kmat", None), "idx": getattr(self, "idx", None),
