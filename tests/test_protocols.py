@@ -211,6 +211,31 @@ def test_a_checkpoint_of_a_longer_run_is_not_resumed(tmp_path):
     assert len(read(tmp_path / "trajectory.extxyz", index=":")) == 2
 
 
+def test_a_checkpoint_of_other_code_is_not_resumed(tmp_path, monkeypatch):
+    """A folder checkpointed by other magase code (a fix in between): afresh, with a warning; the same
+    code resumes it."""
+    import warnings
+    from magase.errors import StaleCheckpointWarning
+    import magase.protocols.base as base
+    _, a = pinwheel_atoms()
+    FieldRamp(a, B_mT=[0.0, 30.0, 60.0], angle_deg=90.0, fmax=1e-9).run(tmp_path, stop_after=2, plot=False)
+    real = base.code_digest()
+    monkeypatch.setattr(base, "code_digest", lambda: "0" * 16 if real != "0" * 16 else "1" * 16)
+    _, b = pinwheel_atoms()
+    with pytest.warns(StaleCheckpointWarning, match="magase's code"):
+        res = FieldRamp(b, B_mT=[0.0, 30.0, 60.0], angle_deg=90.0, fmax=1e-9).run(tmp_path, stop_after=2, plot=False)
+    assert len(res.rows) == 2
+    monkeypatch.undo()
+    _, c = pinwheel_atoms()
+    with pytest.warns(StaleCheckpointWarning, match="magase's code"):  # the other code's checkpoint, this code
+        FieldRamp(c, B_mT=[0.0, 30.0, 60.0], angle_deg=90.0, fmax=1e-9).run(tmp_path, stop_after=2, plot=False)
+    _, d = pinwheel_atoms()
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", StaleCheckpointWarning)
+        res = FieldRamp(d, B_mT=[0.0, 30.0, 60.0], angle_deg=90.0, fmax=1e-9).run(tmp_path, plot=False)
+    assert res.complete and len(res.rows) == 3
+
+
 def test_small_budget_is_recorded_as_failure(tmp_path):
     _, atoms = pinwheel_atoms()
     res = FieldRamp(atoms, B_mT=[80.0], angle_deg=90.0, solver="lbfgs", fmax=1e-9, steps=2).run(tmp_path)
@@ -267,3 +292,19 @@ def test_bisect_does_not_reuse_another_evaluations_trials(tmp_path):
     other = bisect(lambda v, f: above(v, f, 60.0), 0.0, 100.0, tol=1.0, out=tmp_path, parameter="B_mT",
                    key={"solver": "b"})
     assert len(calls) > n and 59.0 <= other["critical"][0] < other["critical"][1] <= 61.0
+
+
+def test_bisect_does_not_reuse_trials_of_other_code(tmp_path, monkeypatch):
+    """The same evaluation and key, made by other magase code: afresh."""
+    import magase.protocols.base as base
+    calls = []
+
+    def above(v, folder):
+        calls.append(v)
+        return v > 30.0
+
+    bisect(above, 0.0, 100.0, tol=1.0, out=tmp_path, parameter="B_mT", key={"solver": "a"})
+    n = len(calls)
+    monkeypatch.setattr(base, "code_digest", lambda: "other code")
+    again = bisect(above, 0.0, 100.0, tol=1.0, out=tmp_path, parameter="B_mT", key={"solver": "a"})
+    assert len(calls) == 2 * n and 29.0 <= again["critical"][0] < again["critical"][1] <= 31.0

@@ -82,6 +82,30 @@ def test_small_snap_under_grip_loading_is_found():
     assert at["steps_all"] > at["steps"]
 
 
+def test_a_snap_bracket_relaxes_no_load_twice(monkeypatch):
+    """The bisection's last stable trial and its follow-back of the new branch are the snap's lower end:
+    reused for the release and the two-branch test, not relaxed again (they were, 2 of about 12
+    relaxations a snap on the S4 chain)."""
+    from magase.protocols.branches import PathFollower
+    calls = []
+    for name in ("_trial", "_carried"):
+        orig = getattr(PathFollower, name)
+        def wrapped(self, value, *args, _orig=orig, _name=name):
+            calls.append((_name, round(float(value), 12)))
+            return _orig(self, value, *args)
+        monkeypatch.setattr(PathFollower, name, wrapped)
+    atoms, grip = _structure()
+    us = np.linspace(0.0, _u_lim() - 0.3, 13)[1:]
+    p = DisplacementLoading(atoms, grip, us, direction=(1.0, 0.0), solver="exact", fmax=1e-10, bracket_tol=1e-3)
+    p.run()
+    snaps = [e for e in p.follower.events if e["kind"] == "snap"]
+    assert len(snaps) == 1
+    lo = round(float(snaps[0]["bracket"][0]), 12)
+    assert lo != round(float(us[snaps[0]["increment"] - 1]), 12)  # the bracket narrowed from below
+    assert calls.count(("_trial", lo)) == 1 and calls.count(("_carried", lo)) == 1, calls
+    assert len(calls) == len(set(calls)), calls
+
+
 def test_no_snap_before_the_limit_point():
     atoms, grip = _structure()
     us = np.linspace(0.0, 0.9 * _u_lim(), 12)[1:]

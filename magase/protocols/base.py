@@ -18,8 +18,8 @@ last checkpoint and gives the same final result (quasi-static: bit for bit).
 A checkpoint is resumed from only if its fingerprint matches: the protocol
 and its settings, the starting state (positions, moments), the model
 (:meth:`~magase.model.Model.fingerprint`), every term's parameters
-(:meth:`~magase.calculators.base.Term.parameters`), the constraints and the
-backend; otherwise the run warns (:class:`~magase.errors.StaleCheckpointWarning`,
+(:meth:`~magase.calculators.base.Term.parameters`), the constraints, the
+backend and magase's own code (:func:`code_digest`); otherwise the run warns (:class:`~magase.errors.StaleCheckpointWarning`,
 "checkpoint in DIR belongs to another run: starting afresh") and starts afresh.
 A relaxation that misses its tolerance is recorded in the row
 (``converged`` = 0) and in ``results.json["failures"]`` with advice, never
@@ -125,6 +125,23 @@ def _state_digest(atoms):
                               if k in atoms.arrays})
 
 
+_CODE = []
+
+
+def code_digest():
+    """16 hex digits hashing magase's own .py files (names and bytes; once per process, about 10 ms):
+    a checkpoint written by other code is not resumed from. (A fix to a solver changes the rows
+    after it; a resume would keep the old rows before it and mix the two in one curve.)"""
+    if not _CODE:
+        root = Path(__file__).resolve().parents[1]
+        h = hashlib.blake2b(digest_size=8)
+        for path in sorted(root.rglob("*.py")):
+            h.update(path.relative_to(root).as_posix().encode())
+            h.update(path.read_bytes())
+        _CODE.append(h.hexdigest())
+    return _CODE[0]
+
+
 def _constraints_digest(atoms):
     return parameters_digest([c.todict() if hasattr(c, "todict") else type(c).__name__ for c in atoms.constraints])
 
@@ -218,7 +235,7 @@ class Protocol:
                                     self.fmax, self.steps, self.maxstep, self.dynamic, self.parameters(),
                                     None if self.md is None else _canonical(vars(self.md)),
                                     backend_name(a.calc), self._fp_start, calcs, _constraints_digest(a),
-                                    self.path]),
+                                    self.path, code_digest()]),
                          sort_keys=True, default=repr)
         return hashlib.sha1(key.encode()).hexdigest()
 
@@ -342,7 +359,8 @@ class Protocol:
             for k, v in start[1].items():
                 a.arrays[k][...] = v
             warnings.warn(f"checkpoint in {out} belongs to another run: starting afresh (its model, terms, "
-                          "constraints, backend, starting state or settings differ)", StaleCheckpointWarning,
+                          "constraints, backend, starting state, settings or magase's code differ)",
+                          StaleCheckpointWarning,
                           stacklevel=3)
             return None
         a.set_positions(d["positions"], apply_constraint=False)

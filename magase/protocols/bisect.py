@@ -40,7 +40,8 @@ def bisect(evaluate, lo, hi, tol, out=None, parameter="value", max_trials=40, pr
     Finished trials in ``out`` are read back (resume) only when they were made by the same
     evaluation: the same ``parameter``, the same function (its qualified name) and the same
     ``key`` (any JSON-able description of what else the class depends on: solver, backend,
-    mesh...). Anything else starts afresh rather than reuse another variant's answers.
+    mesh...), by the same magase code (:func:`~magase.protocols.base.code_digest`). Anything else
+    starts afresh rather than reuse another variant's answers.
 
     Returns a dict: critical (lo, hi), estimate (midpoint), class_lo, class_hi, trials (rows),
     parameter, wall_time_s; also written to ``out/results.json``.
@@ -52,7 +53,9 @@ def bisect(evaluate, lo, hi, tol, out=None, parameter="value", max_trials=40, pr
     out = None if out is None else Path(out)
     t0 = time.perf_counter()
     cache = {}
-    ident = _jsonable({"function": getattr(evaluate, "__qualname__", repr(evaluate)), "key": key})
+    from .base import code_digest  # (trials of other magase code are not read back either)
+    ident = _jsonable({"function": getattr(evaluate, "__qualname__", repr(evaluate)), "key": key,
+                       "code": code_digest()})
     if out is not None:
         out.mkdir(parents=True, exist_ok=True)
         if (out / "results.json").exists():

@@ -128,6 +128,8 @@ class PathFollower:
         self.starts_dropped = 0  # predicted starts dropped for it, trials and follow-backs included
         self.spent = [0, 0.0]  # Newton steps and wall s of the relaxations since the increment began
         self.suspects = 0  # increments suspected of a snap (each bracketed by bisection: _snap)
+        self.lo_state = None  # (load, snapshot) of the bisection's last stable trial (_bisect)
+        self.followed_back = {}  # load -> energy of the new branch followed back there (_landed_on)
 
     # ------------------------------------------------------------ pieces
     def _relax(self, escape, watch=None):
@@ -288,6 +290,7 @@ class PathFollower:
                 tries = []  # the crossing lies below the guess: bisect from here
             else:
                 lo, rel_lo = mid, rel
+                self.lo_state = (mid, _snapshot(self.p.atoms))  # (unstable() leaves the atoms at the trial)
         return lo, hi, rel_hi, rel_lo
 
     # ------------------------------------------------------------ one increment
@@ -511,6 +514,7 @@ class PathFollower:
         e_start = e_trial + release
         self._carried(value, after, v_after)
         e_new = self._relax(escape=False).energy_mJ
+        self.followed_back[value] = e_new  # the new branch at ``value``: _snap's own test at lo reuses it
         _restore(a, trial)
         gap = e_start - e_new
         return bool(gap > 1e-8 * max(abs(e_start), 1.0) and e_trial < e_new + 0.5 * gap)
@@ -533,17 +537,21 @@ class PathFollower:
         after = _snapshot(a)
         v0 = self.prev[0]
         self.suspects += 1
+        self.lo_state, self.followed_back = None, {}
         try:
-            lo, hi, rel_hi, _ = self._bisect(v0, float(value),
-                                             lambda r, rl, sc, m: self._landing(after, r, rl, m, (v0, value, release)))
+            lo, hi, rel_hi, rel_lo = self._bisect(v0, float(value),
+                                                  lambda r, rl, sc, m: self._landing(after, r, rl, m, (v0, value, release)))
         except _Bend:  # the jump shrinks with the step: one branch bending sharply, nothing to record
             self._release(value, after, increment=i)
             return
         # energy release at the top of the bracket: the old branch (relaxed at lo, carried to hi by the
         # same secant, through the last stable state where lo moved up from it) against the new one
         if lo != v0:
-            e_old_lo = self._trial(lo)[0].energy_mJ
-            at_lo = (lo, _snapshot(a))
+            # the bisection relaxed lo from the last stable state already (the same trial): its state
+            # and energy, not a second relaxation
+            e_old_lo = rel_lo.energy_mJ
+            _restore(a, self.lo_state[1])
+            at_lo = (lo, self.lo_state[1])
             old = self._release(hi, None)
             if self._predict(hi, last=at_lo):
                 old, scale_hi = float(a.get_potential_energy()), ("secant", (hi - lo) * (hi - v0))
@@ -556,8 +564,11 @@ class PathFollower:
         # a snap leaves two branches at lo: the new one, followed back there from after the jump, ends
         # apart from the old. On one smooth branch that only bends sharply (a cell closing over the
         # increment) both end alike, and the bisection, every trial "landing", ran down to lo.
-        self._carried(lo, after, float(value))
-        e_new_lo = self._relax(escape=False).energy_mJ
+        if lo in self.followed_back:  # the landing test at lo followed the new branch back there already
+            e_new_lo = self.followed_back[lo]
+        else:
+            self._carried(lo, after, float(value))
+            e_new_lo = self._relax(escape=False).energy_mJ
         two = abs(e_old_lo - e_new_lo) > 1e-6 * max(abs(e_old_lo), 1.0)
         if two and self._snapped(old - new, scale_hi):  # still a jump at the narrowed bracket: a snap
             self.events.append({"kind": "snap", "increment": i, "bracket": [lo, hi], "critical": 0.5 * (lo + hi),
