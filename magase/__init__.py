@@ -30,9 +30,10 @@ def _numba_cache_dir():
     return _os.path.join(_os.path.abspath(_os.path.expanduser(root)), "numba")
 
 
-def _sources_hash():
-    """16 hex digits hashing the package's .py files that mention numba (names and bytes; about
-    10 ms): an edit elsewhere keeps the compiled kernels."""
+def _sources_hash(marker=b"numba"):
+    """16 hex digits hashing the package's .py files that contain ``marker`` (all of them for None;
+    names and bytes; about 10 ms): by default those that use numba, so an edit elsewhere keeps the
+    compiled kernels."""
     import hashlib
     root = _os.path.dirname(_os.path.abspath(__file__))
     h = hashlib.blake2b(digest_size=8)
@@ -41,7 +42,7 @@ def _sources_hash():
             path = _os.path.join(d, f)
             with open(path, "rb") as fh:
                 text = fh.read()
-            if b"numba" in text:
+            if marker is None or marker in text:
                 h.update(_os.path.relpath(path, root).encode())
                 h.update(text)
     return h.hexdigest()

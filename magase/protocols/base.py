@@ -133,12 +133,8 @@ def code_digest():
     a checkpoint written by other code is not resumed from. (A fix to a solver changes the rows
     after it; a resume would keep the old rows before it and mix the two in one curve.)"""
     if not _CODE:
-        root = Path(__file__).resolve().parents[1]
-        h = hashlib.blake2b(digest_size=8)
-        for path in sorted(root.rglob("*.py")):
-            h.update(path.relative_to(root).as_posix().encode())
-            h.update(path.read_bytes())
-        _CODE.append(h.hexdigest())
+        from .. import _sources_hash
+        _CODE.append(_sources_hash(None))
     return _CODE[0]
 
 
