@@ -204,6 +204,36 @@ def test_interpenetration_is_located():
     assert set(pair) == {i, j} and cell == 2 and ov > m.radius[i]
 
 
+def test_interpenetration_is_located_with_segment_contact():
+    """With node-on-segment contact, a node pushed onto the middle of another part's edge (where the
+    disks at the edge's ends overlap it least) is found by the segments' own overlap, with its cell."""
+    from magase.calculators.segment_contact import segment_distances
+    from magase.scenes.chain_setup import chain_atoms, chain_model, chain_terms, deepest_overlap
+    m = chain_model(1.0, "published", 2, 1.0)
+    ch = chain_atoms(m, chain_terms(m, 100.0, contact="segments"))
+    from magase.calculators.segment_contact import SegmentContact
+    seg = next(t for t in ch.atoms.calc.terms if isinstance(t, SegmentContact))
+    rmin = m.radius[m.radius > 0].min()
+    assert deepest_overlap(ch) is None or deepest_overlap(ch)[0] < rmin  # as meshed: nothing passes through
+    c, _ = ch.magnet_centres()
+    y_cell2 = c[1, :, 1].mean()
+    edges = seg.idx[seg.seg]  # (the term's edges are in its own node numbering)
+    mid = m.positions[edges, :2].mean(1)
+    k = int(np.argmin(np.abs(mid[:, 1] - y_cell2)))
+    e = edges[k]
+    nodes = np.flatnonzero((m.radius > 0) & (m.body < 0))
+    far = nodes[np.linalg.norm(m.positions[nodes, :2] - mid[k], axis=1) > 3.0]  # another part of the boundary
+    q = far[np.argmin(np.abs(m.positions[far, 1] - y_cell2))]
+    p = ch.atoms.get_positions()
+    p[q, :2] = 0.5 * (p[e[0], :2] + p[e[1], :2])  # onto the edge's middle
+    ch.atoms.set_positions(p, apply_constraint=False)
+    ov, (node, ends), cell = deepest_overlap(ch)
+    assert node == q and set(ends) == {int(e[0]), int(e[1])} and cell == 2
+    assert ov == pytest.approx(m.radius[q] + seg.edge_radius, rel=1e-6)  # distance 0: the whole stand-off
+    d = segment_distances(p[:, :2], np.array([q]), np.array([e[0]]), np.array([e[1]]))
+    assert d[0] == pytest.approx(0.0, abs=1e-9)
+
+
 def test_chain_takes_a_finite_magnet_model():
     from magase.magnets.term import FiniteMagnets
     from magase.scenes.chain_setup import chain_terms

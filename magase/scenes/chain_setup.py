@@ -197,8 +197,16 @@ def prestress(chain):
 
 def deepest_overlap(chain):
     """The deepest contact overlap between boundary nodes that are not bonded: (overlap mm,
-    (i, j), cell index from 1 by the pair's position along the chain), or None if no pair overlaps."""
+    (i, j), cell index from 1 by the pair's position along the chain), or None if no pair overlaps.
+    Where the chain's contact is node on segment, the overlap is that term's own (a node's stand-off
+    from an edge less its distance) and the pair is (node, (edge's ends)): the disks' measure would
+    miss a node in the middle of an edge."""
     from scipy.spatial import cKDTree
+    from ..calculators.segment_contact import SegmentContact
+    from ..solvers.hessian import calculator_terms
+    seg = next((t for t in calculator_terms(chain.atoms.calc) if isinstance(t, SegmentContact)), None)
+    if seg is not None:
+        return _deepest_on_segments(chain, seg)
     m = chain.model
     nodes = np.flatnonzero(m.radius > 0)
     if len(nodes) < 2:
@@ -221,6 +229,19 @@ def deepest_overlap(chain):
         return None
     y = 0.5 * (p[pairs[k, 0], 1] + p[pairs[k, 1], 1])
     return float(ov[k]), (int(gi[k]), int(gj[k])), locate(chain, y)
+
+
+def _deepest_on_segments(chain, term):
+    from ..calculators.segment_contact import segment_distances
+    pos = chain.atoms.positions[:, :2]
+    cq, ca, cb, ch = term._table(pos)[:4]
+    if not cq.size:
+        return None
+    ov = ch - segment_distances(pos, cq, ca, cb)
+    k = int(np.argmax(ov))
+    if ov[k] <= 0:
+        return None
+    return float(ov[k]), (int(cq[k]), (int(ca[k]), int(cb[k]))), locate(chain, float(pos[cq[k], 1]))
 
 
 def locate(chain, y):
