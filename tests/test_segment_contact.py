@@ -37,11 +37,11 @@ def fd_hessian(term, pos, h=1e-6):
     return H
 
 
-def dense(term, pos):
+def dense(term, pos, gauss_newton=False):
     from magase.calculators.base import State
     st = State(positions=np.ascontiguousarray(pos), dipoles=np.zeros((len(pos), 3)), velocities=None,
                forces=np.zeros((len(pos), 2)), torques=np.zeros(len(pos)), magnets=np.zeros(0, int))
-    r, c, v = term.hessian(st)
+    r, c, v = term.hessian(st, gauss_newton=gauss_newton)
     H = np.zeros((2 * len(pos), 2 * len(pos)))
     np.add.at(H, (r, c), v)
     return H
@@ -172,16 +172,6 @@ def test_step_prediction_sees_node_edge_contacts_about_to_close():
     assert not ClosingContacts(SimpleNamespace(terms=[c])).closing(now, trial, {g[0] for g in got})
 
 
-def dense_gn(term, pos):
-    from magase.calculators.base import State
-    st = State(positions=np.ascontiguousarray(pos), dipoles=np.zeros((len(pos), 3)), velocities=None,
-               forces=np.zeros((len(pos), 2)), torques=np.zeros(len(pos)), magnets=np.zeros(0, int))
-    r, c, v = term.hessian(st, gauss_newton=True)
-    H = np.zeros((2 * len(pos), 2 * len(pos)))
-    np.add.at(H, (r, c), v)
-    return H
-
-
 @pytest.mark.parametrize("term", [Contact, SegmentContact])
 def test_gauss_newton_part_is_positive_semidefinite(term):
     """Pressed faces (uneven: nodes over edges and over vertices): the Gauss-Newton Hessian the
@@ -194,7 +184,7 @@ def test_gauss_newton_part_is_positive_semidefinite(term):
     c = term(50.0)
     c.bind(m)
     evaluate([c], pos)
-    H, G = dense(c, pos), dense_gn(c, pos)
+    H, G = dense(c, pos), dense(c, pos, gauss_newton=True)
     scale = np.abs(H).max()
     assert np.linalg.eigvalsh(G).min() > -1e-9 * scale
     dropped = np.linalg.eigvalsh(H - G)

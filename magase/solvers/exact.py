@@ -75,8 +75,9 @@ class ExactNewton:
     predict_contacts : put the contacts a step would close into its model
         (:mod:`~magase.solvers.contact_model`; the direct linear algebra only). Default (None):
         only where the contact's Gauss-Newton steps are off (``CONTACT_GAUSS_NEWTON``). With them,
-        the S4 chain's pull at lc 0.2 took as many Newton steps either way (697 with, 686 without)
-        and the prediction cost 0.04 s a step.
+        on the S4 chain at lc 0.2 (benchmarks/bench_step_forms.py), the segments' pull took as many
+        Newton steps either way (697 with, 686 without); the disks' Q = 1 run 2,005 against 2,214,
+        but 543.6 s CPU against 566.9 (1.04x, within the machine's noise).
     """
 
     linear = "direct"  # the linear algebra, recorded in Relaxation.linear
