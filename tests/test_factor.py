@@ -89,6 +89,58 @@ def test_cholmod_reuses_the_analysis_only_for_a_pattern_it_has(use):
         assert np.allclose(A @ f.solve(b), b, atol=1e-10)
 
 
+def _with_pairs(H, pairs, k=0.7):
+    """H plus a contact spring k (x_i - x_j)^2 / 2 for each pair (i, j): two more off-diagonal entries each."""
+    H = H.tolil(copy=True)
+    for i, j in pairs:
+        H[i, i] += k
+        H[j, j] += k
+        H[i, j] -= k
+        H[j, i] -= k
+    return H.tocsc()
+
+
+@pytest.mark.parametrize("supersets", [True, False])
+@pytest.mark.parametrize("name", ["qdldl", pytest.param("cholmod", marks=NEEDS_CHOLMOD)])
+def test_contacts_touching_and_letting_go_meet_a_kept_analysis(use, monkeypatch, name, supersets):
+    """Two contact pairs switching on and off in turn (Newton's iterates on the S4 chain): with supersets the
+    union of the first two patterns serves all four; each factor is still its own matrix's (solves, inertia)."""
+    use(name)
+    monkeypatch.setattr(fz, "SUPERSETS", supersets)
+    H0 = _laplacian_like(200, 4, 0.8)  # indefinite, as the shifted Hessian near a snap
+    a, b = (10, 150), (33, 171)
+    assert H0[a] == 0 and H0[b] == 0  # neither pair is in the mesh's pattern
+    seq = [_with_pairs(H0, [a]), _with_pairs(H0, [b]), _with_pairs(H0, [a, b]), H0,
+           _with_pairs(H0, [a]), _with_pairs(H0, [b])]
+    kept = fz.SYMBOLIC if name == "cholmod" else fz.QDLDL
+    kept.kept = []
+    n0 = kept.analyses
+    rhs = np.random.default_rng(8).standard_normal(200)
+    for H in seq:
+        f, neg = fz.factor(H, 1e-2)
+        A = H + 1e-2 * sp.identity(200)
+        assert neg == int((np.linalg.eigvalsh(A.toarray()) < 0).sum()) > 0
+        assert np.allclose(A @ f.solve(rhs), rhs, atol=1e-9)
+        del f  # nobody holds it: QDLDL may refactor its solver in place
+    # supersets: a, then a's and b's union (which holds the other four); without: a, b, a+b, none
+    assert kept.analyses - n0 == (2 if supersets else 4)
+
+
+def test_a_pattern_beyond_the_slack_gets_its_own_analysis(use, monkeypatch):
+    """Placing a matrix in a much larger kept pattern would add fill for nothing: past UNION_SLACK it is analysed
+    as it is (QDLDL: the same rule)."""
+    use("qdldl")
+    monkeypatch.setattr(fz, "UNION_SLACK", 1)  # a pair adds one entry to the upper triangle (QDLDL's pattern): two add 2
+    H0 = _laplacian_like(200, 4, 0.0)
+    fz.QDLDL.kept = []
+    n0 = fz.QDLDL.analyses
+    for H in (_with_pairs(H0, [(10, 150), (33, 171)]), H0):
+        f, _ = fz.factor(H, 1e-2)
+        del f
+    assert fz.QDLDL.analyses - n0 == 2
+    assert fz.QDLDL.kept[0][1].size == sp.triu(H0 + sp.identity(200)).nnz  # H0 kept in its own pattern
+
+
 @pytest.mark.parametrize("name", ["qdldl", pytest.param("cholmod", marks=NEEDS_CHOLMOD)])
 def test_backends_agree_on_a_newton_step(name):
     H = _laplacian_like(300, 6, 0.8)

@@ -25,6 +25,13 @@ without pivoting), which certifies a minimum and drives the Levenberg shift.
   pivots only (``diag_pivot_thresh=0``), the same factorization, so the signs of
   U's diagonal are the pivots' and count the negative eigenvalues.
 
+A new pattern is first placed in a kept one that holds it (explicit zeros where the new matrix
+has no entry: the same matrix, so the same inertia) and reuses that pattern's analysis; a pattern
+no kept one holds is analysed as its union with the most recent kept pattern where that adds at
+most ``UNION_SLACK`` entries, so that a contact pair touching, letting go and touching again
+(Newton's iterates on the S4 chain do this) meets an analysis it already has. Measured on the S4
+chain at the published mesh, a third of the factorizations met a new pattern before.
+
 ``"auto"``: CHOLMOD where installed, else QDLDL, else SuperLU.
 ``MAGASE_FACTOR`` (environment) or :func:`set_backend` chooses; :func:`backend` says which runs.
 All three refuse an exactly singular matrix (a zero pivot): :func:`factor` returns
@@ -35,6 +42,7 @@ from __future__ import annotations
 import os
 import weakref
 
+import numba
 import numpy as np
 import scipy.sparse as sp
 from scipy.sparse.linalg import splu
@@ -100,9 +108,62 @@ class LDLFactor:
         return self.F(np.asarray(b, float))
 
 
+# entries a pattern may hold beyond those of a matrix placed in it: about 25 contact pairs' worth on the
+# S4 chain (16 entries a pair of free nodes), 0.05 % of its 850,000; each pair adds fill to the factor
+UNION_SLACK = 400
+SUPERSETS = True  # False: every new pattern analysed as it is (as before stop 33, for side-by-side runs)
+
+
+@numba.njit(cache=True)
+def _place(Ap, Ai, Ax, Pp, Pi):
+    """(True, A's values in the pattern P) where every entry of A (CSC, sorted rows) is in P (CSC,
+    sorted rows, as many columns), the rest explicit zeros; (False, empty) where one is not."""
+    out = np.zeros(Pi.shape[0])
+    for j in range(Ap.shape[0] - 1):
+        q, qe = Pp[j], Pp[j + 1]
+        for k in range(Ap[j], Ap[j + 1]):
+            r = Ai[k]
+            while q < qe and Pi[q] < r:
+                q += 1
+            if q == qe or Pi[q] != r:
+                return False, out[:0]
+            out[q] = Ax[k]
+            q += 1
+    return True, out
+
+
+@numba.njit(cache=True)
+def _union(Ap, Ai, Pp, Pi):
+    """(indptr, indices) of the union of two CSC patterns with sorted rows and as many columns."""
+    n = Ap.shape[0] - 1
+    indptr = np.zeros(n + 1, np.int64)
+    indices = np.empty(Ai.shape[0] + Pi.shape[0], np.int64)
+    c = 0
+    for j in range(n):
+        a, ae, q, qe = Ap[j], Ap[j + 1], Pp[j], Pp[j + 1]
+        while a < ae or q < qe:
+            if q == qe or (a < ae and Ai[a] < Pi[q]):
+                indices[c] = Ai[a]
+                a += 1
+            elif a == ae or Pi[q] < Ai[a]:
+                indices[c] = Pi[q]
+                q += 1
+            else:
+                indices[c] = Ai[a]
+                a += 1
+                q += 1
+            c += 1
+        indptr[j + 1] = c
+    return indptr, indices[:c]
+
+
+def _in_pattern(A, indptr, indices, data):
+    return sp.csc_matrix((data, indices, indptr), shape=A.shape)
+
+
 class _ByPattern:
     """Something kept for each of the last few sparsity patterns (``KEEP``), most recent first: contacts
-    switching on and off make a Newton run alternate between a few patterns."""
+    switching on and off make a Newton run alternate between a few patterns (module docstring)."""
 
     KEEP = 4
 
@@ -111,26 +172,44 @@ class _ByPattern:
         self.analyses = 0
 
     def lookup(self, A, make):
-        """What is kept for A's pattern (moved to the front), or ``make()`` kept for it."""
+        """(what is kept for a pattern that holds A's, A in that pattern): the kept one moved to the
+        front, or ``make(A in its pattern)`` kept for a new pattern (A's own, or its union with the
+        most recent kept pattern, explicit zeros where A has no entry). A: CSC with sorted rows."""
         for k, (indptr, indices, v) in enumerate(self.kept):
             if indptr.shape == A.indptr.shape and indices.shape == A.indices.shape \
                     and np.array_equal(indptr, A.indptr) and np.array_equal(indices, A.indices):
-                if k:
-                    self.kept.insert(0, self.kept.pop(k))
-                return v
-        v = make()
-        self.kept = [(A.indptr.copy(), A.indices.copy(), v)] + self.kept[:self.KEEP - 1]
-        return v
+                return self._front(k), A
+        if SUPERSETS:
+            for k, (indptr, indices, v) in enumerate(self.kept):
+                if indptr.shape == A.indptr.shape and A.nnz <= indices.size <= A.nnz + UNION_SLACK:
+                    ok, data = _place(A.indptr, A.indices, A.data, indptr, indices)
+                    if ok:
+                        return self._front(k), _in_pattern(A, indptr, indices, data)
+        B = A
+        if SUPERSETS and self.kept and self.kept[0][0].shape == A.indptr.shape:
+            indptr, indices = _union(A.indptr, A.indices, self.kept[0][0], self.kept[0][1])
+            if indices.size <= A.nnz + UNION_SLACK:
+                indptr, indices = indptr.astype(A.indptr.dtype), indices.astype(A.indices.dtype)
+                B = _in_pattern(A, indptr, indices, _place(A.indptr, A.indices, A.data, indptr, indices)[1])
+        v = make(B)
+        self.kept = [(B.indptr.copy(), B.indices.copy(), v)] + self.kept[:self.KEEP - 1]
+        return v, B
+
+    def _front(self, k):
+        if k:
+            self.kept.insert(0, self.kept.pop(k))
+        return self.kept[0][2]
 
 
 class _Symbolic(_ByPattern):
     """CHOLMOD's symbolic analyses of the last few patterns, reused while one matches."""
 
     def get(self, A):
-        def analyse():
+        """(analysis, A in the analysed pattern)."""
+        def analyse(B):
             self.analyses += 1
             # simplicial: an LDL^T (CHOLMOD's supernodal factor is LL^T only and gives no inertia)
-            return _cholmod_analyze(A, mode="simplicial", ordering_method="amd")
+            return _cholmod_analyze(B, mode="simplicial", ordering_method="amd")
         return self.lookup(A, analyse)
 
 
@@ -162,7 +241,7 @@ class _QDLDLSolvers(_ByPattern):
     def factor(self, U):
         """QDLDLFactor of the upper triangle U (CSC, sorted); raises QDLDL's RuntimeError for a zero pivot
         (ValueError for a matrix without entries)."""
-        slots = self.lookup(U, list)  # [[solver, weakref to its last factor], ...]
+        slots, U = self.lookup(U, lambda B: [])  # [[solver, weakref to its last factor], ...]
         for slot in slots:
             if slot[1] is None or slot[1]() is None:  # nobody holds its last factor: refactor in place
                 try:
@@ -196,7 +275,8 @@ def factor(H, lam):
     A = shifted(H, lam)
     if backend() == "cholmod":
         try:
-            f = LDLFactor(SYMBOLIC.get(A).cholesky(A))  # a new factor: one handed out earlier stays valid
+            analysis, A = SYMBOLIC.get(A)
+            f = LDLFactor(analysis.cholesky(A))  # a new factor: one handed out earlier stays valid
         except CholmodError:  # exactly singular or not finite
             return None, -1
         if f.singular:
