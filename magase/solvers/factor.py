@@ -30,7 +30,8 @@ has no entry: the same matrix, so the same inertia) and reuses that pattern's an
 no kept one holds is analysed as its union with the most recent kept pattern where that adds at
 most ``UNION_SLACK`` entries, so that a contact pair touching, letting go and touching again
 (Newton's iterates on the S4 chain do this) meets an analysis it already has. Measured on the S4
-chain at the published mesh, a third of the factorizations met a new pattern before.
+chain at the published mesh, a third of the factorizations met a new pattern before; Q = 1 there
+now makes 218 analyses where it made 1,000 (docs/results.md, stop 33).
 
 ``"auto"``: CHOLMOD where installed, else QDLDL, else SuperLU.
 ``MAGASE_FACTOR`` (environment) or :func:`set_backend` chooses; :func:`backend` says which runs.
@@ -108,8 +109,9 @@ class LDLFactor:
         return self.F(np.asarray(b, float))
 
 
-# entries a pattern may hold beyond those of a matrix placed in it: about 25 contact pairs' worth on the
-# S4 chain (16 entries a pair of free nodes), 0.05 % of its 850,000; each pair adds fill to the factor
+# entries a pattern may hold beyond those of a matrix placed in it: about 50 contact pairs' worth on the
+# S4 chain (8 entries a pair of free nodes: their two 2 x 2 coupling blocks), 0.05 % of its 850,000;
+# each pair adds fill to the factor
 UNION_SLACK = 400
 SUPERSETS = True  # False: every new pattern analysed as it is (as before stop 33, for side-by-side runs)
 
